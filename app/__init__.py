@@ -1,0 +1,1 @@
+"""DiffGI Studio, the desktop app (PySide6 + pyvistaqt) built on :mod:`diffgi`."""

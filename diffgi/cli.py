@@ -1,0 +1,114 @@
+"""The ``diffgi`` command line.
+
+    diffgi convert MESH OUT.exr [--resolution 256] [--preview PNG]
+    diffgi convert MESH_DIR OUT_DIR [--preview PNG_DIR]     (a progress bar, one EXR per mesh)
+
+Errors are one line on stderr and exit code 2; no partial output is left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from diffgi.charts import CHART_MODES
+from diffgi.convert import TSDF_METHODS, convert_file, find_meshes
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's default code)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="diffgi", description="Differentiable geometry images for garments.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    conv = sub.add_parser("convert", help="convert meshes with UVs into DiffGI geometry images (EXR)")
+    conv.add_argument("mesh", type=Path, help="a mesh file (OBJ, PLY, GLB, ...) or a folder of them")
+    conv.add_argument("out", type=Path, help="output EXR file, or a folder in folder mode")
+    conv.add_argument("--resolution", type=int, default=256, help="working resolution (power of two, 64-1024)")
+    conv.add_argument("--base-resolution", type=int, default=1024, help="sampling grid (default 1024)")
+    conv.add_argument("--tsdf", choices=TSDF_METHODS, default="exact", help="TSDF method (default exact)")
+    conv.add_argument("--charts", choices=CHART_MODES, default="auto", help="chart source (default auto)")
+    conv.add_argument("--preview", type=Path, help="PNG picture of the result (a folder in folder mode)")
+    conv.add_argument("--overwrite", action="store_true", help="folder mode: redo existing outputs")
+    return parser
+
+
+def _convert_one(src: Path, out: Path, preview: Path | None, opts: dict) -> str:
+    from diffgi.preview import save_preview
+
+    t0 = time.perf_counter()
+    gi = convert_file(src, out, **opts)
+    if preview is not None:
+        save_preview(gi, preview)
+    ms = (time.perf_counter() - t0) * 1e3
+    return (
+        f"{src.name}: {len(gi.meta.charts)} charts, fill {gi.meta.fill_ratio:.1%}, "
+        f"{gi.resolution}x{gi.resolution}, {ms:.0f} ms -> {out}"
+    )
+
+
+def _convert(args: argparse.Namespace) -> int:
+    opts = {
+        "resolution": args.resolution,
+        "base_resolution": args.base_resolution,
+        "tsdf_method": args.tsdf,
+        "charts": args.charts,
+    }
+    from diffgi.convert import check_resolution
+
+    check_resolution(args.resolution, args.base_resolution)
+    if not args.mesh.is_dir():
+        if not args.mesh.exists():
+            raise FileNotFoundError(f"{args.mesh}: no such mesh file or folder")
+        if args.preview is not None and args.preview.suffix.lower() != ".png":
+            raise ValueError(f"--preview {args.preview}: give a .png file")
+        print(_convert_one(args.mesh, args.out, args.preview, opts))
+        return 0
+    from tqdm import tqdm
+
+    meshes = find_meshes(args.mesh)
+    if not meshes:
+        raise ValueError(f"{args.mesh}: no mesh files in this folder")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.preview is not None:
+        args.preview.mkdir(parents=True, exist_ok=True)
+    failures = 0
+    for src in tqdm(meshes, desc="convert", unit="mesh"):
+        rel = src.relative_to(args.mesh).with_suffix("")
+        out = args.out / rel.with_suffix(".exr")
+        if out.exists() and not args.overwrite:
+            continue
+        out.parent.mkdir(parents=True, exist_ok=True)
+        png = None
+        if args.preview is not None:
+            png = args.preview / rel.with_suffix(".png")
+            png.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            _convert_one(src, out, png, opts)
+        except (ValueError, FileNotFoundError, OSError) as exc:
+            failures += 1
+            tqdm.write(f"diffgi: error: {exc}", file=sys.stderr)
+    if failures:
+        print(f"diffgi: error: {failures} of {len(meshes)} meshes failed", file=sys.stderr)
+        return 2
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code."""
+    args = _build_parser().parse_args(argv)
+    try:
+        if args.command == "convert":
+            return _convert(args)
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        print(f"diffgi: error: {exc}", file=sys.stderr)
+        return 2
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Headless data generation, training and evaluation scripts built on :mod:`diffgi`."""
