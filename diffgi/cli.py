@@ -66,6 +66,9 @@ def _convert(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{args.mesh}: no such mesh file or folder")
         if args.preview is not None and args.preview.suffix.lower() != ".png":
             raise ValueError(f"--preview {args.preview}: give a .png file")
+        for target in (args.out, args.preview):
+            if target is not None:
+                target.parent.mkdir(parents=True, exist_ok=True)
         print(_convert_one(args.mesh, args.out, args.preview, opts))
         return 0
     from tqdm import tqdm

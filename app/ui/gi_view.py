@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QImage, QPixmap
-from PySide6.QtWidgets import QFileDialog, QLabel, QMainWindow, QMessageBox, QScrollArea
+from PySide6.QtWidgets import QFileDialog, QLabel, QMainWindow, QMessageBox
 
 from diffgi.convert import mesh_to_gi
 from diffgi.geometry_image import GeometryImage
@@ -35,16 +35,27 @@ class GIWindow(QMainWindow):
         super().__init__()
         self.setWindowTitle("DiffGI Studio")
         self.gi: GeometryImage | None = None
+        self._full: QPixmap | None = None
         self.image_label = QLabel("Open a mesh (OBJ) or a geometry image (EXR) with Ctrl+O")
         self.image_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        scroll = QScrollArea()
-        scroll.setWidget(self.image_label)
-        scroll.setWidgetResizable(True)
-        self.setCentralWidget(scroll)
+        self.image_label.setMinimumSize(320, 120)
+        self.setCentralWidget(self.image_label)
         menu = self.menuBar().addMenu("&File")
         menu.addAction("&Open...", "Ctrl+O", self._open_dialog)
         menu.addAction("&Quit", "Ctrl+Q", self.close)
-        self.resize(1200, 480)
+        self.resize(1320, 520)
+
+    def _fit(self) -> None:
+        """Show the preview scaled (pixel-exact, keeping its aspect) to the window."""
+        if self._full is not None:
+            size = self.image_label.size()
+            self.image_label.setPixmap(
+                self._full.scaled(size, Qt.AspectRatioMode.KeepAspectRatio, Qt.TransformationMode.FastTransformation)
+            )
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 (Qt naming)
+        super().resizeEvent(event)
+        self._fit()
 
     def _open_dialog(self) -> None:
         name, _ = QFileDialog.getOpenFileName(self, "Open", "", "Meshes and geometry images (*.obj *.ply *.glb *.exr)")
@@ -67,7 +78,8 @@ class GIWindow(QMainWindow):
         rgb = np.ascontiguousarray(preview_image(gi, tile=384))
         h, w, _ = rgb.shape
         image = QImage(rgb.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
-        self.image_label.setPixmap(QPixmap.fromImage(image))
+        self._full = QPixmap.fromImage(image)
+        self._fit()
         m = gi.meta
         self.setWindowTitle(f"DiffGI Studio - {title}")
         self.statusBar().showMessage(
