@@ -69,6 +69,26 @@ class Layout:
     charts: tuple[ChartPlacement, ...]
     fill_ratio: float
 
+    def chart_affines(self) -> np.ndarray:
+        """``(C, 2, 3)`` maps from ``(u, v, 1)`` to canvas ``(x, y)``, one per chart."""
+        s = self.px_per_uv
+        out = np.zeros((len(self.charts), 2, 3))
+        for k, c in enumerate(self.charts):
+            w = (c.uv_max[0] - c.uv_min[0]) * s
+            h = (c.uv_max[1] - c.uv_min[1]) * s
+            # local (x, y) = (s (u - umin), s (vmax - v)); then a quarter turn in the box
+            local = np.array([[s, 0.0, -s * c.uv_min[0]], [0.0, -s, s * c.uv_max[1]]])
+            turn = {
+                0: np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+                1: np.array([[0.0, -1.0, h], [1.0, 0.0, 0.0]]),
+                2: np.array([[-1.0, 0.0, w], [0.0, -1.0, h]]),
+                3: np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, w]]),
+            }[c.rotation % 4]
+            m = turn[:, :2] @ local
+            m[:, 2] += turn[:, 2] + np.asarray(c.offset)
+            out[k] = m
+        return out
+
     def uv_to_canvas(self, uv_n2: np.ndarray, chart_n: np.ndarray) -> np.ndarray:
         """Map UVs of the given charts to canvas pixels.
 
@@ -80,20 +100,12 @@ class Layout:
             ``(N, 2)`` float64 canvas ``(x, y)`` in base pixels.
         """
         uv_n2 = np.asarray(uv_n2, dtype=np.float64)
-        chart_n = np.asarray(chart_n, dtype=np.int64)
-        umin = np.array([c.uv_min for c in self.charts])[chart_n]
-        umax = np.array([c.uv_max for c in self.charts])[chart_n]
-        rot = np.array([c.rotation for c in self.charts], dtype=np.int64)[chart_n]
-        off = np.array([c.offset for c in self.charts])[chart_n]
-        s = self.px_per_uv
-        x = (uv_n2[:, 0] - umin[:, 0]) * s
-        y = (umax[:, 1] - uv_n2[:, 1]) * s
-        w = (umax[:, 0] - umin[:, 0]) * s
-        h = (umax[:, 1] - umin[:, 1]) * s
-        out = np.empty_like(uv_n2)
-        out[:, 0] = np.choose(rot, [x, h - y, w - x, y])
-        out[:, 1] = np.choose(rot, [y, x, h - y, w - x])
-        return out + off
+        m = self.chart_affines().reshape(-1, 6).T  # (6, C): flat gathers below
+        c = np.asarray(chart_n, dtype=np.int64)
+        u, v = uv_n2[:, 0], uv_n2[:, 1]
+        x = m[0, c] * u + m[1, c] * v + m[2, c]
+        y = m[3, c] * u + m[4, c] * v + m[5, c]
+        return np.stack([x, y], axis=1)
 
 
 def mesh_charts(mesh: UVMesh, mode: str = "auto") -> tuple[UVMesh, np.ndarray, list[str]]:
@@ -111,7 +123,7 @@ def mesh_charts(mesh: UVMesh, mode: str = "auto") -> tuple[UVMesh, np.ndarray, l
         the chart index of every face, and the chart names.
 
     Raises:
-        ValueError: unknown mode, missing UVs for a UV mode, or a chart of zero UV area.
+        ValueError: unknown mode, or missing UVs for a UV mode.
     """
     if mode not in CHART_MODES:
         raise ValueError(f"unknown chart mode {mode!r}; choose one of {', '.join(CHART_MODES)}")
@@ -130,7 +142,6 @@ def mesh_charts(mesh: UVMesh, mode: str = "auto") -> tuple[UVMesh, np.ndarray, l
         names = [mesh.group_names[g] for g in used]
     else:
         face_chart, names = _uv_islands(mesh)
-    _check_chart_areas(mesh, face_chart, names)
     return mesh, face_chart, names
 
 
@@ -172,20 +183,35 @@ def _xatlas_uvs(mesh: UVMesh) -> UVMesh:
     )
 
 
-def uv_face_areas(mesh: UVMesh) -> np.ndarray:
-    """``(F,)`` signed UV areas of the faces (positive = counter-clockwise in UV)."""
-    t = mesh.uvs_t2[mesh.face_uvs_f3]
-    a, b = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
-    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+def chart_uv_stats(mesh: UVMesh, face_chart_f: np.ndarray, n_charts: int) -> tuple[np.ndarray, ...]:
+    """UV bounding boxes and areas of the charts.
 
+    Returns:
+        ``(uv_min_c2, uv_max_c2, area_c)``.
 
-def _check_chart_areas(mesh: UVMesh, face_chart: np.ndarray, names: list[str]) -> None:
-    area = np.bincount(face_chart, weights=np.abs(uv_face_areas(mesh)), minlength=len(names))
-    uv = mesh.uvs_t2[mesh.face_uvs_f3]
-    span = np.ptp(uv.reshape(-1, 2), axis=0).max()
-    tiny = 1e-12 * max(span, 1e-300) ** 2
-    for c in np.flatnonzero(area <= tiny):
-        raise ValueError(f"chart '{names[c]}' has zero UV area; its UVs are degenerate")
+    Raises:
+        ValueError: a chart with no faces or zero UV area (degenerate UVs).
+    """
+    uv = mesh.uvs_t2[mesh.face_uvs_f3]  # (F, 3, 2)
+    u, v = uv[:, :, 0], uv[:, :, 1]
+    a = 0.5 * ((u[:, 1] - u[:, 0]) * (v[:, 2] - v[:, 0]) - (v[:, 1] - v[:, 0]) * (u[:, 2] - u[:, 0]))
+    counts = np.bincount(face_chart_f, minlength=n_charts)
+    if (counts == 0).any():
+        raise ValueError(f"chart {int(np.flatnonzero(counts == 0)[0])} has no faces")
+    lo_u = np.minimum(np.minimum(u[:, 0], u[:, 1]), u[:, 2])
+    lo_v = np.minimum(np.minimum(v[:, 0], v[:, 1]), v[:, 2])
+    hi_u = np.maximum(np.maximum(u[:, 0], u[:, 1]), u[:, 2])
+    hi_v = np.maximum(np.maximum(v[:, 0], v[:, 1]), v[:, 2])
+    uv_min, uv_max = np.empty((n_charts, 2)), np.empty((n_charts, 2))
+    for k in range(n_charts):
+        sel = face_chart_f == k
+        uv_min[k] = lo_u[sel].min(), lo_v[sel].min()
+        uv_max[k] = hi_u[sel].max(), hi_v[sel].max()
+    area = np.bincount(face_chart_f, weights=np.abs(a), minlength=n_charts)
+    span = (uv_max - uv_min).max()
+    for c in np.flatnonzero(area <= 1e-12 * max(span, 1e-300) ** 2):
+        raise ValueError(f"chart {c} has zero UV area; its UVs are degenerate")
+    return uv_min, uv_max, area
 
 
 def _shelf_pack(sizes_c2: np.ndarray, order: np.ndarray, side: float) -> np.ndarray | None:
@@ -295,13 +321,17 @@ def layout_mesh_charts(
     padding: float,
     rotations: np.ndarray | None = None,
 ) -> Layout:
-    """Pack the charts of ``mesh`` (as given by :func:`mesh_charts`) on the canvas."""
-    n = len(names)
-    uv = mesh.uvs_t2[mesh.face_uvs_f3]  # (F, 3, 2)
-    uv_min = np.empty((n, 2))
-    uv_max = np.empty((n, 2))
-    for c in range(n):
-        pts = uv[face_chart_f == c].reshape(-1, 2)
-        uv_min[c], uv_max[c] = pts.min(axis=0), pts.max(axis=0)
-    area = np.bincount(face_chart_f, weights=np.abs(uv_face_areas(mesh)), minlength=n)
+    """Pack the charts of ``mesh`` (as given by :func:`mesh_charts`) on the canvas.
+
+    Raises:
+        ValueError: a chart of zero UV area (named), or charts that cannot be packed.
+    """
+    try:
+        uv_min, uv_max, area = chart_uv_stats(mesh, face_chart_f, len(names))
+    except ValueError as exc:
+        # name the chart instead of numbering it
+        msg = str(exc)
+        for c, name in enumerate(names):
+            msg = msg.replace(f"chart {c} ", f"chart '{name}' ")
+        raise ValueError(msg) from exc
     return pack_charts(uv_min, uv_max, area, names, resolution, padding, rotations)

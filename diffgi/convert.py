@@ -25,8 +25,8 @@ from diffgi.charts import Layout, layout_mesh_charts, mesh_charts
 from diffgi.geometry_image import GeometryImage, GIMeta
 from diffgi.mesh import UVMesh
 from diffgi.obj_io import load_mesh
-from diffgi.raster import barycentric_coefficients, dilate, rasterize, rasterize_reduced
-from diffgi.tsdf import downsample, edt_tsdf, exact_tsdf
+from diffgi.raster import barycentric_coefficients, dilate, rasterize_reduced
+from diffgi.tsdf import downsample, edt_tsdf, exact_tsdf, polygon_mask
 
 TSDF_METHODS = ("exact", "edt")
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
@@ -122,18 +122,20 @@ def mesh_to_gi(
     with _stage(timings, "raster"):
         tri_px = layout_triangles(mesh, face_chart, layout)
         tri_pos = mesh.triangles_f33
-        mask_b, pos_w, coverage, face_w = rasterize_reduced(tri_px, base_resolution, factor, tri_pos)
-        if not mask_b.any():
+        coef, _ = barycentric_coefficients(tri_px)
+        mask_b, pos_w, coverage, face_w = rasterize_reduced(
+            tri_px, base_resolution, factor, tri_pos, want_mask=tsdf_method == "edt", coef_f33=coef
+        )
+        if not (coverage > 0).any():
             raise ValueError("the charts cover no pixel centre; raise the resolution")
     with _stage(timings, "dilate"):
-        coef, _ = barycentric_coefficients(tri_px)
         pos_w = dilate(pos_w, coverage, face_w, coef, tri_pos, factor)
     with _stage(timings, "tsdf"):
         if tsdf_method == "edt":
             tsdf_w = downsample(edt_tsdf(mask_b, truncation), factor)
         else:
-            inside_w = rasterize(tri_px / factor, resolution)[0] >= 0
             seg = boundary_segments(mesh, face_chart, tri_px / factor)
+            inside_w = polygon_mask(seg, resolution)
             tsdf_w = exact_tsdf(seg, inside_w, truncation / factor) * factor
     with _stage(timings, "charts_ids"):
         chart_w = chart_ids(face_w, face_chart, tsdf_w)

@@ -2,9 +2,9 @@
 
 All coordinates are canvas pixels (``x`` right, ``y`` down); pixel ``(i, j)``
 is covered by a triangle when its centre ``(j + 0.5, i + 0.5)`` lies inside
-(edges inclusive). No per-pixel Python loops: the covered run of every
-triangle on every pixel row is found in closed form and expanded with
-``repeat``/``cumsum`` arithmetic.
+(a centre on an edge shared by two faces belongs to one of them). No
+per-pixel Python loops: the covered run of every triangle on every pixel row
+is found in closed form and expanded with ``repeat``/``cumsum`` arithmetic.
 """
 
 from __future__ import annotations
@@ -42,66 +42,94 @@ def barycentric_coefficients(tri_f32: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return coef, valid
 
 
-def _runs(tri: np.ndarray, resolution: int, attrs_fkc: np.ndarray | None) -> Iterator[tuple]:
-    """Covered pixels, chunk by chunk: ``(face_m, i_m, j_m, attr_mc)``.
+def _edge_tables(tri: np.ndarray, coef: np.ndarray, resolution: int) -> tuple[np.ndarray, ...]:
+    """Per-face tables for the scanline spans.
 
-    For every triangle and every pixel row it spans, the covered run of pixels
-    is found from the three edge inequalities, then runs are expanded into
-    pixels; attributes are affine in ``(x, y)`` within a face, so each run
-    needs one evaluation and a per-pixel step.
+    Each edge inequality ``w_k = a_k x + b_k y + c_k >= 0`` bounds ``x`` on a
+    row by the line ``x = s_k y + t_k``: from the left when ``a_k > 0``, from
+    the right when ``a_k < 0``. Horizontal edges (``a_k = 0``) bound the rows.
+
+    Returns:
+        ``(ls, lt, rs, rt, r0, r1)``: ``(3, F)`` left/right slopes and
+        intercepts (``-inf``/``inf`` where an edge does not bound that side)
+        and ``(F,)`` first and last rows.
     """
-    coef, valid = barycentric_coefficients(tri)
-    # attribute = ax * x + ay * y + a0, per face and channel: (F, C, 3)
-    affine = None if attrs_fkc is None else np.einsum("fkc,fkd->fcd", attrs_fkc, coef)
+    ct = coef.transpose(2, 1, 0)  # (3 [a, b, c], 3 [edge k], F)
+    a, b, c = ct[0], ct[1], ct[2]
+    left, right = a > 0, a < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = -1.0 / a
+        ls = np.where(left, b * inv, 0.0)
+        lt = np.where(left, c * inv, -np.inf)
+        rs = np.where(right, b * inv, 0.0)
+        rt = np.where(right, c * inv, np.inf)
+    ys = tri[:, :, 1]
+    r0 = np.ceil(np.minimum(np.minimum(ys[:, 0], ys[:, 1]), ys[:, 2]) - 0.5)
+    r1 = np.floor(np.maximum(np.maximum(ys[:, 0], ys[:, 1]), ys[:, 2]) - 0.5)
+    flat_faces = np.flatnonzero(((a == 0) & (b != 0)).any(axis=0))
+    if len(flat_faces):
+        # a centre on a horizontal edge belongs to the face below it (b > 0)
+        fa, fb, fc = a[:, flat_faces], b[:, flat_faces], c[:, flat_faces]
+        flat = (fa == 0) & (fb != 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            edge_row = np.ceil(-fc / fb - 0.5)
+        first = np.where(flat & (fb > 0), edge_row, -np.inf).max(axis=0)
+        last = np.where(flat & (fb < 0), edge_row - 1, np.inf).min(axis=0)
+        r0[flat_faces] = np.maximum(r0[flat_faces], first)
+        r1[flat_faces] = np.minimum(r1[flat_faces], last)
+    r0 = np.clip(r0, 0, resolution).astype(np.int64)
+    r1 = np.clip(r1, -1, resolution - 1).astype(np.int64)
+    return ls, lt, rs, rt, r0, r1
+
+
+def _spans(tri: np.ndarray, coef: np.ndarray, resolution: int) -> Iterator[tuple[np.ndarray, ...]]:
+    """Covered runs, chunk by chunk: ``(face_p, row_p, j0_p, n_p)``.
+
+    For every triangle and every pixel row it spans, the covered run of pixel
+    centres is found in closed form from the three edge inequalities. Ties
+    follow a half-open rule, so a centre on an edge shared by two faces
+    belongs to one of them: runs are ``[xl, xr)`` in ``x``, and a centre on a
+    horizontal edge belongs to the face below it.
+    """
+    ls, lt, rs, rt, r0, r1 = _edge_tables(tri, coef, resolution)
+    valid = (np.abs(coef[:, :, 0]).sum(axis=1) > 0) & (r1 >= r0)
     idx = np.flatnonzero(valid)
-    r0 = np.clip(np.ceil(tri[idx, :, 1].min(axis=1) - 0.5), 0, resolution).astype(np.int64)
-    r1 = np.clip(np.floor(tri[idx, :, 1].max(axis=1) - 0.5), -1, resolution - 1).astype(np.int64)
-    rows = np.maximum(r1 - r0 + 1, 0)
+    rows = r1[idx] - r0[idx] + 1
     ends = np.cumsum(rows)
     start = 0
-    tol = 1e-9
     while start < len(idx):
         base = ends[start - 1] if start else 0
         stop = max(int(np.searchsorted(ends, base + _CHUNK // 8, side="right")), start + 1)
-        nrow = rows[start:stop]
-        total = int(nrow.sum())
-        faces = idx[start:stop]
-        row0 = r0[start:stop]
+        nrow, faces = rows[start:stop], idx[start:stop]
         start = stop
-        if total == 0:
-            continue
+        total = int(nrow.sum())
         face = np.repeat(faces, nrow)
-        i = np.repeat(row0, nrow) + np.arange(total) - np.repeat(np.cumsum(nrow) - nrow, nrow)
+        i = np.arange(total) + np.repeat(r0[faces] - (np.cumsum(nrow) - nrow), nrow)
         y = i + 0.5
-        c = coef[face]  # (P, 3, 3)
-        a = c[:, :, 0]
-        rest = c[:, :, 1] * y[:, None] + c[:, :, 2]  # w_k = a_k * x + rest_k >= 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bound = -rest / a
-        xl = np.where(a > 0, bound, -np.inf).max(axis=1)
-        xr = np.where(a < 0, bound, np.inf).min(axis=1)
-        flat_ok = np.where(a == 0, rest >= -tol, True).all(axis=1)
-        j0 = np.maximum(np.ceil(xl - 0.5 - tol), 0)
-        j1 = np.minimum(np.floor(xr - 0.5 + tol), resolution - 1)
-        good = flat_ok & np.isfinite(j0) & np.isfinite(j1)
-        n = np.where(good, np.maximum(j1 - j0 + 1, 0), 0).astype(np.int64)
-        j0 = np.where(n > 0, j0, 0).astype(np.int64)
-        m = int(n.sum())
-        if m == 0:
-            continue
-        run_start = np.cumsum(n) - n  # index of each run's first pixel
-        seq = np.arange(m)
-        pi = np.repeat(i, n)
-        pj = seq + np.repeat(j0 - run_start, n)
-        pf = np.repeat(face, n)
-        attr = None
-        if affine is not None:
-            aff = affine[face]  # (P, C, 3)
-            # value at pixel p of a run = first + (p - run_start) * ax
-            first = aff[:, :, 0] * (j0 - run_start + 0.5)[:, None] + aff[:, :, 1] * y[:, None] + aff[:, :, 2]
-            seqf = seq.astype(np.float64)
-            attr = [np.repeat(first[:, ch], n) + seqf * np.repeat(aff[:, ch, 0], n) for ch in range(aff.shape[1])]
-        yield pf, pi, pj, attr
+        xl = np.maximum(np.maximum(ls[0, face] * y + lt[0, face], ls[1, face] * y + lt[1, face]),
+                        ls[2, face] * y + lt[2, face])
+        xr = np.minimum(np.minimum(rs[0, face] * y + rt[0, face], rs[1, face] * y + rt[1, face]),
+                        rs[2, face] * y + rt[2, face])
+        j0 = np.maximum(np.ceil(xl - 0.5), 0)
+        j1 = np.minimum(np.ceil(xr - 0.5) - 1, resolution - 1)
+        good = j1 >= j0
+        if good.any():
+            yield face[good], i[good], j0[good].astype(np.int64), (j1[good] - j0[good] + 1).astype(np.int64)
+
+
+def _expand(row: np.ndarray, j0: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixels of the runs: ``(run_m, row_m, col_m)``."""
+    m = int(n.sum())
+    run = np.repeat(np.arange(len(n)), n)
+    col = np.arange(m) + np.repeat(j0 - (np.cumsum(n) - n), n)
+    return run, row[run], col
+
+
+def _affine(coef: np.ndarray, attrs_fkc: np.ndarray) -> np.ndarray:
+    """``(C, 3, F)``: attribute ``c`` of face ``f`` is ``A[c,0,f] x + A[c,1,f] y + A[c,2,f]``."""
+    ct = coef.transpose(1, 2, 0)  # (3 [corner k], 3 [x, y, 1], F)
+    at = np.asarray(attrs_fkc, dtype=np.float64).transpose(1, 2, 0)  # (3 [corner k], C, F)
+    return at[0][:, None] * ct[0][None] + at[1][:, None] * ct[1][None] + at[2][:, None] * ct[2][None]
 
 
 def rasterize(
@@ -119,67 +147,94 @@ def rasterize(
 
     Returns:
         ``(face_rr, attr_rrc)``: ``(R, R)`` int32 index of the covering face
-        (``-1`` where none; on a shared edge the later face wins) and
-        ``(R, R, C)`` float32 interpolated attributes (zero where uncovered),
-        or ``None`` when no attributes were given.
+        (``-1`` where none) and ``(R, R, C)`` float32 interpolated attributes
+        (zero where uncovered), or ``None`` when no attributes were given.
     """
     tri = np.asarray(tri_f32, dtype=np.float64)
+    coef, _ = barycentric_coefficients(tri)
     face_out = np.full(resolution * resolution, -1, dtype=np.int32)
-    n_ch = 0 if attrs_fkc is None else attrs_fkc.shape[2]
+    affine = None if attrs_fkc is None else _affine(coef, attrs_fkc)
+    n_ch = 0 if affine is None else affine.shape[0]
     attr_out = np.zeros((n_ch, resolution * resolution), np.float32)
-    for pf, pi, pj, attr in _runs(tri, resolution, attrs_fkc):
+    for face, row, j0, n in _spans(tri, coef, resolution):
+        run, pi, pj = _expand(row, j0, n)
         pix = pi * resolution + pj
-        face_out[pix] = pf
-        for ch in range(n_ch):
-            attr_out[ch, pix] = attr[ch]
+        face_out[pix] = face[run]
+        if affine is not None:
+            f = face[run]
+            x, y = pj + 0.5, pi + 0.5
+            for ch in range(n_ch):
+                attr_out[ch, pix] = affine[ch, 0, f] * x + affine[ch, 1, f] * y + affine[ch, 2, f]
     face_rr = face_out.reshape(resolution, resolution)
-    if attrs_fkc is None:
+    if affine is None:
         return face_rr, None
     return face_rr, np.moveaxis(attr_out.reshape(n_ch, resolution, resolution), 0, -1)
 
 
 def rasterize_reduced(
-    tri_f32: np.ndarray, resolution: int, factor: int, attrs_fkc: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    tri_f32: np.ndarray,
+    resolution: int,
+    factor: int,
+    attrs_fkc: np.ndarray,
+    want_mask: bool = False,
+    coef_f33: np.ndarray | None = None,
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray]:
     """Rasterise on the base grid and average straight into ``factor x factor`` blocks.
 
-    Equivalent to :func:`rasterize` followed by :func:`block_reduce`, without
-    materialising the base-grid attribute image.
+    Equivalent to :func:`rasterize` followed by :func:`block_reduce`, but each
+    run is split only at block borders: an affine attribute summed over a
+    piece of run is its value at the piece's middle times its length, so no
+    per-pixel work is done (unless the base-grid mask is asked for).
 
     Args:
         tri_f32: ``(F, 3, 2)`` corners in base pixels.
         resolution: base grid side ``B``.
         factor: block size; the output side is ``B / factor``.
         attrs_fkc: ``(F, 3, C)`` corner values.
+        want_mask: also return the ``(B, B)`` coverage of the base grid.
+        coef_f33: the faces' :func:`barycentric_coefficients`, if already known.
 
     Returns:
-        ``(mask_bb, mean_rrc, coverage_rr, face_rr)``: base-grid coverage,
-        mean of the covered base pixels of each block (zero where none), the
-        covered fraction of each block, and one face covering part of each
-        block (``-1`` where none).
+        ``(mask_bb, mean_rrc, coverage_rr, face_rr)``: base-grid coverage (or
+        ``None``), mean of the covered base pixels of each block (zero where
+        none), the covered fraction of each block, and one face covering part
+        of each block (``-1`` where none).
     """
     tri = np.asarray(tri_f32, dtype=np.float64)
+    coef = barycentric_coefficients(tri)[0] if coef_f33 is None else coef_f33
     r = resolution // factor
-    n_ch = attrs_fkc.shape[2]
-    mask = np.zeros(resolution * resolution, dtype=bool)
+    affine = _affine(coef, attrs_fkc)
+    n_ch = affine.shape[0]
+    mask = np.zeros(resolution * resolution, dtype=bool) if want_mask else None
     sums = np.zeros((n_ch, r * r))
     count = np.zeros(r * r)
     face_w = np.full(r * r, -1, dtype=np.int32)
-    for pf, pi, pj, attr in _runs(tri, resolution, attrs_fkc):
-        mask[pi * resolution + pj] = True
-        blk = (pi // factor) * r + pj // factor
-        count += np.bincount(blk, minlength=r * r)
+    for face, row, j0, n in _spans(tri, coef, resolution):
+        if mask is not None:
+            _, pi, pj = _expand(row, j0, n)
+            mask[pi * resolution + pj] = True
+        b0 = j0 // factor
+        pieces = (j0 + n - 1) // factor - b0 + 1
+        run = np.repeat(np.arange(len(n)), pieces)
+        blk_col = np.arange(len(run)) + np.repeat(b0 - (np.cumsum(pieces) - pieces), pieces)
+        s = np.maximum(j0[run], blk_col * factor)
+        e = np.minimum(j0[run] + n[run] - 1, blk_col * factor + factor - 1)
+        length = (e - s + 1).astype(np.float64)
+        xm = 0.5 * (s + e) + 0.5
+        y = row[run] + 0.5
+        blk = (row[run] // factor) * r + blk_col
+        f = face[run]
+        count += np.bincount(blk, weights=length, minlength=r * r)
         for ch in range(n_ch):
-            sums[ch] += np.bincount(blk, weights=attr[ch], minlength=r * r)
-        face_w[blk] = pf
-    # pixels on an edge shared by two faces were counted twice: renormalise by
-    # the true coverage, which the base mask holds.
-    cov = mask.reshape(r, factor, r, factor).sum(axis=(1, 3), dtype=np.float64).ravel()
+            val = affine[ch, 0, f] * xm + affine[ch, 1, f] * y + affine[ch, 2, f]
+            sums[ch] += np.bincount(blk, weights=length * val, minlength=r * r)
+        face_w[blk] = face[run]
     mean = sums / np.maximum(count, 1)
+    coverage = np.minimum(count / factor**2, 1.0)
     return (
-        mask.reshape(resolution, resolution),
+        None if mask is None else mask.reshape(resolution, resolution),
         np.moveaxis(mean.reshape(n_ch, r, r), 0, -1).astype(np.float32),
-        (cov / factor**2).reshape(r, r).astype(np.float32),
+        coverage.reshape(r, r).astype(np.float32),
         face_w.reshape(r, r),
     )
 

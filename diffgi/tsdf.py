@@ -18,6 +18,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+_WINDOW_BATCH = 2_000_000  # (segment, pixel) pairs per batch in exact_tsdf
+
 
 def edt_tsdf(mask_rr: np.ndarray, truncation: float) -> np.ndarray:
     """Signed distance of a binary mask by EDT, in pixels.
@@ -84,10 +86,13 @@ def exact_tsdf(
 ) -> np.ndarray:
     """Exact signed distance from pixel centres to boundary segments, in pixels.
 
-    With ``snap`` (the default) the values next to the outline are then
-    adjusted by :func:`snap_zero_level`, so that the zero level of the
-    bilinear (marching-squares) reconstruction passes through the outline's
-    true crossings of the grid, corners included.
+    Each segment (split to at most one pixel long) measures its distance to
+    the pixel centres of a small window around it, wide enough to reach every
+    centre closer than ``truncation``; each pixel keeps the smallest. With
+    ``snap`` (the default) the values next to the outline are then adjusted by
+    :func:`snap_zero_level`, so that the zero level of the bilinear
+    (marching-squares) reconstruction passes through the outline's true
+    crossings of the grid, corners included.
 
     Args:
         segments_s22: ``(S, 2, 2)`` boundary segments ``(x, y)`` in pixels of
@@ -102,37 +107,40 @@ def exact_tsdf(
     """
     inside = np.asarray(inside_rr, dtype=bool)
     res = inside.shape[0]
-    dist = np.full(inside.shape, float(truncation))
+    dist = np.full(res * res, float(truncation))
     seg = subdivide_segments(segments_s22, 1.0)
     if len(seg):
-        mids = seg.mean(axis=1)
-        half = 0.5 * np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).max()
-        marks = np.zeros(inside.shape, dtype=bool)
-        cell = np.clip(np.floor(mids).astype(np.int64), 0, res - 1)
-        marks[cell[:, 1], cell[:, 0]] = True
-        band = ndimage.distance_transform_edt(~marks) <= truncation + 2.0
-        bi, bj = np.nonzero(band)
-        pts = np.stack([bj + 0.5, bi + 0.5], axis=1)
-        tree = cKDTree(mids)
-        best = np.full(len(pts), np.inf)
-        todo = np.arange(len(pts))
-        k = min(8, len(mids))
-        while len(todo):
-            mdist, idx = tree.query(pts[todo], k=k)
-            mdist, idx = mdist.reshape(len(todo), -1), idx.reshape(len(todo), -1)
-            d = point_segment_distance(pts[todo], seg[idx]).min(axis=1)
-            best[todo] = d
-            if k == len(mids):
-                break
-            # The nearest segment's midpoint is within d + half of the point:
-            # if the k-th candidate is farther than that, the answer is exact.
-            todo = todo[mdist[:, -1] <= d + half]
-            k = min(4 * k, len(mids))
-        dist[bi, bj] = np.minimum(best, truncation)
-    sdf = np.where(inside, dist, -dist)
+        longest = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).max()
+        # a centre within `truncation` of a segment lies in this window from its corner
+        width = int(np.ceil(2 * truncation + longest + 1)) + 1
+        off = np.arange(width)
+        step = max(1, _WINDOW_BATCH // width**2)
+        for s0 in range(0, len(seg), step):
+            _window_distances(seg[s0 : s0 + step], off, res, float(truncation), dist)
+    sdf = np.where(inside, dist.reshape(res, res), -dist.reshape(res, res))
     if snap and len(seg):
         sdf = snap_zero_level(sdf, segments_s22, inside)
     return np.clip(sdf, -truncation, truncation).astype(np.float32)
+
+
+def _window_distances(seg: np.ndarray, off: np.ndarray, res: int, truncation: float, dist: np.ndarray) -> None:
+    """Lower ``dist`` (flat ``R * R``) to each segment's distance over its window of pixel centres."""
+    lo = seg.min(axis=1)
+    jj = np.floor(lo[:, 0] - truncation - 0.5).astype(np.int64)[:, None] + off  # (S, W)
+    ii = np.floor(lo[:, 1] - truncation - 0.5).astype(np.int64)[:, None] + off
+    a = seg[:, 0]
+    d = seg[:, 1] - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)[:, None, None]
+    px = (jj + 0.5 - a[:, :1])[:, None, :]  # (S, 1, W): x offsets from the start
+    py = (ii + 0.5 - a[:, 1:])[:, :, None]  # (S, W, 1)
+    dx, dy = d[:, 0, None, None], d[:, 1, None, None]
+    t = np.clip((px * dx + py * dy) / dd, 0.0, 1.0)
+    ex, ey = px - t * dx, py - t * dy
+    dval = np.sqrt(ex * ex + ey * ey)  # (S, W, W)
+    i_b = np.broadcast_to(ii[:, :, None], dval.shape)
+    j_b = np.broadcast_to(jj[:, None, :], dval.shape)
+    ok = (dval < truncation) & (i_b >= 0) & (i_b < res) & (j_b >= 0) & (j_b < res)
+    np.minimum.at(dist, i_b[ok] * res + j_b[ok], dval[ok])
 
 
 def polygon_mask(segments_s22: np.ndarray, resolution: int) -> np.ndarray:

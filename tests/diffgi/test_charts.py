@@ -46,8 +46,9 @@ def test_zero_area_chart_is_rejected():
     uv = uv.copy()
     uv[:, 1] = 0.0  # every triangle collapses to a line in UV
     mesh = merge_panels([_square_panel("ok", 1.0), (name, uv, xyz, f)])
+    m, fc, names = mesh_charts(mesh, "groups")
     with pytest.raises(ValueError, match="chart 'flat' has zero UV area"):
-        mesh_charts(mesh, "groups")
+        layout_mesh_charts(m, fc, names, 256, 4)
 
 
 def test_unknown_mode_and_missing_uvs():

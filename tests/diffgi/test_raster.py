@@ -54,11 +54,22 @@ def test_reduced_raster_equals_full_raster_then_block_mean():
     attrs = np.stack([np.broadcast_to(vals[-1], (len(ring), 3)), vals[k], vals[(k + 1) % len(ring)]], axis=1)
     face, attr = rasterize(tri, 128, attrs)
     mean, cov = block_reduce(attr, face >= 0, 4)
-    mask, mean2, cov2, face_w = rasterize_reduced(tri, 128, 4, attrs)
+    mask, mean2, cov2, face_w = rasterize_reduced(tri, 128, 4, attrs, want_mask=True)
     assert (mask == (face >= 0)).all()
-    assert np.allclose(cov, cov2)
+    assert np.array_equal(cov, cov2)  # shared edges are not counted twice
     assert np.abs(mean - mean2)[cov > 0].max() < 1e-5
     assert ((face_w >= 0) == (cov > 0)).all()
+
+
+def test_shared_edges_through_pixel_centres_are_covered_once():
+    # two triangles of a square whose diagonal and sides run through pixel centres
+    sq = np.array([[2.5, 2.5], [10.5, 2.5], [10.5, 10.5], [2.5, 10.5]])
+    tri = np.stack([sq[[0, 1, 2]], sq[[0, 2, 3]]])
+    attrs = np.ones((2, 3, 1))
+    mask, mean, cov, _ = rasterize_reduced(tri, 16, 4, attrs, want_mask=True)
+    face, _ = rasterize(tri, 16)
+    assert (mask == (face >= 0)).all() and mask.sum() == 64  # [2.5, 10.5) x [2.5, 10.5)
+    assert cov.sum() * 16 == 64 and np.allclose(mean[cov > 0], 1.0)
 
 
 def test_barycentric_coefficients_reproduce_corners():
