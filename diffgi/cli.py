@@ -2,6 +2,7 @@
 
     diffgi convert MESH OUT.exr [--resolution 256] [--preview PNG]
     diffgi convert MESH_DIR OUT_DIR [--preview PNG_DIR]     (a progress bar, one EXR per mesh)
+    diffgi extract GI.exr OUT.obj [--eps 1e-5]              (differentiable marching squares)
 
 Errors are one line on stderr and exit code 2; no partial output is left.
 """
@@ -34,7 +35,31 @@ def _build_parser() -> argparse.ArgumentParser:
     conv.add_argument("--charts", choices=CHART_MODES, default="auto", help="chart source (default auto)")
     conv.add_argument("--preview", type=Path, help="PNG picture of the result (a folder in folder mode)")
     conv.add_argument("--overwrite", action="store_true", help="folder mode: redo existing outputs")
+    ext = sub.add_parser("extract", help="extract the mesh of a geometry image (marching squares) as OBJ")
+    ext.add_argument("gi", type=Path, help="a geometry image EXR")
+    ext.add_argument("out", type=Path, help="output OBJ (v, vt, one g per chart)")
+    ext.add_argument("--eps", type=float, default=1e-5, help="regulariser of the crossing formula")
     return parser
+
+
+def _extract(args: argparse.Namespace) -> int:
+    import torch
+
+    from diffgi.dms import extract
+    from diffgi.geometry_image import GeometryImage
+    from diffgi.obj_io import write_obj
+
+    if args.out.suffix.lower() != ".obj":
+        raise ValueError(f"{args.out}: give an .obj output file")
+    gi = GeometryImage.load(args.gi)
+    mesh = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart), args.eps)
+    if len(mesh.faces_f3) == 0:
+        raise ValueError(f"{args.gi}: the geometry image has no inside pixels; nothing to extract")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_obj(args.out, mesh.to_uvmesh(gi.meta.chart_names))
+    print(f"{args.gi.name}: {len(mesh.verts_v3)} vertices, {len(mesh.faces_f3)} faces, "
+          f"{len(gi.meta.charts)} charts -> {args.out}")
+    return 0
 
 
 def _convert_one(src: Path, out: Path, preview: Path | None, opts: dict) -> str:
@@ -107,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "convert":
             return _convert(args)
+        if args.command == "extract":
+            return _extract(args)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"diffgi: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,1 @@
+"""Garments: sewing patterns, their file formats and meshes."""
