@@ -110,60 +110,68 @@ def _topology(inside: torch.Tensor) -> dict[str, torch.Tensor]:
     The batch is laid out as one tall ``(B R, R)`` grid whose flat index is
     ``b R^2 + i R + j``; edges and cells that would join two images are
     masked out. Returns the flat indices of the corner vertices, of both ends
-    of every crossed grid edge (horizontal ones first), and the faces.
+    of every crossed grid edge (horizontal ones first), and the faces. Runs in
+    NumPy, which is faster than torch for this many small integer steps.
     """
     b, r, _ = inside.shape
-    tall = inside.reshape(b * r, r)
+    tall = inside.reshape(b * r, r).cpu().numpy()
     flat = tall.reshape(-1)
-    corner = torch.nonzero(flat).squeeze(1)
+    corner = np.flatnonzero(flat)
     n_corner = len(corner)
-    cid = torch.full((b * r * r,), -1, dtype=torch.int64)
-    cid[corner] = torch.arange(n_corner)
-    cid = cid.view(b * r, r)
-    seam = torch.zeros(b * r - 1, 1, dtype=torch.bool)  # rows whose lower neighbour is another image
-    seam[r - 1 :: r] = True
+    cid = np.full(b * r * r, -1, dtype=np.int64)
+    cid[corner] = np.arange(n_corner)
     h_cross = tall[:, :-1] != tall[:, 1:]  # (BR, R-1)
-    v_cross = (tall[:-1, :] != tall[1:, :]) & ~seam  # (BR-1, R)
-    h_a = torch.nonzero(h_cross.reshape(-1)).squeeze(1)
+    v_cross = tall[:-1, :] != tall[1:, :]  # (BR-1, R)
+    v_cross[r - 1 :: r] = False  # rows whose lower neighbour is another image
+    h_a = np.flatnonzero(h_cross)
     h_a = h_a + h_a // (r - 1)  # (row, col) in an (R-1)-wide grid -> flat pixel index
-    v_a = torch.nonzero(v_cross.reshape(-1)).squeeze(1)
+    v_a = np.flatnonzero(v_cross)
     n_h = len(h_a)
-    hid = torch.full(h_cross.shape, -1, dtype=torch.int64)
-    hid[h_cross] = torch.arange(n_h) + n_corner
-    vid = torch.full(v_cross.shape, -1, dtype=torch.int64)
-    vid[v_cross] = torch.arange(len(v_a)) + n_corner + n_h
-    ins = tall.to(torch.uint8)
+    hid = np.full(h_cross.size, -1, dtype=np.int64)
+    hid[np.flatnonzero(h_cross)] = np.arange(n_h) + n_corner
+    vid = np.full(v_cross.size, -1, dtype=np.int64)
+    vid[v_a] = np.arange(len(v_a)) + n_corner + n_h
+    ins = tall.view(np.uint8)
     case = ins[:-1, :-1] + 2 * ins[:-1, 1:] + 4 * ins[1:, 1:] + 8 * ins[1:, :-1]  # (BR-1, R-1)
-    case = case.masked_fill(seam, 0)
+    case[r - 1 :: r] = 0
+    case = case.reshape(-1)
     # fully inside cells: two triangles straight from the corner ids
-    full = case == 15
-    tl, tr, br, bl = cid[:-1, :-1][full], cid[:-1, 1:][full], cid[1:, 1:][full], cid[1:, :-1][full]
-    faces_full = torch.stack([tl, br, tr, tl, bl, br], dim=1).view(-1, 3)
+    full = np.flatnonzero(case == 15)
+    p = full + full // (r - 1)  # cell (row, col) -> its top-left pixel
+    faces_full = cid[p[:, None] + np.array([0, r + 1, 1, 0, r, r + 1])].reshape(-1, 3)
     # cells on the zero level: through the tables
-    part = (case > 0) & (case < 15)
-    local = torch.stack(
-        [cid[:-1, :-1][part], cid[:-1, 1:][part], cid[1:, 1:][part], cid[1:, :-1][part],
-         hid[:-1, :][part], vid[:, 1:][part], hid[1:, :][part], vid[:, :-1][part]],
-        dim=1,
-    )  # (N, 8) global ids of the local vertices (-1 where absent)
-    tri = torch.as_tensor(TRIANGLES)[case[part].to(torch.int64)]  # (N, 4, 3)
+    part = np.flatnonzero((case > 0) & (case < 15))
+    p = part + part // (r - 1)
+    ph = part  # the top edge of cell (i, j) is horizontal edge (i, j): same (R-1)-wide index
+    pv = p  # the left edge of cell (i, j) is vertical edge (i, j): same R-wide index as its pixel
+    local = np.concatenate(
+        [cid[p[:, None] + np.array([0, 1, r + 1, r])], hid[ph[:, None] + np.array([0, r - 1])],
+         vid[pv[:, None] + np.array([1, 0])]], axis=1
+    )[:, [0, 1, 2, 3, 4, 6, 5, 7]]  # (N, 8) global ids of the local vertices (-1 where absent)
+    tri = TRIANGLES[case[part]]  # (N, 4, 3)
     used = tri[:, :, 0] >= 0
-    cell = torch.arange(len(local)).unsqueeze(1).expand(-1, TRIANGLES.shape[1])[used]
-    faces_part = torch.gather(local[cell], 1, tri[used])
-    ends_a = torch.cat([h_a, v_a])
-    ends_b = torch.cat([h_a + 1, v_a + r])
-    return {"corner": corner, "a": ends_a, "b": ends_b, "n_h": torch.tensor(n_h),
-            "faces": torch.cat([faces_full, faces_part])}
+    cell = np.broadcast_to(np.arange(len(part))[:, None], used.shape)[used]
+    faces_part = np.take_along_axis(local[cell], tri[used], axis=1)
+    ends_a = np.concatenate([h_a, v_a])
+    ends_b = np.concatenate([h_a + 1, v_a + r])
+    return {
+        "corner": torch.from_numpy(corner),
+        "a": torch.from_numpy(ends_a),
+        "b": torch.from_numpy(ends_b),
+        "n_h": torch.tensor(n_h),
+        "faces": torch.from_numpy(np.concatenate([faces_full, faces_part])),
+    }
 
 
-_GRIDS: dict[tuple[int, int, torch.dtype], torch.Tensor] = {}
+_GRIDS: dict[tuple, torch.Tensor] = {}
 
 
-def _pixel_centres(b: int, r: int, dtype: torch.dtype) -> torch.Tensor:
+def _pixel_centres(b: int, r: int, dtype: torch.dtype, device: torch.device | str = "cpu") -> torch.Tensor:
     """``(B R R, 2)`` canvas ``(x, y)`` of every pixel centre, cached per shape."""
-    key = (b, r, dtype)
+    key = (b, r, dtype, torch.device(device))
     if key not in _GRIDS:
-        ii, jj = torch.meshgrid(torch.arange(r, dtype=dtype), torch.arange(r, dtype=dtype), indexing="ij")
+        ar = torch.arange(r, dtype=dtype, device=device)
+        ii, jj = torch.meshgrid(ar, ar, indexing="ij")
         grid = torch.stack([jj + 0.5, ii + 0.5], dim=-1).reshape(-1, 2)
         _GRIDS.clear()  # keep one shape: training and the app reuse theirs
         _GRIDS[key] = grid.repeat(b, 1)
@@ -202,13 +210,14 @@ def extract_batch(
     b, r = tsdf.shape[0], tsdf.shape[1]
     with torch.no_grad():
         inside = tsdf.detach() > 0
-        topo = _topology(inside)
+        dev = tsdf.device
+        topo = {k: v.to(dev) for k, v in _topology(inside).items()}
         c, ends_a, ends_b = topo["corner"], topo["a"], topo["b"]
         n_h = int(topo["n_h"])
-        centres = _pixel_centres(b, r, tsdf.dtype)
+        centres = _pixel_centres(b, r, tsdf.dtype, dev)
         xy_c = centres.index_select(0, c)
         xy_a = centres.index_select(0, ends_a)
-        step = torch.zeros(len(ends_a), 2, dtype=tsdf.dtype)  # direction a -> b on the canvas
+        step = torch.zeros(len(ends_a), 2, dtype=tsdf.dtype, device=dev)  # direction a -> b on the canvas
         step[:n_h, 0] = 1.0
         step[n_h:, 1] = 1.0
     phi = tsdf.reshape(-1)
@@ -218,13 +227,13 @@ def extract_batch(
     verts = torch.cat([pos.index_select(0, c), p_e])
     xy = torch.cat([xy_c, xy_a + t.unsqueeze(1) * step])
     with torch.no_grad():
-        batch = torch.cat([c, ends_a]) // (r * r)
-        boundary = torch.zeros(len(verts), dtype=torch.bool)
+        batch = torch.zeros(0, dtype=torch.int64, device=dev) if b == 1 else torch.cat([c, ends_a]) // (r * r)
+        boundary = torch.zeros(len(verts), dtype=torch.bool, device=dev)
         boundary[len(c) :] = True
         if chart is None:
-            chart_v = torch.full((len(verts),), -1, dtype=torch.int64)
+            chart_v = torch.full((len(verts),), -1, dtype=torch.int64, device=dev)
         else:
-            ch = chart.reshape(-1).to(torch.int64)
+            ch = chart.reshape(-1).to(device=dev, dtype=torch.int64)
             # an edge vertex takes the chart of its inside end
             chart_e = torch.where(inside.reshape(-1)[ends_a], ch[ends_a], ch[ends_b])
             chart_v = torch.cat([ch[c], chart_e])
@@ -238,7 +247,7 @@ def _split(verts, xy, faces, batch, chart_v, boundary, b, r) -> list[DMSMesh]:
         order = torch.argsort(batch, stable=True)
         counts = torch.bincount(batch, minlength=b)
         new_index = torch.empty_like(order)
-        new_index[order] = torch.arange(len(order))
+        new_index[order] = torch.arange(len(order), device=order.device)
         starts = torch.cumsum(counts, 0) - counts
         faces_sorted = new_index[faces]
         face_batch = batch[faces[:, 0]]

@@ -10,6 +10,7 @@ Faces are counter-clockwise in UV, like :mod:`diffgi.dms`.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from diffgi.dms import DMSMesh, _pixel_centres
@@ -33,8 +34,8 @@ def tessellate(valid: torch.Tensor, position: torch.Tensor, chart: torch.Tensor 
         chart: optional ``(R, R)`` chart ids.
 
     Returns:
-        A :class:`~diffgi.dms.DMSMesh` (``boundary_v`` marks vertices on
-        boundary edges of the tessellation); empty when nothing is valid.
+        A :class:`~diffgi.dms.DMSMesh` (``boundary_v`` marks vertices on the
+        tessellation's open boundary); empty when nothing is valid.
 
     Raises:
         ValueError: shapes or dtypes that do not match.
@@ -48,40 +49,45 @@ def tessellate(valid: torch.Tensor, position: torch.Tensor, chart: torch.Tensor 
         raise ValueError(f"position must be a float (3, {r}, {r}) tensor, got {tuple(position.shape)}")
     if not bool(torch.isfinite(position.sum())):
         raise ValueError("position holds NaN or infinite values")
+    dev = position.device
+    m = valid.cpu().numpy()
+    idx = np.flatnonzero(m)
+    vid = np.full(r * r, -1, dtype=np.int64)
+    vid[idx] = np.arange(len(idx))
+    v8 = m.view(np.uint8)
+    case = (v8[:-1, :-1] + 2 * v8[:-1, 1:] + 4 * v8[1:, 1:] + 8 * v8[1:, :-1]).reshape(-1)
+    faces = []
+    for code, tris in _CASES.items():
+        cells = np.flatnonzero(case == code)
+        p = cells + cells // (r - 1)  # top-left pixel of each cell
+        corner = (vid[p], vid[p + 1], vid[p + r + 1], vid[p + r])
+        faces += [np.stack([corner[a], corner[b], corner[c]], axis=1) for a, b, c in tris]
+    faces_f3 = torch.from_numpy(np.concatenate(faces)).to(dev)
+    idx_t = torch.from_numpy(idx).to(dev)
+    boundary = torch.from_numpy(_boundary_pixels(case, r).reshape(-1)[idx]).to(dev)
     with torch.no_grad():
-        flat = valid.reshape(-1)
-        idx = torch.nonzero(flat).squeeze(1)
-        vid = torch.full((r * r,), -1, dtype=torch.int64)
-        vid[idx] = torch.arange(len(idx))
-        vid = vid.view(r, r)
-        v8 = valid.to(torch.uint8)
-        case = v8[:-1, :-1] + 2 * v8[:-1, 1:] + 4 * v8[1:, 1:] + 8 * v8[1:, :-1]
-        corners = (vid[:-1, :-1], vid[:-1, 1:], vid[1:, 1:], vid[1:, :-1])
-        faces = []
-        for code, tris in _CASES.items():
-            sel = case == code
-            ids = [c[sel] for c in corners]
-            faces += [torch.stack([ids[a], ids[b], ids[c]], dim=1) for a, b, c in tris]
-        faces_f3 = torch.cat(faces) if faces else torch.zeros(0, 3, dtype=torch.int64)
-        boundary = _boundary_vertices(faces_f3, len(idx))
-        xy = _pixel_centres(1, r, position.dtype).index_select(0, idx)
+        xy = _pixel_centres(1, r, position.dtype, dev).index_select(0, idx_t)
         chart_v = (
-            torch.full((len(idx),), -1, dtype=torch.int64) if chart is None
-            else torch.as_tensor(chart).reshape(-1).to(torch.int64)[idx]
+            torch.full((len(idx),), -1, dtype=torch.int64, device=dev) if chart is None
+            else torch.as_tensor(chart).reshape(-1).to(device=dev, dtype=torch.int64)[idx_t]
         )
-    verts = position.permute(1, 2, 0).reshape(-1, 3).index_select(0, idx)
+    verts = position.permute(1, 2, 0).reshape(-1, 3).index_select(0, idx_t)
     return DMSMesh(verts, faces_f3, xy, chart_v, boundary, r)
 
 
-def _boundary_vertices(faces_f3: torch.Tensor, n_verts: int) -> torch.Tensor:
-    """Vertices on edges used by exactly one face."""
-    out = torch.zeros(n_verts, dtype=torch.bool)
-    if len(faces_f3) == 0:
-        return out
-    e = torch.cat([faces_f3[:, [0, 1]], faces_f3[:, [1, 2]], faces_f3[:, [2, 0]]])
-    key = torch.minimum(e[:, 0], e[:, 1]) * n_verts + torch.maximum(e[:, 0], e[:, 1])
-    uniq, counts = torch.unique(key, return_counts=True)
-    once = uniq[counts == 1]
-    out[once // n_verts] = True
-    out[once % n_verts] = True
-    return out
+def _boundary_pixels(case: np.ndarray, r: int) -> np.ndarray:
+    """``(R, R)`` valid pixels not surrounded by the triangles around them.
+
+    A pixel is interior when each of its four cells is full, or holds the
+    single triangle whose missing corner is diagonally opposite the pixel.
+    """
+    c = case.reshape(r - 1, r - 1)
+    covers = {  # cell covers the neighbourhood of its corner ...
+        "tl": (c == 15) | (c == 11),
+        "tr": (c == 15) | (c == 7),
+        "br": (c == 15) | (c == 14),
+        "bl": (c == 15) | (c == 13),
+    }
+    interior = np.zeros((r, r), dtype=bool)
+    interior[1:-1, 1:-1] = covers["br"][:-1, :-1] & covers["bl"][:-1, 1:] & covers["tr"][1:, :-1] & covers["tl"][1:, 1:]
+    return ~interior

@@ -102,3 +102,28 @@ def test_preview_image_layout(skirt):
     assert img.shape == (128, 3 * 128 + 16, 3) and img.dtype == np.uint8
     tsdf_tile = img[:, 128 + 8 : 2 * 128 + 8]
     assert (tsdf_tile == 0).all(axis=2).any()  # the zero level is drawn
+
+
+def test_extract_writes_an_obj_that_others_read(tmp_path, skirt):
+    import trimesh
+
+    from diffgi.convert import mesh_to_gi
+    from diffgi.obj_io import read_obj
+
+    gi_path = tmp_path / "skirt.exr"
+    mesh_to_gi(skirt, resolution=64).save(gi_path)
+    out = tmp_path / "skirt.obj"
+    assert main(["extract", str(gi_path), str(out)]) == 0
+    ours = read_obj(out)
+    assert ours.group_names == ["front", "back"] and ours.has_uvs
+    tm = trimesh.load(out, force="mesh", process=False)
+    assert len(tm.faces) == len(ours.faces_f3) and tm.visual.uv is not None
+    pv = pytest.importorskip("pyvista")
+    poly = pv.read(out)
+    assert poly.n_cells == len(ours.faces_f3) and poly.active_texture_coordinates is not None
+
+
+def test_extract_errors(tmp_path):
+    argv = ["extract", str(tmp_path / "no.exr"), str(tmp_path / "o.obj")]
+    proc = subprocess.run([sys.executable, "-m", "diffgi.cli", *argv], capture_output=True, text=True)
+    assert proc.returncode == 2 and "no such geometry image" in proc.stderr
