@@ -86,6 +86,7 @@ def mesh_to_gi(
     truncation: float = 15.0,
     rotations: np.ndarray | None = None,
     source: str = "",
+    seams: tuple[dict, ...] = (),
     timings: dict[str, float] | None = None,
 ) -> GeometryImage:
     """Convert a mesh into a DiffGI geometry image.
@@ -100,6 +101,8 @@ def mesh_to_gi(
         truncation: TSDF clamp in base pixels.
         rotations: optional ``(C,)`` quarter turns per chart (augmentation).
         source: recorded in the metadata.
+        seams: sewn edges recorded in the metadata (see
+            :func:`diffgi.garment.layout.seams_meta`).
         timings: if given, filled with seconds per stage.
 
     Returns:
@@ -152,6 +155,7 @@ def mesh_to_gi(
         center=tuple(float(x) for x in (lo + hi) / 2),  # type: ignore[arg-type]
         scale=float(max((hi - lo).max() / 2, 1e-12)),
         source=source,
+        seams=tuple(seams),
     )
     return GeometryImage(position=pos_w.transpose(2, 0, 1), tsdf=tsdf_w, chart=chart_w, meta=meta)
 

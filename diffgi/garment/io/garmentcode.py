@@ -1,79 +1,27 @@
-"""GarmentCode specification JSON: panel outlines and a flat-placed mesh of them.
+"""GarmentCode specification JSON import.
 
-A specification holds ``pattern.panels`` (2D ``vertices`` in cm, ``edges``
-between vertex indices with optional ``curvature``, a 3D ``rotation`` (XYZ
-Euler, degrees) and ``translation``), ``pattern.stitches`` and
-``properties.units_in_meter``. Curvature control points are relative to the
-edge: ``start + x * edge + y * perp(edge)`` with ``perp`` the edge turned a
-quarter turn counter-clockwise.
+A specification holds ``pattern.panels`` (2D ``vertices``, ``edges`` between
+vertex indices with optional ``curvature``, a 3D ``rotation`` (XYZ Euler,
+degrees) and ``translation``), ``pattern.stitches`` and
+``properties.units_in_meter``. With ``curvature_coords: relative`` (the
+default), Bezier control points are ``start + x * edge + y * perp(edge)``
+(``perp`` = the edge turned a quarter turn counter-clockwise) and a circle's
+radius is a fraction of the chord; otherwise they are absolute.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from math import comb
 from pathlib import Path
 
 import numpy as np
 
+from diffgi.garment.layout import flat_mesh as pattern_flat_mesh
+from diffgi.garment.pattern import Edge, Panel, Pattern, Seam
 from diffgi.mesh import UVMesh
-from diffgi.shapes import merge_panels, triangulate_outline
 
 CURVES = ("quadratic", "cubic", "circle")
-
-
-def _bezier(ctrl: np.ndarray, t: np.ndarray) -> np.ndarray:
-    n = len(ctrl) - 1
-    return sum(comb(n, k) * ((1 - t) ** (n - k) * t**k)[:, None] * ctrl[k] for k in range(n + 1))
-
-
-def _arc(a: np.ndarray, b: np.ndarray, radius: float, large: bool, right: bool, t: np.ndarray) -> np.ndarray:
-    """Points of the circular arc from ``a`` to ``b`` (SVG semantics), at parameters ``t`` in [0, 1)."""
-    chord = b - a
-    half = np.linalg.norm(chord) / 2
-    if half == 0:
-        raise ValueError("a circular edge has coincident ends")
-    radius = max(radius, half)
-    left = np.array([-chord[1], chord[0]]) / (2 * half)
-    h = np.sqrt(max(radius**2 - half**2, 0.0))
-    # a small arc bulges away from its centre; a large one towards it
-    side = 1.0 if right != large else -1.0  # centre to the left of a->b when +1
-    centre = (a + b) / 2 + side * h * left
-    a0 = np.arctan2(*(a - centre)[::-1])
-    a1 = np.arctan2(*(b - centre)[::-1])
-    sweep = (a1 - a0) % (2 * np.pi)  # counter-clockwise sweep from a to b
-    # going clockwise (sweep negative) puts the bulge on the right
-    if right:
-        sweep -= 2 * np.pi
-    ang = a0 + sweep * t
-    return centre + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-
-
-def edge_points(a: np.ndarray, b: np.ndarray, curvature: dict | None, samples: int) -> np.ndarray:
-    """``(k, 2)`` points of an edge from ``a`` (included) towards ``b`` (excluded).
-
-    Raises:
-        ValueError: unknown curvature type or malformed parameters.
-    """
-    if curvature is None:
-        return a[None]
-    kind = curvature.get("type")
-    params = curvature.get("params")
-    t = np.linspace(0.0, 1.0, samples, endpoint=False)
-    e = b - a
-    perp = np.array([-e[1], e[0]])
-    if kind in ("quadratic", "cubic"):
-        need = 1 if kind == "quadratic" else 2
-        if not isinstance(params, list) or len(params) != need:
-            raise ValueError(f"a {kind} edge needs {need} control point(s), got {params!r}")
-        ctrl = [a + float(x) * e + float(y) * perp for x, y in params]
-        return _bezier(np.array([a, *ctrl, b]), t)
-    if kind == "circle":
-        if not isinstance(params, list) or len(params) != 3:
-            raise ValueError(f"a circle edge needs [radius, large_arc, right], got {params!r}")
-        return _arc(a, b, float(params[0]), bool(params[1]), bool(params[2]), t)
-    raise ValueError(f"unknown curvature type {kind!r}; expected one of {', '.join(CURVES)}")
 
 
 def load_spec(path: str | os.PathLike[str]) -> dict:
@@ -98,44 +46,90 @@ def load_spec(path: str | os.PathLike[str]) -> dict:
     return spec
 
 
-def panel_outline(panel: dict, samples: int = 12) -> np.ndarray:
-    """``(N, 2)`` closed outline (cm) of one panel, counter-clockwise, first point not repeated."""
-    verts = np.asarray(panel["vertices"], dtype=np.float64)
-    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
-        raise ValueError("a panel needs at least three 2D vertices")
-    pieces = [
-        edge_points(verts[e["endpoints"][0]], verts[e["endpoints"][1]], e.get("curvature"), samples)
-        for e in panel["edges"]
-    ]
-    outline = np.concatenate(pieces)
-    x, y = outline[:, 0], outline[:, 1]
-    if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
-        outline = outline[::-1]
-    return outline
+def _edge(curv: dict | None, a: np.ndarray, b: np.ndarray, relative: bool, to_cm: float) -> Edge:
+    if curv is None:
+        return Edge()
+    kind, params = curv.get("type"), curv.get("params")
+    e = b - a
+    perp = np.array([-e[1], e[0]])
+    if kind in ("quadratic", "cubic"):
+        need = 1 if kind == "quadratic" else 2
+        if not isinstance(params, list) or len(params) != need:
+            raise ValueError(f"a {kind} edge needs {need} control point(s), got {params!r}")
+        if relative:
+            ctrl = [a + float(x) * e + float(y) * perp for x, y in params]
+        else:
+            ctrl = [np.asarray(c, dtype=np.float64) * to_cm for c in params]
+        return Edge(kind, tuple((float(c[0]), float(c[1])) for c in ctrl))
+    if kind == "circle":
+        if not isinstance(params, list) or len(params) != 3:
+            raise ValueError(f"a circle edge needs [radius, large_arc, right], got {params!r}")
+        radius = float(params[0]) * (float(np.linalg.norm(e)) if relative else to_cm)
+        return Edge("arc", arc=(radius, bool(params[1]), bool(params[2])))
+    raise ValueError(f"unknown curvature type {kind!r}; expected one of {', '.join(CURVES)}")
 
 
-def flat_mesh(path: str | os.PathLike[str], max_area: float = 4.0, samples: int = 12) -> UVMesh:
-    """A mesh of a specification's panels placed flat at their 3D rotation and translation.
-
-    UVs are the pattern coordinates (cm), positions are metres, one group per panel.
+def load_garmentcode(path: str | os.PathLike[str]) -> Pattern:
+    """Import a specification as a :class:`~diffgi.garment.pattern.Pattern` (cm, outlines counter-clockwise).
 
     Raises:
-        FileNotFoundError, ValueError: an unreadable file, or a malformed panel (named).
+        FileNotFoundError, ValueError: an unreadable file or a malformed element (named).
     """
-    from scipy.spatial.transform import Rotation
-
+    path = Path(path)
     spec = load_spec(path)
-    units = float(spec.get("properties", {}).get("units_in_meter", 100))
-    pattern = spec["pattern"]
-    order = pattern.get("panel_order") or list(pattern["panels"])
+    props = spec.get("properties", {})
+    to_cm = 100.0 / float(props.get("units_in_meter", 100))
+    relative = props.get("curvature_coords", "relative") == "relative"
+    pat = spec["pattern"]
+    order = pat.get("panel_order") or list(pat["panels"])
     panels = []
     for name in order:
-        panel = pattern["panels"][name]
+        d = pat["panels"].get(name)
         try:
-            uv, faces = triangulate_outline(panel_outline(panel, samples), max_area=max_area)
-            rot = Rotation.from_euler("xyz", panel.get("rotation", [0, 0, 0]), degrees=True)
-            xyz = (rot.apply(np.c_[uv, np.zeros(len(uv))]) + np.asarray(panel.get("translation", [0, 0, 0]))) / units
+            if d is None:
+                raise ValueError("listed in panel_order but not defined")
+            verts = np.asarray(d["vertices"], dtype=np.float64) * to_cm
+            if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
+                raise ValueError("a panel needs at least three 2D vertices")
+            n = len(verts)
+            edges: list[Edge | None] = [None] * n
+            for k, ed in enumerate(d["edges"]):
+                i, j = (int(x) for x in ed["endpoints"])
+                if j != (i + 1) % n:
+                    raise ValueError(f"edge {k} joins vertices {i} and {j}, which do not follow each other")
+                try:
+                    edges[i] = _edge(ed.get("curvature"), verts[i], verts[j], relative, to_cm)
+                except ValueError as exc:
+                    raise ValueError(f"edge {k}: {exc}") from exc
+            if any(e is None for e in edges):
+                raise ValueError("the edges do not close the outline")
+            panels.append(Panel(
+                name=name,
+                vertices=tuple((float(x), float(y)) for x, y in verts),
+                edges=tuple(edges),  # type: ignore[arg-type]
+                translation=tuple(float(x) * to_cm for x in d.get("translation", (0, 0, 0))),  # type: ignore[arg-type]
+                rotation=tuple(float(x) for x in d.get("rotation", (0, 0, 0))),  # type: ignore[arg-type]
+            ))
         except (KeyError, IndexError, TypeError, ValueError) as exc:
             raise ValueError(f"{path}: panel '{name}': {exc}") from exc
-        panels.append((name, uv, xyz, faces))
-    return merge_panels(panels)
+    # edge index k of GarmentCode is the k-th listed edge; map it to our start-vertex numbering
+    starts = {name: [int(ed["endpoints"][0]) for ed in pat["panels"][name]["edges"]] for name in order}
+    seams = []
+    for k, st in enumerate(pat.get("stitches", [])):
+        try:
+            (a, b) = st[:2]
+            seams.append(Seam(a["panel"], starts[a["panel"]][int(a["edge"])],
+                              b["panel"], starts[b["panel"]][int(b["edge"])], reverse=True))
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: stitch {k}: names a missing panel or edge ({exc!r})") from exc
+    pattern = Pattern(path.name.removesuffix(".json").removesuffix("_specification"), tuple(panels), tuple(seams))
+    try:
+        pattern.validate(seam_tolerance_cm=2.0)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    return pattern.counter_clockwise()
+
+
+def flat_mesh(path: str | os.PathLike[str], max_area: float = 4.0) -> UVMesh:
+    """A mesh of a specification's panels placed flat at their 3D placement (UVs in cm, metres)."""
+    return pattern_flat_mesh(load_garmentcode(path), max_area)

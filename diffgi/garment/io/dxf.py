@@ -1,0 +1,124 @@
+"""DXF-AAMA import and export through ezdxf.
+
+One block per piece, inserted in model space. Layers follow AAMA: boundary
+``1``, turn points ``2``, notches ``4``, grain line ``7``, internal lines
+``8``. Units are centimetres (``$INSUNITS = 5``); curves are written as
+polylines sampled every 0.1 mm of chord so that an import gives the outlines
+back within 0.01 cm. Files written by other tools are read in ezdxf's recover
+mode; their pieces' edges come back as polylines between turn points.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from diffgi.atomic import atomic_path
+from diffgi.garment import curves
+from diffgi.garment.pattern import Edge, Panel, Pattern
+
+EXPORT_STEP_CM = 0.1
+LAYER_BOUNDARY, LAYER_TURN, LAYER_NOTCH, LAYER_GRAIN, LAYER_INTERNAL = "1", "2", "4", "7", "8"
+
+
+def save_dxf(path: str | os.PathLike[str], pattern: Pattern) -> None:
+    """Write the pattern as DXF-AAMA, atomically."""
+    import ezdxf
+
+    doc = ezdxf.new("R2000")
+    doc.header["$INSUNITS"] = 5  # centimetres
+    for layer in (LAYER_BOUNDARY, LAYER_TURN, LAYER_NOTCH, LAYER_GRAIN, LAYER_INTERNAL):
+        doc.layers.add(layer)
+    msp = doc.modelspace()
+    for p in pattern.panels:
+        block = doc.blocks.new(name=p.name)
+        pts = np.concatenate([p.edge_points(k, EXPORT_STEP_CM)[:-1] for k in range(len(p.edges))])
+        block.add_lwpolyline([tuple(q) for q in pts], close=True, dxfattribs={"layer": LAYER_BOUNDARY})
+        for v in p.vertices:
+            block.add_point(v, dxfattribs={"layer": LAYER_TURN})
+        for k, t in p.notches:
+            e = p.edge_points(k, EXPORT_STEP_CM)
+            q = curves.resample(e, np.array([t]))[0]
+            block.add_point(tuple(q), dxfattribs={"layer": LAYER_NOTCH})
+        if p.grain_line is not None:
+            block.add_line(p.grain_line[0], p.grain_line[1], dxfattribs={"layer": LAYER_GRAIN})
+        for line in p.internal_lines:
+            block.add_lwpolyline(list(line), dxfattribs={"layer": LAYER_INTERNAL})
+        msp.add_blockref(p.name, (0, 0))
+    with atomic_path(path) as tmp:
+        doc.saveas(tmp)
+
+
+def _boundary_points(block) -> np.ndarray | None:
+    for e in block:
+        if e.dxf.layer != LAYER_BOUNDARY:
+            continue
+        if e.dxftype() == "LWPOLYLINE":
+            return np.array([(x, y) for x, y, *_ in e.get_points()], dtype=np.float64)
+        if e.dxftype() == "POLYLINE":
+            return np.array([(v.dxf.location.x, v.dxf.location.y) for v in e.vertices], dtype=np.float64)
+    lines = [e for e in block if e.dxf.layer == LAYER_BOUNDARY and e.dxftype() == "LINE"]
+    if lines:
+        return np.array([(ln.dxf.start.x, ln.dxf.start.y) for ln in lines], dtype=np.float64)
+    return None
+
+
+def load_dxf(path: str | os.PathLike[str]) -> Pattern:
+    """Read a DXF-AAMA file into a pattern (edges are lines or polylines between turn points).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a DXF file, or a piece without a usable boundary (named).
+    """
+    from ezdxf import recover
+    from ezdxf.lldxf.const import DXFStructureError
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such DXF file")
+    try:
+        doc, _auditor = recover.readfile(str(path))
+    except (OSError, DXFStructureError) as exc:
+        raise ValueError(f"{path}: not a readable DXF file ({exc})") from exc
+    panels = []
+    for block in doc.blocks:
+        if block.name.startswith("*") or block.name.upper().startswith("A$"):
+            continue
+        where = f"{path}: piece '{block.name}'"
+        pts = _boundary_points(block)
+        if pts is None:
+            continue  # not a pattern piece (a title block, a symbol)
+        if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+            pts = pts[:-1]
+        if len(pts) < 3:
+            raise ValueError(f"{where}: the boundary has fewer than three points")
+        turns = np.array([(e.dxf.location.x, e.dxf.location.y) for e in block
+                          if e.dxf.layer == LAYER_TURN and e.dxftype() == "POINT"]).reshape(-1, 2)
+        if len(turns):
+            d = np.linalg.norm(pts[:, None] - turns[None], axis=2)
+            corner_idx = np.unique(np.flatnonzero(d.min(axis=1) < 1e-4))
+            if len(corner_idx) < 3:
+                raise ValueError(f"{where}: fewer than three turn points lie on the boundary")
+        else:
+            corner_idx = np.arange(len(pts))
+        verts, edges = [], []
+        for a, b in zip(corner_idx, np.roll(corner_idx, -1), strict=True):
+            verts.append((float(pts[a, 0]), float(pts[a, 1])))
+            inner = pts[a + 1 : b] if b > a else np.concatenate([pts[a + 1 :], pts[:b]])
+            edges.append(Edge("polyline", tuple((float(x), float(y)) for x, y in inner)) if len(inner)
+                         else Edge())
+        grain = next(((tuple(e.dxf.start)[:2], tuple(e.dxf.end)[:2]) for e in block
+                      if e.dxf.layer == LAYER_GRAIN and e.dxftype() == "LINE"), None)
+        internal = tuple(tuple((float(x), float(y)) for x, y, *_ in e.get_points()) for e in block
+                         if e.dxf.layer == LAYER_INTERNAL and e.dxftype() == "LWPOLYLINE")
+        panels.append(Panel(block.name, tuple(verts), tuple(edges), grain_line=grain, internal_lines=internal))
+    if not panels:
+        raise ValueError(f"{path}: no pattern pieces (blocks with a boundary on layer 1)")
+    pattern = Pattern(path.stem, tuple(panels))
+    try:
+        pattern.validate()
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    return pattern

@@ -1,0 +1,98 @@
+"""A pattern on the geometry-image canvas: layout, occupancy, exact TSDF, chart map; flat meshes.
+
+The layout uses the same AABB packing with one global scale as meshes do
+(:func:`diffgi.charts.pack_charts`), with the panels' outlines as charts, so
+a pattern's TSDF and a drape of it rasterised by panel coordinates line up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from diffgi.charts import Layout, pack_charts
+from diffgi.garment.pattern import Pattern
+from diffgi.mesh import UVMesh
+from diffgi.shapes import merge_panels, triangulate_outline
+from diffgi.tsdf import exact_tsdf, polygon_mask
+
+
+def _ccw(outline: np.ndarray) -> np.ndarray:
+    x, y = outline.T
+    return outline if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) >= 0 else outline[::-1]
+
+
+def pattern_layout(
+    pattern: Pattern, resolution: int = 1024, padding: float = 16.0, rotations: np.ndarray | None = None
+) -> Layout:
+    """Pack the panels on a ``resolution`` canvas (base pixels); ``px_per_uv`` is pixels per cm."""
+    outlines = [p.outline() for p in pattern.panels]
+    lo = np.array([o.min(axis=0) for o in outlines])
+    hi = np.array([o.max(axis=0) for o in outlines])
+    area = np.array([abs(_shoelace(o)) for o in outlines])
+    return pack_charts(lo, hi, area, pattern.panel_names, resolution, padding, rotations)
+
+
+def _shoelace(o: np.ndarray) -> float:
+    x, y = o.T
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def outline_segments(pattern: Pattern, layout: Layout, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """All outline segments on a ``resolution`` grid, and the panel index of each; ``((S, 2, 2), (S,))``."""
+    scale = resolution / layout.resolution
+    segs, owner = [], []
+    for k, p in enumerate(pattern.panels):
+        o = p.outline()
+        xy = layout.uv_to_canvas(o, np.full(len(o), k)) * scale
+        segs.append(np.stack([xy, np.roll(xy, -1, axis=0)], axis=1))
+        owner.append(np.full(len(xy), k))
+    return np.concatenate(segs), np.concatenate(owner)
+
+
+def occupancy(pattern: Pattern, layout: Layout, resolution: int) -> np.ndarray:
+    """``(R, R)`` bool: pixel centres inside a panel."""
+    seg, _ = outline_segments(pattern, layout, resolution)
+    return polygon_mask(seg, resolution)
+
+
+def chart_map(pattern: Pattern, layout: Layout, resolution: int) -> np.ndarray:
+    """``(R, R)`` int32 panel index of every pixel centre inside a panel, ``-1`` elsewhere."""
+    seg, owner = outline_segments(pattern, layout, resolution)
+    out = np.full((resolution, resolution), -1, dtype=np.int32)
+    for k in range(len(pattern.panels)):
+        out[polygon_mask(seg[owner == k], resolution)] = k
+    return out
+
+
+def pattern_tsdf(pattern: Pattern, layout: Layout, resolution: int, truncation: float = 15.0) -> np.ndarray:
+    """``(R, R)`` float32 exact TSDF of the panels in *base* pixels (the layout's grid), clamped."""
+    factor = layout.resolution / resolution
+    seg, _ = outline_segments(pattern, layout, resolution)
+    return exact_tsdf(seg, polygon_mask(seg, resolution), truncation / factor) * np.float32(factor)
+
+
+def seams_meta(pattern: Pattern) -> tuple[dict, ...]:
+    """The pattern's seams as geometry-image metadata."""
+    return tuple(s.to_meta() for s in pattern.seams)
+
+
+def panel_triangles(pattern: Pattern, max_area: float = 4.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per panel, a quality triangulation ``(uv_v2 cm, faces_f3)`` of its outline (counter-clockwise)."""
+    return [triangulate_outline(_ccw(p.outline()), max_area=max_area) for p in pattern.panels]
+
+
+def placed_positions(pattern: Pattern, k: int, uv_v2: np.ndarray, units_per_metre: float = 100.0) -> np.ndarray:
+    """3D positions (metres) of pattern points of panel ``k`` at its placement (rotation, then translation)."""
+    from scipy.spatial.transform import Rotation
+
+    p = pattern.panels[k]
+    rot = Rotation.from_euler("xyz", p.rotation, degrees=True)
+    return (rot.apply(np.c_[uv_v2, np.zeros(len(uv_v2))]) + np.asarray(p.translation)) / units_per_metre
+
+
+def flat_mesh(pattern: Pattern, max_area: float = 4.0) -> UVMesh:
+    """The panels triangulated and placed flat in 3D: UVs in cm, metres, one group per panel."""
+    parts = []
+    for k, (uv, faces) in enumerate(panel_triangles(pattern, max_area)):
+        parts.append((pattern.panels[k].name, uv, placed_positions(pattern, k, uv), faces))
+    return merge_panels(parts)

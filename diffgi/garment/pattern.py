@@ -1,0 +1,203 @@
+"""Sewing patterns: panels with curved edges, seams, 3D placements.
+
+Units are centimetres, 2D pattern coordinates have ``y`` up. A panel's
+outline is its vertices joined in order by its edges (edge ``k`` runs from
+vertex ``k`` to vertex ``k + 1``, the last one closes the loop). A seam sews
+an edge (or a range of it) of one panel to an edge of another; ``reverse``
+says the two edges run against each other, as sewn edges of two outlines
+that are both counter-clockwise usually do.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from diffgi.garment import curves
+
+SAMPLE_STEP_CM = 0.5  # curve sampling step for outlines
+
+
+@dataclass(frozen=True)
+class Edge:
+    """One edge of a panel outline.
+
+    Attributes:
+        kind: ``"line"``, ``"quadratic"``, ``"cubic"``, ``"arc"`` or ``"polyline"``.
+        controls: absolute control points (cm): 1 for quadratic, 2 for cubic,
+            the interior points for a polyline, none otherwise.
+        arc: ``(radius_cm, large_arc, right)`` for an arc.
+    """
+
+    kind: str = "line"
+    controls: tuple[tuple[float, float], ...] = ()
+    arc: tuple[float, bool, bool] | None = None
+
+
+@dataclass(frozen=True)
+class Panel:
+    """A pattern piece.
+
+    Attributes:
+        name: unique within the pattern.
+        vertices: outline corners ``(x, y)`` in cm.
+        edges: one :class:`Edge` per vertex.
+        translation: ``(x, y, z)`` cm of the panel's origin at the start of a drape.
+        rotation: XYZ Euler angles in degrees of that placement.
+        grain_line: optional ``((x0, y0), (x1, y1))``.
+        notches: ``(edge index, fraction along it)`` pairs.
+        internal_lines: polylines inside the panel (darts, placement marks).
+        label: free text (cut instructions).
+    """
+
+    name: str
+    vertices: tuple[tuple[float, float], ...]
+    edges: tuple[Edge, ...]
+    translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    grain_line: tuple[tuple[float, float], tuple[float, float]] | None = None
+    notches: tuple[tuple[int, float], ...] = ()
+    internal_lines: tuple[tuple[tuple[float, float], ...], ...] = ()
+    label: str = ""
+
+    def edge_points(self, k: int, step: float = SAMPLE_STEP_CM) -> np.ndarray:
+        """``(n, 2)`` points along edge ``k``, both ends included."""
+        n = len(self.vertices)
+        e = self.edges[k]
+        return curves.sample(e.kind, self.vertices[k], self.vertices[(k + 1) % n], e.controls, e.arc, step)
+
+    def outline(self, step: float = SAMPLE_STEP_CM) -> np.ndarray:
+        """``(N, 2)`` closed outline (first point not repeated), in the panel's own orientation."""
+        return np.concatenate([self.edge_points(k, step)[:-1] for k in range(len(self.edges))])
+
+    def edge_length(self, k: int) -> float:
+        """Length of edge ``k`` in cm."""
+        return curves.polyline_length(self.edge_points(k, 0.1))
+
+
+@dataclass(frozen=True)
+class Seam:
+    """Edge ``edge_a`` of ``panel_a`` sewn to ``edge_b`` of ``panel_b``.
+
+    ``range_a``/``range_b`` are fractions of each edge (default the whole
+    edge); ``reverse`` pairs the start of one with the end of the other.
+    """
+
+    panel_a: str
+    edge_a: int
+    panel_b: str
+    edge_b: int
+    reverse: bool = True
+    range_a: tuple[float, float] = (0.0, 1.0)
+    range_b: tuple[float, float] = (0.0, 1.0)
+
+    def to_meta(self) -> dict:
+        """The seam as stored in geometry-image metadata."""
+        return {"a": [self.panel_a, self.edge_a, *self.range_a], "b": [self.panel_b, self.edge_b, *self.range_b],
+                "reverse": self.reverse}
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """Panels and the seams between them."""
+
+    name: str
+    panels: tuple[Panel, ...]
+    seams: tuple[Seam, ...] = ()
+    labels: tuple[str, ...] = field(default=())
+
+    def panel(self, name: str) -> Panel:
+        """The panel called ``name``; ``ValueError`` if there is none."""
+        for p in self.panels:
+            if p.name == name:
+                return p
+        raise ValueError(f"pattern '{self.name}' has no panel '{name}'")
+
+    @property
+    def panel_names(self) -> list[str]:
+        """Panel names in order."""
+        return [p.name for p in self.panels]
+
+    def validate(self, seam_tolerance_cm: float = 1.0) -> list[str]:
+        """Check the pattern; returns warnings, raises ``ValueError`` on errors.
+
+        Errors: no panels, duplicate names, fewer than three vertices, edge
+        counts that do not match, bad curve controls, a self-intersecting
+        outline, a seam naming a missing panel or edge. Warnings (also issued
+        with :mod:`warnings`): sewn lengths that differ by more than
+        ``seam_tolerance_cm``.
+        """
+        from shapely.geometry import Polygon
+        from shapely.validation import explain_validity
+
+        if not self.panels:
+            raise ValueError(f"pattern '{self.name}' has no panels")
+        names = self.panel_names
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"pattern '{self.name}': duplicate panel name(s) {', '.join(sorted(dup))}")
+        for p in self.panels:
+            where = f"panel '{p.name}'"
+            if len(p.vertices) < 3:
+                raise ValueError(f"{where}: an outline needs at least three vertices, got {len(p.vertices)}")
+            if len(p.edges) != len(p.vertices):
+                raise ValueError(f"{where}: {len(p.edges)} edges for {len(p.vertices)} vertices")
+            try:
+                outline = p.outline()
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from exc
+            poly = Polygon(outline)
+            if not poly.is_valid:
+                raise ValueError(f"{where}: the outline is not simple ({explain_validity(poly)})")
+            if poly.area <= 0:
+                raise ValueError(f"{where}: the outline has no area")
+        found = []
+        for s in self.seams:
+            for pname, k in ((s.panel_a, s.edge_a), (s.panel_b, s.edge_b)):
+                if pname not in names:
+                    raise ValueError(f"seam {pname}:{k}: no panel '{pname}'")
+                n = len(self.panel(pname).edges)
+                if not 0 <= k < n:
+                    raise ValueError(f"seam {pname}:{k}: panel '{pname}' has edges 0..{n - 1}")
+            la = self.panel(s.panel_a).edge_length(s.edge_a) * (s.range_a[1] - s.range_a[0])
+            lb = self.panel(s.panel_b).edge_length(s.edge_b) * (s.range_b[1] - s.range_b[0])
+            if abs(la - lb) > seam_tolerance_cm:
+                found.append(f"seam {s.panel_a}:{s.edge_a} - {s.panel_b}:{s.edge_b}: lengths differ "
+                             f"({la:.1f} cm vs {lb:.1f} cm)")
+        for w in found:
+            warnings.warn(w, stacklevel=2)
+        return found
+
+    def counter_clockwise(self) -> Pattern:
+        """The same pattern with every outline counter-clockwise (edge indices renumbered, seams kept)."""
+        from dataclasses import replace
+
+        panels, remap = [], {}
+        for p in self.panels:
+            x, y = p.outline().T
+            if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) >= 0:
+                panels.append(p)
+                continue
+            n = len(p.vertices)
+            # reversed loop: new vertex i = old vertex (n - i) % n; new edge j = old edge n - 1 - j, flipped
+            verts = tuple(p.vertices[(n - i) % n] for i in range(n))
+            edges = []
+            for j in range(n):
+                e = p.edges[n - 1 - j]
+                ctrl = tuple(reversed(e.controls))
+                arc = None if e.arc is None else (e.arc[0], e.arc[1], not e.arc[2])
+                edges.append(Edge(e.kind, ctrl, arc))
+            remap[p.name] = n
+            notches = tuple((n - 1 - k, 1.0 - t) for k, t in p.notches)
+            panels.append(replace(p, vertices=verts, edges=tuple(edges), notches=notches))
+        seams = []
+        for s in self.seams:
+            a, ra, b, rb, rev = s.edge_a, s.range_a, s.edge_b, s.range_b, s.reverse
+            if s.panel_a in remap:
+                a, ra, rev = remap[s.panel_a] - 1 - a, (1 - ra[1], 1 - ra[0]), not rev
+            if s.panel_b in remap:
+                b, rb, rev = remap[s.panel_b] - 1 - b, (1 - rb[1], 1 - rb[0]), not rev
+            seams.append(Seam(s.panel_a, a, s.panel_b, b, rev, ra, rb))
+        return replace(self, panels=tuple(panels), seams=tuple(seams))
