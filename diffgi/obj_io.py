@@ -131,11 +131,14 @@ def load_mesh(path: str | os.PathLike[str]) -> UVMesh:
     return mesh
 
 
-def write_obj(path: str | os.PathLike[str], mesh: UVMesh, precision: int = 6) -> None:
-    """Write ``mesh`` as OBJ (``v``, ``vt``, one ``g`` per group, ``f v/vt``), atomically."""
+def write_obj(path: str | os.PathLike[str], mesh: UVMesh, precision: int = 6, comment: str = "") -> None:
+    """Write ``mesh`` as OBJ (``v``, ``vt``, one ``g`` per group, ``f v/vt``), atomically.
+
+    ``comment`` lines go into the header after ``#``.
+    """
     mesh.validate(str(path))
     fmt = f"%.{precision}f"
-    lines = ["# written by diffgi"]
+    lines = ["# written by diffgi"] + [f"# {line}" for line in comment.splitlines()]
     lines += ["v " + " ".join(fmt % c for c in row) for row in mesh.verts_v3]
     if mesh.has_uvs:
         lines += ["vt " + " ".join(fmt % c for c in row) for row in mesh.uvs_t2]
