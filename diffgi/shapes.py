@@ -17,6 +17,7 @@ def triangulate_outline(
     outline_n2: np.ndarray,
     holes: list[np.ndarray] | tuple = (),
     max_area: float | None = None,
+    keep_boundary: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Quality-triangulate a closed outline (with optional holes) in the plane.
 
@@ -24,6 +25,8 @@ def triangulate_outline(
         outline_n2: ``(N, 2)`` outline, not repeating its first point.
         holes: outlines of holes inside it.
         max_area: largest triangle area (outline units squared); ``None`` for no limit.
+        keep_boundary: add no vertices on the outline (the outline's points are
+            then exactly the boundary vertices, first and in order).
 
     Returns:
         ``(verts_v2, faces_f3)``, faces counter-clockwise.
@@ -49,7 +52,7 @@ def triangulate_outline(
     data = {"vertices": np.concatenate(verts), "segments": np.concatenate(segs)}
     if hole_pts:
         data["holes"] = np.array(hole_pts)
-    opts = "pq30" + (f"a{max_area:.8f}" if max_area else "") + "Q"
+    opts = "pq30" + (f"a{max_area:.8f}" if max_area else "") + ("Y" if keep_boundary else "") + "Q"
     out = triangle.triangulate(data, opts)
     v, f = out["vertices"], out["triangles"].astype(np.int64)
     a = v[f[:, 1]] - v[f[:, 0]]
