@@ -92,7 +92,7 @@ def mannequin(body: Body = Body(), segments: int = 48) -> UVMesh:
         direction = np.array([sign * np.sin(a), -np.cos(a), 0.0])
         elbow = start + upper * direction
         wrist = elbow + lower * direction
-        parts.append(_capsule(m3d, [start, elbow, wrist], [0.05, 0.04, 0.03], segments))
+        parts.append(_capsule(m3d, [start, elbow, wrist], [0.042, 0.034, 0.027], segments))
         hip_joint = np.array([sign * 0.25 * semi_axes(body.hip * cm)[0] * 2, y_crotch + 0.06, 0.0])
         knee = np.array([sign * 0.1, 0.5 * y_crotch, 0.0])
         ankle = np.array([sign * 0.1, 0.08, 0.0])

@@ -43,16 +43,17 @@ class DrapeSettings:
     tri_ka: float = 5.0e3
     tri_kd: float = 1.0e-4
     edge_ke: float = 1.0e-3  # bending
-    seam_ke: float = 2.0e3  # N / m, zero-rest-length seam springs
+    seam_ke: float = 5.0e3  # N / m, zero-rest-length seam springs
     seam_kd: float = 1.0
     particle_radius: float = 0.004
     body_ke: float = 2.0e4
     body_kd: float = 1.0e-2
     body_mu: float = 0.6
     fps: int = 60
-    substeps: int = 5
+    substeps: int = 4  # rounded up to even
     iterations: int = 8
-    sew_frames: int = 60  # gravity off, seams pull the panels together
+    graph_capture: bool = True  # replay each frame as a captured graph (much faster on the CPU)
+    sew_frames: int = 80  # gravity off, seams pull the panels together
     ramp_frames: int = 30  # gravity from 0 to 1 g
     settle_frames: int = 120  # at most, stops earlier once still
     still_speed: float = 0.02  # m/s: settled below this (max particle speed)
@@ -253,18 +254,33 @@ def drape(
     contacts = pipeline.contacts()
     s0, s1 = model.state(), model.state()
     control = model.control()
-    dt = 1.0 / settings.fps / settings.substeps
     frames = settings.sew_frames + settings.ramp_frames + settings.settle_frames
     t_setup = time.perf_counter() - t_start
     settled_at = None
+    # an even number of substeps leaves each frame's result in s0, so a frame can be captured as a graph
+    substeps = settings.substeps + settings.substeps % 2
+    dt = 1.0 / settings.fps / substeps
+
+    def one_frame():
+        a, b = s0, s1
+        for _ in range(substeps):
+            a.clear_forces()
+            pipeline.collide(a, contacts)
+            solver.step(a, b, control, contacts, dt)
+            a, b = b, a
+
+    graph = None
     for frame in range(frames):
         ramp = min(max((frame - settings.sew_frames) / max(settings.ramp_frames, 1), 0.0), 1.0)
-        model.set_gravity((0.0, -9.81 * ramp, 0.0))
-        for _ in range(settings.substeps):
-            s0.clear_forces()
-            pipeline.collide(s0, contacts)
-            solver.step(s0, s1, control, contacts, dt)
-            s0, s1 = s1, s0
+        model.set_gravity((0.0, -9.81 * ramp, 0.0))  # in place: a captured graph sees it
+        if graph is None and settings.graph_capture and frame > 0:
+            with wp.ScopedCapture(device=device) as capture:
+                one_frame()
+            graph = capture.graph
+        if graph is not None:
+            wp.capture_launch(graph)
+        else:
+            one_frame()
         qd = s0.particle_qd.numpy()
         speed = float(np.abs(qd).max()) if len(qd) else 0.0
         if not np.isfinite(speed) or speed > settings.max_speed:
@@ -280,26 +296,52 @@ def drape(
         raise DrapeError(f"pattern '{pattern.name}': the simulation produced NaN positions")
     if verts[:, 1].max() < 0.5 * body.verts_v3[:, 1].max() or verts[:, 1].min() < 0.0:
         raise DrapeError(f"pattern '{pattern.name}': the garment fell off the body")
+    verts, pushed, deepest = resolve_body_contact(verts, body, settings.particle_radius)
     result = DrapeResult(verts, cm.faces_f3, cm.uv_v2, cm.panel_v, pattern.panel_names, cm.seam_pairs)
     result.stats = {
         "particles": len(verts), "triangles": len(cm.faces_f3), "seam_pairs": len(cm.seam_pairs),
         "frames": (settled_at + 1) if settled_at is not None else frames, "settled": settled_at is not None,
         "setup_s": t_setup, "total_s": time.perf_counter() - t_start, "device": str(device),
+        "pushed_out": pushed, "deepest_before_m": deepest,
     }
     return result
 
 
-def signed_distance_to_body(points_n3: np.ndarray, body: UVMesh) -> np.ndarray:
-    """Signed distance (m) of points to a watertight body, negative inside (warp mesh queries)."""
+def _body_query(points_n3: np.ndarray, body: UVMesh) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (negative inside) and closest body point of each point (warp mesh queries)."""
     import warp as wp
 
     _kernel_cache()
     mesh = wp.Mesh(points=wp.array(body.verts_v3.astype(np.float32), dtype=wp.vec3),
                    indices=wp.array(body.faces_f3.astype(np.int32).ravel(), dtype=int))
     pts = wp.array(points_n3.astype(np.float32), dtype=wp.vec3)
-    out = wp.zeros(len(points_n3), dtype=float)
-    wp.launch(_sdf_kernel(), dim=len(points_n3), inputs=[mesh.id, pts, out])
-    return out.numpy().astype(np.float64)
+    dist = wp.zeros(len(points_n3), dtype=float)
+    closest = wp.zeros(len(points_n3), dtype=wp.vec3)
+    wp.launch(_sdf_kernel(), dim=len(points_n3), inputs=[mesh.id, pts, dist, closest])
+    return dist.numpy().astype(np.float64), closest.numpy().astype(np.float64)
+
+
+def signed_distance_to_body(points_n3: np.ndarray, body: UVMesh) -> np.ndarray:
+    """Signed distance (m) of points to a watertight body, negative inside."""
+    return _body_query(points_n3, body)[0]
+
+
+def resolve_body_contact(verts_v3: np.ndarray, body: UVMesh, offset: float) -> tuple[np.ndarray, int, float]:
+    """Move cloth vertices left inside the body to its surface plus ``offset``.
+
+    Returns the vertices, how many moved, and the deepest penetration before (m, >= 0).
+
+    Seams pulling across a joint can leave a few vertices inside after the
+    solver stops; this is the usual final contact resolution of cloth tools.
+    """
+    sd, closest = _body_query(verts_v3, body)
+    inside = sd < 0
+    out = verts_v3.copy()
+    if inside.any():
+        d = closest[inside] - verts_v3[inside]
+        n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        out[inside] = closest[inside] + n * offset
+    return out, int(inside.sum()), float(max(-sd.min(), 0.0))
 
 
 _SDF_KERNEL = None
@@ -312,15 +354,18 @@ def _sdf_kernel():
         import warp as wp
 
         @wp.kernel
-        def sdf(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
+        def sdf(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), out: wp.array(dtype=float),
+                closest: wp.array(dtype=wp.vec3)):
             tid = wp.tid()
             p = pts[tid]
             q = wp.mesh_query_point_sign_winding_number(mesh, p, 10.0)
             if q.result:
                 c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
                 out[tid] = q.sign * wp.length(p - c)
+                closest[tid] = c
             else:
                 out[tid] = 10.0
+                closest[tid] = p
 
         _SDF_KERNEL = sdf
     return _SDF_KERNEL

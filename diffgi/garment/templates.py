@@ -18,6 +18,10 @@ import numpy as np
 from diffgi.garment.pattern import Edge, Panel, Pattern, Seam
 
 FAMILIES = ("tee", "shirt", "dress", "skirt", "trousers")
+# upper-body panels start this far above their final place, so that shoulder
+# seams close above the shoulders and the garment then settles onto them
+LIFT_CM = 8.0
+SLEEVE_LIFT_CM = 5.0  # likewise, sleeves start this far above their arm
 
 
 @dataclass(frozen=True)
@@ -63,7 +67,7 @@ class Design:
     sleeve_length: float = 22.0
     sleeve_width: float = 36.0  # sets the armhole depth (0.55x); the sleeve fits the armhole
     cuff_width: float = 32.0
-    cap_height: float = 10.0
+    cap_height: float = 8.0
     neck_width: float = 18.0
     neck_depth: float = 9.0
     ease: float = 10.0  # added to the bust/hip circumference
@@ -95,7 +99,7 @@ def _bodice(body: Body, d: Design, length: float, hem_half: float, front: bool, 
         7: Edge("quadratic", ((-(hem_half + chest) / 2 - 1.0, (length - armhole) / 2),)),
     }
     z = body.depth(body.bust) + 3.0
-    y0 = body.shoulder_height - length
+    y0 = body.shoulder_height - length + LIFT_CM
     if front:
         return _panel(name, pts, curves, (0.0, y0, z), (0.0, 0.0, 0.0))
     return _panel(name, pts, curves, (0.0, y0, -z), (0.0, 180.0, 0.0))
@@ -139,10 +143,12 @@ def _sleeve(body: Body, d: Design, side: str, front: bool, armhole_cm: float) ->
     down_arm = np.array([sign * np.sin(a), -np.cos(a), 0.0])
     normal = np.array([0.0, 0.0, 1.0 if front else -1.0])
     y_axis = np.cross(normal, down_arm)
-    shoulder = np.array([sign * body.shoulder_width / 2, body.shoulder_height - 2.0, 0.0])
+    shoulder = np.array([sign * body.shoulder_width / 2, body.shoulder_height - 2.0 + LIFT_CM, 0.0])
     z = body.depth(0.3 * body.bust) + 3.0
     name = f"{side}_sleeve_{'f' if front else 'b'}"
-    return _panel(name, pts, curves, shoulder + normal * z, _euler(down_arm, y_axis))
+    # start above the arm (across it, upwards) so that the top fold closes over the arm, not through it
+    over_arm = np.array([sign * np.cos(a), np.sin(a), 0.0]) * SLEEVE_LIFT_CM + down_arm * 3.0
+    return _panel(name, pts, curves, shoulder + normal * z + over_arm, _euler(down_arm, y_axis))
 
 
 def tee(body: Body = Body(), design: Design = Design(), shirt: bool = False) -> Pattern:
@@ -282,7 +288,7 @@ def sample(family: str | None = None, seed: int = 0) -> tuple[str, Body, Design,
     design = Design(
         body_length=rng.uniform(58, 75), dress_length=rng.uniform(85, 120), skirt_length=rng.uniform(40, 75),
         sleeve_length=rng.uniform(12, 35), sleeve_width=rng.uniform(32, 42), cuff_width=rng.uniform(26, 36),
-        cap_height=rng.uniform(7, 13), neck_width=rng.uniform(16, 21), neck_depth=rng.uniform(6, 13),
+        cap_height=rng.uniform(6, 10), neck_width=rng.uniform(16, 21), neck_depth=rng.uniform(6, 13),
         ease=rng.uniform(6, 16), flare=rng.uniform(1.1, 1.9), trouser_hem=rng.uniform(36, 52),
     )
     pattern = make(fam, body, design)

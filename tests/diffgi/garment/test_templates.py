@@ -53,7 +53,7 @@ def test_fronts_face_forward_and_hang_from_the_body():
     back = _edge_3d(p, "back", 0)
     assert front[:, 2].min() > 0 > back[:, 2].max()
     top = max(placed_positions(p, k, q.outline())[:, 1].max() for k, q in enumerate(p.panels))
-    assert top == pytest.approx(body.shoulder_height / 100, abs=0.03)
+    assert top == pytest.approx((body.shoulder_height + T.LIFT_CM) / 100, abs=0.03)
 
 
 def test_design_parameters_change_the_pattern():
