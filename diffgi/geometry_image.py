@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from diffgi.atomic import atomic_path
 from diffgi.charts import ChartPlacement, Layout
+from diffgi.image_io import write_image
 
 CHANNELS = ("P.X", "P.Y", "P.Z", "tsdf", "chart")
 META_ATTRIBUTE = "diffgi:meta"
@@ -193,14 +193,7 @@ class GeometryImage:
         spec.channelnames = CHANNELS
         spec.attribute("compression", "zip")
         spec.attribute(META_ATTRIBUTE, self.meta.to_json())
-        with atomic_path(path) as tmp:
-            out = oiio.ImageOutput.create(str(tmp))
-            if out is None or not out.open(str(tmp), spec):
-                raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
-            ok = out.write_image(np.ascontiguousarray(data, dtype=np.float32))
-            out.close()
-            if not ok:
-                raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
+        write_image(path, data.astype(np.float32), spec)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GeometryImage:

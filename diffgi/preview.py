@@ -12,8 +12,8 @@ import os
 
 import numpy as np
 
-from diffgi.atomic import atomic_path
 from diffgi.geometry_image import GeometryImage
+from diffgi.image_io import write_image
 
 _PALETTE = np.array(
     [
@@ -74,15 +74,7 @@ def save_png(path: str | os.PathLike[str], rgb_hw3: np.ndarray) -> None:
     import OpenImageIO as oiio
 
     h, w = rgb_hw3.shape[:2]
-    spec = oiio.ImageSpec(w, h, 3, oiio.UINT8)
-    with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
-            raise OSError(f"{path}: cannot write PNG ({oiio.geterror()})")
-        ok = out.write_image(np.ascontiguousarray(rgb_hw3, dtype=np.uint8))
-        out.close()
-        if not ok:
-            raise OSError(f"{path}: cannot write PNG ({oiio.geterror()})")
+    write_image(path, rgb_hw3.astype(np.uint8), oiio.ImageSpec(w, h, 3, oiio.UINT8))
 
 
 def save_preview(gi: GeometryImage, path: str | os.PathLike[str], tile: int = 512) -> None:
