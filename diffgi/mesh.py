@@ -24,6 +24,7 @@ class UVMesh:
         face_uvs_f3: ``(F, 3)`` int64 indices into ``uvs_t2``, or ``None``.
         face_groups_f: ``(F,)`` int64 group index of each face.
         group_names: one name per group.
+        lines_e2: optional ``(E, 2)`` vertex pairs of OBJ ``l`` lines (GarmageSet stitches).
     """
 
     verts_v3: np.ndarray
@@ -32,6 +33,7 @@ class UVMesh:
     face_uvs_f3: np.ndarray | None = None
     face_groups_f: np.ndarray = field(default=None)  # type: ignore[assignment]
     group_names: list[str] = field(default_factory=list)
+    lines_e2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.verts_v3 = np.asarray(self.verts_v3, dtype=np.float64)

@@ -17,7 +17,7 @@ from diffgi.mesh import UVMesh
 
 
 def read_obj(path: str | os.PathLike[str]) -> UVMesh:
-    """Read an OBJ file: ``v``, ``vt``, ``f`` (polygons are fan-triangulated), ``g``/``o``.
+    """Read an OBJ file: ``v``, ``vt``, ``f`` (polygons are fan-triangulated), ``g``/``o``, ``l``.
 
     Raises:
         FileNotFoundError: no such file.
@@ -31,6 +31,7 @@ def read_obj(path: str | os.PathLike[str]) -> UVMesh:
     faces: list[tuple[int, int, int]] = []
     face_uvs: list[tuple[int, int, int]] = []
     face_groups: list[int] = []
+    lines: list[tuple[int, int]] = []
     group_names: list[str] = []
     group_index: dict[str, int] = {}
     current = -1
@@ -53,6 +54,12 @@ def read_obj(path: str | os.PathLike[str]) -> UVMesh:
                 uvs.append([float(x) for x in parts[1:3]])
                 if len(uvs[-1]) != 2:
                     raise ValueError("a texture coordinate needs two values")
+            elif tag == "l":
+                idx = [int(c.split("/")[0]) for c in parts[1:]]
+                idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
+                if len(idx) < 2:
+                    raise ValueError("a line needs at least two vertices")
+                lines += list(zip(idx[:-1], idx[1:], strict=True))
             elif tag in ("g", "o"):
                 name = " ".join(parts[1:]) or f"group_{len(group_names)}"
                 if name not in group_index:
@@ -94,8 +101,11 @@ def read_obj(path: str | os.PathLike[str]) -> UVMesh:
         face_uvs_f3=np.array(face_uvs, dtype=np.int64) if has_uv else None,
         face_groups_f=np.array(face_groups, dtype=np.int64),
         group_names=group_names,
+        lines_e2=np.array(lines, dtype=np.int64).reshape(-1, 2) if lines else None,
     )
     mesh.validate(str(path))
+    if mesh.lines_e2 is not None and (mesh.lines_e2.min() < 0 or mesh.lines_e2.max() >= len(mesh.verts_v3)):
+        raise ValueError(f"{path}: an 'l' line names a vertex outside 1..{len(mesh.verts_v3)}")
     return mesh
 
 

@@ -77,3 +77,13 @@ def test_other_formats_through_trimesh(tmp_path):
     box.export(path)
     mesh = load_mesh(path)
     assert len(mesh.faces_f3) == 12 and not mesh.has_uvs
+
+
+def test_stitch_lines(tmp_path):
+    path = tmp_path / "l.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\nl 1 4\nl 2 3 4\n")
+    mesh = read_obj(path)
+    assert mesh.lines_e2.tolist() == [[0, 3], [1, 2], [2, 3]]
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nl 1 9\n")
+    with pytest.raises(ValueError, match="'l' line"):
+        read_obj(path)

@@ -1,0 +1,36 @@
+"""A drape rasterised in pattern space: the geometry image whose TSDF comes from the pattern.
+
+The drape's vertices carry their pattern coordinates (cm) as UVs and their
+panel as group, so :func:`diffgi.convert.mesh_to_gi` lays the panels out and
+samples the 3D positions; the boundary channel is then replaced by the exact
+TSDF of the pattern's own (curved) outlines in that layout, and the chart ids
+by the panels' pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from diffgi.convert import mesh_to_gi
+from diffgi.garment.layout import chart_map, outline_segments, seams_meta
+from diffgi.garment.pattern import Pattern
+from diffgi.geometry_image import GeometryImage
+from diffgi.tsdf import exact_tsdf, polygon_mask
+
+
+def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: int = 1024) -> GeometryImage:
+    """Geometry image of a draped garment (a :class:`~diffgi.mesh.UVMesh` with pattern UVs, one group per panel).
+
+    Raises:
+        ValueError: the mesh's groups are not the pattern's panels.
+    """
+    if list(mesh.group_names) != pattern.panel_names:
+        raise ValueError(f"the drape's groups {mesh.group_names} are not the panels {pattern.panel_names}")
+    gi = mesh_to_gi(mesh, resolution=resolution, base_resolution=base_resolution, charts="groups",
+                    seams=seams_meta(pattern), source=pattern.name)
+    layout = gi.meta.layout
+    factor = base_resolution / resolution
+    seg, _ = outline_segments(pattern, layout, resolution)
+    tsdf = exact_tsdf(seg, polygon_mask(seg, resolution), gi.meta.truncation / factor) * np.float32(factor)
+    chart = np.where(tsdf > 0, chart_map(pattern, layout, resolution), -1).astype(np.int32)
+    return GeometryImage(gi.position, tsdf.astype(np.float32), chart, gi.meta)

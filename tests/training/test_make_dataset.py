@@ -1,0 +1,79 @@
+"""The dataset generator on a couple of coarse garments: files, manifest, resume, shards, user meshes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from diffgi.garment.io.native import load_pattern
+from diffgi.geometry_image import GeometryImage
+from diffgi.obj_io import read_obj, write_obj
+from diffgi.shapes import skirt_mesh
+from training import make_dataset
+
+pytest.importorskip("newton")
+
+
+def test_two_garments_then_resume(tmp_path):
+    out = tmp_path / "ds"
+    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert [g["index"] for g in manifest["garments"]] == [0, 1]
+    for g in manifest["garments"]:
+        folder = out / "garments" / f"g{g['index']:06d}"
+        assert g["status"] == "done" and g["split"] in ("train", "val", "test")
+        pattern = load_pattern(folder / "pattern.json")
+        drape = read_obj(folder / "drape.obj")
+        gi = GeometryImage.load(folder / "gi.exr")
+        assert drape.group_names == pattern.panel_names == gi.meta.chart_names
+        assert gi.resolution == 64 and gi.meta.seams and (gi.tsdf > 0).any()
+        assert g["seam_gap_mm"] < 5.0
+    stamp = (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns
+    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    assert (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns == stamp  # resumed, not redone
+
+
+def test_seeds_and_splits_are_stable():
+    assert make_dataset.garment_seed(0, 5) == make_dataset.garment_seed(0, 5) != make_dataset.garment_seed(1, 5)
+    splits = [make_dataset.split_of(make_dataset.garment_seed(0, g)) for g in range(400)]
+    assert 0.85 < splits.count("train") / 400 < 0.95 and splits.count("test") > 5
+
+
+def test_shards_merge(tmp_path):
+    # shard manifests written by two machines merge into one
+    for i, idx in ((0, 0), (1, 1)):
+        part = {"seed": 0, "n": 2, "shard": [i, 2], "coarse": True, "resolution": 64,
+                "garments": [{"index": idx, "seed": 1, "split": "train", "family": "skirt", "status": "done"}]}
+        (tmp_path / f"manifest-{i}-of-2.json").write_text(json.dumps(part))
+    merged = make_dataset.merge_manifests(tmp_path)
+    assert [g["index"] for g in merged["garments"]] == [0, 1] and merged["counts"]["train"] == 2
+
+
+def test_user_meshes_with_stitch_lines(tmp_path):
+    import trimesh
+
+    src = tmp_path / "garmageset"
+    src.mkdir()
+    skirt = skirt_mesh(max_area=20.0)
+    write_obj(src / "skirt.obj", skirt)
+    # GarmageSet-style stitches: 'l i j' joining the two panels' side vertices
+    front = np.flatnonzero(np.isin(np.arange(len(skirt.verts_v3)), skirt.faces_f3[skirt.face_groups_f == 0]))
+    back = np.flatnonzero(np.isin(np.arange(len(skirt.verts_v3)), skirt.faces_f3[skirt.face_groups_f == 1]))
+    with (src / "skirt.obj").open("a") as fh:
+        for a, b in zip(front[:3], back[:3], strict=True):
+            fh.write(f"l {a + 1} {b + 1}\n")
+    trimesh.creation.box().export(src / "box.glb")
+    out = tmp_path / "gis"
+    assert make_dataset.main(["--from-meshes", str(src), "--out", str(out), "--resolution", "64"]) == 0
+    gi = GeometryImage.load(out / "garments" / "skirt" / "gi.exr")
+    assert gi.meta.seams == ({"a": ["front"], "b": ["back"], "stitches": 3},)
+    assert GeometryImage.load(out / "garments" / "box" / "gi.exr").resolution == 64
+
+
+def test_bad_arguments(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        make_dataset.main(["--n", "2", "--out", str(tmp_path), "--shard", "3/2"])
+    assert make_dataset.main(["--from-meshes", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2
+    assert "none" in capsys.readouterr().err

@@ -1,0 +1,228 @@
+"""Make a dataset of draped garments: sampled patterns -> Newton drapes -> geometry images.
+
+    python -m training.make_dataset --n 500 --out data/synthetic --seed 0 --workers 2
+    python -m training.make_dataset --n 500 --out data/synthetic --shard 1/4     (one of four machines)
+    python -m training.make_dataset --from-meshes my_garmageset/ --out data/garmageset
+
+Per garment ``g`` (seeded by ``seed`` and ``g``, so any garment can be made
+again alone) the folder ``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the
+native pattern), ``drape.obj`` (``vt`` = pattern cm, one ``g`` per panel) and
+``gi.exr`` (256^2 geometry image whose TSDF is the pattern's own). Every file
+is written atomically and a garment counts as done once all three exist, so
+an interrupted run resumes where it stopped. Drapes that fail (blow-up,
+fallen off the body) are recorded and leave no files. Each shard keeps
+``manifest-I-of-N.json``; ``manifest.json`` merges those present, with the
+split of every garment (train/val/test, 90/5/5 by its seed).
+
+``--from-meshes`` instead converts a user's garments, GarmageSet-style OBJs
+(``v``/``vt``/``g`` per panel, ``l i j`` stitch lines) or ABO GLBs, into the
+same layout (``gi.exr`` per mesh).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from diffgi.atomic import write_text_atomic
+
+FILES = ("pattern.json", "drape.obj", "gi.exr")
+SPLITS = (("train", 0.90), ("val", 0.95), ("test", 1.0))
+
+
+def garment_seed(seed: int, index: int) -> int:
+    """The seed of garment ``index`` of a dataset made with ``seed``."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def split_of(gseed: int) -> str:
+    """The split of a garment, from its seed (90/5/5)."""
+    u = np.random.default_rng([gseed, 7]).random()
+    return next(name for name, upper in SPLITS if u < upper)
+
+
+def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
+    """Make garment ``index`` (in a worker process); returns its manifest entry."""
+    index, seed, out, coarse, resolution = job
+    from diffgi.garment import templates
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.drape import DrapeError, DrapeSettings, drape
+    from diffgi.garment.drape_gi import drape_to_gi
+    from diffgi.garment.io.native import save_pattern
+    from diffgi.obj_io import write_obj
+
+    gseed = garment_seed(seed, index)
+    folder = Path(out) / "garments" / f"g{index:06d}"
+    entry = {"index": index, "seed": gseed, "split": split_of(gseed)}
+    family, body, design, pattern = templates.sample(seed=gseed)
+    entry["family"] = family
+    if all((folder / f).is_file() for f in FILES):
+        entry["status"] = "done"
+        return entry
+    settings = DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60) if coarse else DrapeSettings()
+    t0 = time.perf_counter()
+    try:
+        result = drape(pattern, mannequin(body), settings)
+    except DrapeError as exc:
+        entry.update(status="failed", error=str(exc))
+        return entry
+    mesh = result.to_uvmesh()
+    gi = drape_to_gi(mesh, pattern, resolution)
+    folder.mkdir(parents=True, exist_ok=True)
+    save_pattern(folder / "pattern.json", pattern)
+    write_obj(folder / "drape.obj", mesh)
+    gi.save(folder / "gi.exr")  # last: its presence marks the garment done
+    entry.update(status="done", seconds=round(time.perf_counter() - t0, 2), particles=result.stats["particles"],
+                 seam_gap_mm=round(float(result.seam_gap.mean() * 1000), 2), pushed_out=result.stats["pushed_out"])
+    return entry
+
+
+def _parse_shard(text: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shard {text!r}: give I/N, e.g. 0/4") from None
+    if not 0 <= i < n:
+        raise argparse.ArgumentTypeError(f"--shard {text!r}: I must be in 0..N-1")
+    return i, n
+
+
+def merge_manifests(out: Path) -> dict:
+    """Merge the shard manifests under ``out`` into ``manifest.json``; returns it."""
+    garments: dict[int, dict] = {}
+    meta = {}
+    for path in sorted(out.glob("manifest-*-of-*.json")):
+        part = json.loads(path.read_text())
+        meta = {k: v for k, v in part.items() if k != "garments"}
+        for g in part["garments"]:
+            garments[g["index"]] = g
+    merged = {**meta, "shard": None, "garments": [garments[k] for k in sorted(garments)]}
+    merged["counts"] = {s: sum(1 for g in merged["garments"] if g["split"] == s and g["status"] == "done")
+                        for s, _ in SPLITS}
+    write_text_atomic(out / "manifest.json", json.dumps(merged, indent=1) + "\n")
+    return merged
+
+
+def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
+             coarse: bool = False, resolution: int = 256) -> dict:
+    """Make (or resume) this shard's garments; returns the merged manifest."""
+    from tqdm import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    i, k = shard
+    jobs = [(g, seed, str(out), coarse, resolution) for g in range(n) if g % k == i]
+    manifest_path = out / f"manifest-{i}-of-{k}.json"
+    entries: list[dict] = []
+    header = {"seed": seed, "n": n, "shard": [i, k], "coarse": coarse, "resolution": resolution}
+
+    def save():
+        write_text_atomic(manifest_path, json.dumps({**header, "garments": sorted(entries, key=lambda e: e["index"])},
+                                                    indent=1) + "\n")
+
+    bar = tqdm(total=len(jobs), desc=f"drapes (shard {i}/{k})", unit="garment")
+    if workers <= 1:
+        results = map(_make_one, jobs)
+    else:
+        pool = mp.get_context("spawn").Pool(workers)
+        results = pool.imap_unordered(_make_one, jobs)
+    try:
+        for entry in results:
+            entries.append(entry)
+            if entry["status"] == "failed":
+                tqdm.write(f"make_dataset: garment {entry['index']} ({entry['family']}) failed: {entry['error']}",
+                           file=sys.stderr)
+            save()
+            bar.update(1)
+    finally:
+        bar.close()
+        if workers > 1:
+            pool.close()
+            pool.join()
+    save()
+    return merge_manifests(out)
+
+
+def from_meshes(src: Path, out: Path, resolution: int = 256) -> dict:
+    """Convert a user's garment meshes (OBJ with groups and ``l`` stitches, GLB, ...) into geometry images."""
+    from tqdm import tqdm
+
+    from diffgi.convert import find_meshes, mesh_to_gi
+    from diffgi.obj_io import load_mesh
+
+    files = find_meshes(src)
+    if not files:
+        raise ValueError(f"{src}: no meshes (OBJ, GLB, PLY, ...) in this folder")
+    entries = []
+    for path in tqdm(files, desc="meshes", unit="mesh"):
+        rel = path.relative_to(src).with_suffix("")
+        entry = {"source": str(rel)}
+        try:
+            mesh = load_mesh(path)
+            gi = mesh_to_gi(mesh, resolution=resolution, source=path.name, seams=_stitch_seams(mesh))
+        except (ValueError, FileNotFoundError) as exc:
+            entry.update(status="failed", error=str(exc))
+            tqdm.write(f"make_dataset: {exc}", file=sys.stderr)
+            entries.append(entry)
+            continue
+        folder = out / "garments" / rel
+        folder.mkdir(parents=True, exist_ok=True)
+        gi.save(folder / "gi.exr")
+        entry.update(status="done", charts=len(gi.meta.charts), split=split_of(zlib.crc32(str(rel).encode())))
+        entries.append(entry)
+    manifest = {"source": str(src), "resolution": resolution, "garments": entries}
+    write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
+    return manifest
+
+
+def _stitch_seams(mesh) -> tuple[dict, ...]:
+    """Seams from OBJ ``l i j`` stitch lines: one entry per pair of groups, with its number of stitches."""
+    if mesh.lines_e2 is None or len(mesh.lines_e2) == 0:
+        return ()
+    owner = np.full(len(mesh.verts_v3), -1)
+    owner[mesh.faces_f3.ravel()] = np.repeat(mesh.face_groups_f, 3)
+    a, b = owner[mesh.lines_e2[:, 0]], owner[mesh.lines_e2[:, 1]]
+    pairs, counts = np.unique(np.sort(np.stack([a, b], 1), axis=1), axis=0, return_counts=True)
+    return tuple({"a": [mesh.group_names[p] if p >= 0 else None], "b": [mesh.group_names[q] if q >= 0 else None],
+                  "stitches": int(c)} for (p, q), c in zip(pairs, counts, strict=True))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the generator; returns the exit code."""
+    parser = argparse.ArgumentParser(prog="make_dataset", description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=100, help="number of garments in the whole dataset")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1, help="drape processes on this machine")
+    parser.add_argument("--shard", type=_parse_shard, default=(0, 1), help="I/N: this machine's share")
+    parser.add_argument("--coarse", action="store_true", help="coarse cloth meshes (fast, for tests)")
+    parser.add_argument("--resolution", type=int, default=256)
+    parser.add_argument("--from-meshes", type=Path, help="convert a folder of garment meshes instead")
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore", UserWarning)
+    try:
+        if args.from_meshes is not None:
+            m = from_meshes(args.from_meshes, args.out, args.resolution)
+            done = sum(g["status"] == "done" for g in m["garments"])
+            print(f"converted {done} of {len(m['garments'])} meshes into {args.out}")
+            return 0 if done == len(m["garments"]) else 2
+        if args.n < 1:
+            raise ValueError("--n must be at least 1")
+        m = generate(args.n, args.out, args.seed, args.workers, args.shard, args.coarse, args.resolution)
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        print(f"make_dataset: error: {exc}", file=sys.stderr)
+        return 2
+    failed = sum(g["status"] == "failed" for g in m["garments"])
+    print(f"{len(m['garments'])} garments in the manifest ({m['counts']}), {failed} failed -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
