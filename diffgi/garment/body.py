@@ -33,12 +33,10 @@ def semi_axes(circumference: float, ratio: float = DEPTH_RATIO) -> tuple[float, 
     return a, a * ratio
 
 
-def _section(manifold, y: float, circumference_cm: float, thickness: float = 0.02, segments: int = 48):
-    """A thin elliptic slab at height ``y`` (metres) with the given circumference."""
+def _section(manifold, y: float, circumference_cm: float, thickness: float = 0.03, segments: int = 48):
+    """A flat elliptic lens at height ``y`` (metres) with the given circumference (rounded rim)."""
     a, b = semi_axes(circumference_cm / 100.0)
-    disc = manifold.Manifold.cylinder(thickness, 1.0, 1.0, segments, center=True)  # along z
-    # the cylinder's axis is z: turn it upright, then scale to the ellipse
-    return disc.rotate([90.0, 0.0, 0.0]).scale([a, 1.0, b]).translate([0.0, y, 0.0])
+    return manifold.Manifold.sphere(1.0, segments).scale([a, thickness, b]).translate([0.0, y, 0.0])
 
 
 def _capsule(manifold, points: list[np.ndarray], radii: list[float], segments: int = 32):
@@ -66,12 +64,16 @@ def mannequin(body: Body = Body(), segments: int = 48) -> UVMesh:
     y_bust = y_waist + 0.55 * (y_sh - y_waist)
     y_crotch = body.inseam * cm
     shoulder_circ = 0.9 * body.bust
+    y_chest = y_bust + 0.5 * (y_sh - 0.05 - y_bust)
     sections = [
-        (y_crotch + 0.02, 0.92 * body.hip),
+        (y_crotch + 0.03, 0.92 * body.hip),
         (y_hip, body.hip),
+        (0.5 * (y_hip + y_waist), 0.5 * (body.hip + body.waist) + 1.0),
         (y_waist, body.waist),
+        (0.5 * (y_waist + y_bust), 0.5 * (body.waist + body.bust) - 1.0),
         (y_bust, body.bust),
-        (y_sh - 0.04, shoulder_circ),
+        (y_chest, 0.5 * (body.bust + shoulder_circ) + 1.0),
+        (y_sh - 0.05, shoulder_circ),
     ]
     slabs = [_section(m3d, y, c, segments=segments) for y, c in sections]
     torso = m3d.Manifold.batch_boolean(

@@ -49,6 +49,7 @@ class DrapeSettings:
     body_ke: float = 2.0e4
     body_kd: float = 1.0e-2
     body_mu: float = 0.6
+    body_margin: float = 0.008  # m: the cloth keeps this far from the body (covers triangles between particles)
     fps: int = 60
     substeps: int = 4  # rounded up to even
     iterations: int = 8
@@ -241,6 +242,7 @@ def drape(
         builder.spring_rest_length[-1] = 0.0
     cfg = newton.ModelBuilder.ShapeConfig()
     cfg.ke, cfg.kd, cfg.mu = settings.body_ke, settings.body_kd, settings.body_mu
+    cfg.margin = settings.body_margin
     builder.add_shape_mesh(
         -1, mesh=newton.Mesh(body.verts_v3.astype(np.float32), body.faces_f3.astype(np.int32).ravel()), cfg=cfg
     )

@@ -147,7 +147,7 @@ def _sleeve(body: Body, d: Design, side: str, front: bool, armhole_cm: float) ->
     z = body.depth(0.3 * body.bust) + 3.0
     name = f"{side}_sleeve_{'f' if front else 'b'}"
     # start above the arm (across it, upwards) so that the top fold closes over the arm, not through it
-    over_arm = np.array([sign * np.cos(a), np.sin(a), 0.0]) * SLEEVE_LIFT_CM + down_arm * 3.0
+    over_arm = np.array([sign * np.cos(a), np.sin(a), 0.0]) * SLEEVE_LIFT_CM
     return _panel(name, pts, curves, shoulder + normal * z + over_arm, _euler(down_arm, y_axis))
 
 

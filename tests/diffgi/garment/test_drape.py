@@ -43,10 +43,11 @@ def test_seams_get_matching_vertices():
         assert np.allclose(uv.min(axis=0), p.panels[k].outline().min(axis=0), atol=0.05)
 
 
-@pytest.mark.parametrize("family", ["skirt", "dress"])
-def test_drape_hangs_on_the_body_with_closed_seams(body, family):
+@pytest.mark.parametrize(("family", "settings"), [("skirt", COARSE), ("dress", DrapeSettings())],
+                         ids=["skirt-coarse", "dress-default"])
+def test_drape_hangs_on_the_body_with_closed_seams(body, family, settings):
     pattern = T.make(family)
-    result = drape(pattern, body, COARSE)
+    result = drape(pattern, body, settings)
     sd = signed_distance_to_body(result.verts_v3, body)
     assert sd.min() > -0.005  # no vertex more than 5 mm inside the body (after contact resolution)
     # and the solver itself left few vertices inside (none for the skirt)
