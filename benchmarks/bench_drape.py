@@ -74,8 +74,7 @@ def main() -> None:
               f"{d['frames']} frames, mean seam gap {d['gap_mm']:.1f} mm, {d['pushed']} vertices pushed out of "
               f"the body; {verdict} the 20 s target")
     per = sum(d["wall_s"] for d in warm["drapes"]) / len(warm["drapes"])
-    print(f"generator: {3600 / per:.0f} garments per hour per process at {per:.1f} s each "
-          f"(2 processes on 2 cores kept solo speed in earlier measurements)")
+    print(f"generator: {3600 / per:.0f} garments per hour per drape process at {per:.1f} s each")
 
 
 if __name__ == "__main__":
