@@ -11,20 +11,28 @@ for test polygons (exact TSDF at 256^2, EDT at 1024^2 and downsampled).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 from skimage.measure import find_contours
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from diffgi.convert import mesh_to_gi
+from diffgi.garment.io.garmentcode import flat_mesh as garmentcode_mesh
+from diffgi.metrics import point_to_surface
+from diffgi.metrics import sample_surface as _sample
+from diffgi.shapes import skirt_mesh
+from diffgi.tsdf import downsample, edt_tsdf, exact_tsdf, point_segment_distance, polygon_mask
 
-from helpers import FIXTURES, distance_to_mesh, garmentcode_mesh, sample_surface  # noqa: E402
+FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 
-from diffgi.convert import mesh_to_gi  # noqa: E402
-from diffgi.shapes import skirt_mesh  # noqa: E402
-from diffgi.tsdf import downsample, edt_tsdf, exact_tsdf, point_segment_distance, polygon_mask  # noqa: E402
+
+def distance_to_mesh(points, mesh):
+    return point_to_surface(points, mesh.verts_v3, mesh.faces_f3)
+
+
+def sample_surface(mesh, n):
+    return _sample(mesh.verts_v3, mesh.faces_f3, n)
 
 
 def round_trip(name, mesh, resolution, method="exact"):
