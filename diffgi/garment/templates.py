@@ -65,7 +65,7 @@ class Design:
     dress_length: float = 100.0
     skirt_length: float = 55.0
     sleeve_length: float = 22.0
-    sleeve_width: float = 36.0  # sets the armhole depth (0.55x); the sleeve fits the armhole
+    sleeve_width: float = 36.0  # sets the armhole depth (0.68x); the sleeve fits the armhole
     cuff_width: float = 32.0
     cap_height: float = 8.0
     neck_width: float = 18.0
@@ -85,7 +85,7 @@ def _bodice(body: Body, d: Design, length: float, hem_half: float, front: bool, 
     """Front or back bodice (with its hem at ``y = 0``); 8 edges, see the module docstring."""
     chest = (body.bust + d.ease) / 4
     sh = body.shoulder_width / 2
-    armhole = 0.55 * d.sleeve_width  # armhole depth below the top of the panel
+    armhole = 0.68 * d.sleeve_width  # armhole depth below the top of the panel (below the armpit)
     drop = 4.0
     nw = d.neck_width / 2
     neck = d.neck_depth if front else 2.0
