@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from diffgi import metrics
 from diffgi.garment.io.garmentcode import flat_mesh as garmentcode_mesh  # noqa: F401
 from diffgi.mesh import UVMesh
 from diffgi.metrics import point_to_surface
@@ -20,12 +21,4 @@ def distance_to_mesh(points_n3: np.ndarray, mesh: UVMesh) -> np.ndarray:
 
 def sample_surface(mesh: UVMesh, n: int, seed: int = 0) -> np.ndarray:
     """``(n, 3)`` area-uniform random points on the surface."""
-    rng = np.random.default_rng(seed)
-    area = mesh.face_areas_f
-    f = rng.choice(len(area), size=n, p=area / area.sum())
-    r1, r2 = rng.random(n), rng.random(n)
-    s = np.sqrt(r1)
-    w = np.stack([1 - s, s * (1 - r2), s * r2], axis=1)
-    return np.einsum("nk,nkc->nc", w, mesh.triangles_f33[f])
-
-
+    return metrics.sample_surface(mesh.verts_v3, mesh.faces_f3, n, seed)
