@@ -5,7 +5,8 @@ One block per piece, inserted in model space. Layers follow AAMA: boundary
 ``8``. Units are centimetres (``$INSUNITS = 5``); curves are written as
 polylines sampled every 0.1 mm of chord so that an import gives the outlines
 back within 0.01 cm. Files written by other tools are read in ezdxf's recover
-mode; their pieces' edges come back as polylines between turn points.
+mode; their pieces' edges come back as polylines between turn points, and
+notches as a fraction along the nearest edge.
 """
 
 from __future__ import annotations
@@ -65,6 +66,28 @@ def _boundary_points(block) -> np.ndarray | None:
     return None
 
 
+def _notches(block, pts: np.ndarray, corner_idx: np.ndarray) -> tuple[tuple[int, float], ...]:
+    """Notch points (layer 4) as ``(edge, fraction along it)``, found on the nearest edge."""
+    found = []
+    marks = [(e.dxf.location.x, e.dxf.location.y) for e in block
+             if e.dxf.layer == LAYER_NOTCH and e.dxftype() == "POINT"]
+    for q in np.array(marks, dtype=np.float64).reshape(-1, 2):
+        best = None
+        for k, (a, b) in enumerate(zip(corner_idx, np.roll(corner_idx, -1), strict=True)):
+            edge = pts[a : b + 1] if b > a else np.concatenate([pts[a:], pts[: b + 1]])
+            seg_len = np.linalg.norm(np.diff(edge, axis=0), axis=1)
+            d = edge[1:] - edge[:-1]
+            t = np.clip(((q - edge[:-1]) * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0, 1)
+            dist = np.linalg.norm(edge[:-1] + t[:, None] * d - q, axis=1)
+            i = int(dist.argmin())
+            along = (seg_len[:i].sum() + t[i] * seg_len[i]) / max(seg_len.sum(), 1e-12)
+            if best is None or dist[i] < best[0]:
+                best = (dist[i], k, float(along))
+        if best is not None:
+            found.append((best[1], best[2]))
+    return tuple(found)
+
+
 def load_dxf(path: str | os.PathLike[str]) -> Pattern:
     """Read a DXF-AAMA file into a pattern (edges are lines or polylines between turn points).
 
@@ -109,11 +132,13 @@ def load_dxf(path: str | os.PathLike[str]) -> Pattern:
             inner = pts[a + 1 : b] if b > a else np.concatenate([pts[a + 1 :], pts[:b]])
             edges.append(Edge("polyline", tuple((float(x), float(y)) for x, y in inner)) if len(inner)
                          else Edge())
+        notches = _notches(block, pts, corner_idx)
         grain = next(((tuple(e.dxf.start)[:2], tuple(e.dxf.end)[:2]) for e in block
                       if e.dxf.layer == LAYER_GRAIN and e.dxftype() == "LINE"), None)
         internal = tuple(tuple((float(x), float(y)) for x, y, *_ in e.get_points()) for e in block
                          if e.dxf.layer == LAYER_INTERNAL and e.dxftype() == "LWPOLYLINE")
-        panels.append(Panel(block.name, tuple(verts), tuple(edges), grain_line=grain, internal_lines=internal))
+        panels.append(Panel(block.name, tuple(verts), tuple(edges), grain_line=grain, notches=notches,
+                            internal_lines=internal))
     if not panels:
         raise ValueError(f"{path}: no pattern pieces (blocks with a boundary on layer 1)")
     pattern = Pattern(path.stem, tuple(panels))

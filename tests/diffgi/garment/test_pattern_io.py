@@ -144,6 +144,9 @@ def test_dxf_round_trip_keeps_outlines_within_a_hundredth_of_a_cm(tmp_path):
         da, db = _dense(a), _dense(b)
         assert point_segment_distance(db, np.broadcast_to(np.stack([da, np.roll(da, -1, 0)], 1)[None],
                                                           (len(db), len(da), 2, 2))).min(axis=1).max() < 0.01
+        assert len(b.notches) == len(a.notches)
+        for (ka, ta), (kb, tb) in zip(a.notches, b.notches, strict=True):
+            assert ka == kb and tb == pytest.approx(ta, abs=1e-3)
         assert (b.grain_line is None) == (a.grain_line is None)
         if a.grain_line is not None:
             assert np.allclose(b.grain_line, a.grain_line)
