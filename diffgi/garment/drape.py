@@ -57,7 +57,7 @@ class DrapeSettings:
     sew_frames: int = 80  # gravity off, seams pull the panels together
     ramp_frames: int = 30  # gravity from 0 to 1 g
     settle_frames: int = 120  # at most, stops earlier once still
-    still_speed: float = 0.02  # m/s: settled below this (max particle speed)
+    still_speed: float = 0.02  # m/s: settled once 95% of the particles move slower
     max_speed: float = 30.0  # m/s: faster means blown up
     device: str | None = None
 
@@ -284,13 +284,15 @@ def drape(
         else:
             one_frame()
         qd = s0.particle_qd.numpy()
-        speed = float(np.abs(qd).max()) if len(qd) else 0.0
+        norms = np.linalg.norm(qd, axis=1)
+        speed = float(norms.max()) if len(qd) else 0.0
+        typical = float(np.percentile(norms, 95)) if len(qd) else 0.0
         if not np.isfinite(speed) or speed > settings.max_speed:
             raise DrapeError(f"pattern '{pattern.name}': the simulation blew up at frame {frame} "
                              f"(max speed {speed:.3g} m/s)")
         if progress is not None and progress((frame + 1) / frames) is False:
             raise DrapeError(f"pattern '{pattern.name}': drape cancelled")
-        if ramp >= 1.0 and frame > settings.sew_frames + settings.ramp_frames + 10 and speed < settings.still_speed:
+        if ramp >= 1.0 and frame > settings.sew_frames + settings.ramp_frames + 10 and typical < settings.still_speed:
             settled_at = frame
             break
     verts = s0.particle_q.numpy().astype(np.float64)
@@ -304,7 +306,7 @@ def drape(
         "particles": len(verts), "triangles": len(cm.faces_f3), "seam_pairs": len(cm.seam_pairs),
         "frames": (settled_at + 1) if settled_at is not None else frames, "settled": settled_at is not None,
         "setup_s": t_setup, "total_s": time.perf_counter() - t_start, "device": str(device),
-        "pushed_out": pushed, "deepest_before_m": deepest,
+        "pushed_out": pushed, "deepest_before_m": deepest, "final_speed_p95": typical,
     }
     return result
 
