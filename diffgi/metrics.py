@@ -13,6 +13,8 @@ the prediction is not normalised away.
   point samples (1024 points by default, scipy's assignment solver).
 - JSD: Jensen-Shannon divergence of the occupancy histograms of the samples
   in a ``28^3`` grid over the reference cube (reported x1e-3).
+- NC: one minus the mean L1 distance of normal maps from four fixed views
+  (:func:`normal_consistency`, rendered by :mod:`diffgi.render`).
 
 Nearest neighbours use scipy's cKDTree.
 """
@@ -204,6 +206,24 @@ def jsd(pred_n3: np.ndarray, ref_n3: np.ndarray, grid: int = 28) -> float:
         return float(np.sum(x[nz] * np.log(x[nz] / y[nz])))
 
     return 0.5 * kl(p, m) + 0.5 * kl(q, m)
+
+
+def normal_consistency(
+    pred_verts: np.ndarray, pred_faces: np.ndarray, ref_verts: np.ndarray, ref_faces: np.ndarray, size: int = 256
+) -> float:
+    """NC of a prediction against a reference: both normalised by the reference, four views."""
+    import torch
+
+    from diffgi.render import normal_consistency as nc
+    from diffgi.render import render_normals
+
+    _check_mesh(pred_verts, pred_faces, "prediction")
+    _check_mesh(ref_verts, ref_faces, "reference")
+    norm = Normalisation.of(ref_verts)
+    with torch.no_grad():
+        a = render_normals(torch.from_numpy(norm(pred_verts)), torch.from_numpy(np.asarray(pred_faces)), size)
+        b = render_normals(torch.from_numpy(norm(ref_verts)), torch.from_numpy(np.asarray(ref_faces)), size)
+    return nc(a, b)
 
 
 @dataclass(frozen=True)

@@ -82,7 +82,7 @@ def _edge_tables(tri: np.ndarray, coef: np.ndarray, resolution: int) -> tuple[np
     return ls, lt, rs, rt, r0, r1
 
 
-def _spans(tri: np.ndarray, coef: np.ndarray, resolution: int) -> Iterator[tuple[np.ndarray, ...]]:
+def scanline_spans(tri: np.ndarray, coef: np.ndarray, resolution: int) -> Iterator[tuple[np.ndarray, ...]]:
     """Covered runs, chunk by chunk: ``(face_p, row_p, j0_p, n_p)``.
 
     For every triangle and every pixel row it spans, the covered run of pixel
@@ -117,7 +117,7 @@ def _spans(tri: np.ndarray, coef: np.ndarray, resolution: int) -> Iterator[tuple
             yield face[good], i[good], j0[good].astype(np.int64), (j1[good] - j0[good] + 1).astype(np.int64)
 
 
-def _expand(row: np.ndarray, j0: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def expand_spans(row: np.ndarray, j0: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pixels of the runs: ``(run_m, row_m, col_m)``."""
     m = int(n.sum())
     run = np.repeat(np.arange(len(n)), n)
@@ -156,8 +156,8 @@ def rasterize(
     affine = None if attrs_fkc is None else _affine(coef, attrs_fkc)
     n_ch = 0 if affine is None else affine.shape[0]
     attr_out = np.zeros((n_ch, resolution * resolution), np.float32)
-    for face, row, j0, n in _spans(tri, coef, resolution):
-        run, pi, pj = _expand(row, j0, n)
+    for face, row, j0, n in scanline_spans(tri, coef, resolution):
+        run, pi, pj = expand_spans(row, j0, n)
         pix = pi * resolution + pj
         face_out[pix] = face[run]
         if affine is not None:
@@ -209,9 +209,9 @@ def rasterize_reduced(
     sums = np.zeros((n_ch, r * r))
     count = np.zeros(r * r)
     face_w = np.full(r * r, -1, dtype=np.int32)
-    for face, row, j0, n in _spans(tri, coef, resolution):
+    for face, row, j0, n in scanline_spans(tri, coef, resolution):
         if mask is not None:
-            _, pi, pj = _expand(row, j0, n)
+            _, pi, pj = expand_spans(row, j0, n)
             mask[pi * resolution + pj] = True
         b0 = j0 // factor
         pieces = (j0 + n - 1) // factor - b0 + 1

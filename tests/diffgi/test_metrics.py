@@ -67,3 +67,11 @@ def test_bad_input():
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         metrics.compare_meshes(bad, f, v, f)
+
+
+def test_normal_consistency_of_meshes():
+    v, f = _square()
+    bumped = v.copy()
+    bumped[:, 2] = 0.05 * np.sin(6 * bumped[:, 0])
+    assert metrics.normal_consistency(v, f, v, f, size=64) == 1.0
+    assert metrics.normal_consistency(bumped, f, v, f, size=64) < 1.0
