@@ -1,0 +1,1 @@
+"""Networks: the DiffGI-VAE (and, later, the flow-matching generators)."""

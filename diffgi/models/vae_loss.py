@@ -1,0 +1,67 @@
+"""The DiffGI-VAE loss: L_pos + l_tsdf L_tsdf + l_normal L_normal + l_kl L_kl.
+
+``L_pos`` and ``L_tsdf`` are L1 on the position channels and on the TSDF
+channel (already divided by the truncation). ``L_normal`` extracts the mesh
+of the reconstruction and of the target with differentiable marching squares
+(or, for the occupancy ablation, the differentiable tessellation), renders
+both as normal maps from four views and takes the L1 of the maps, so its
+gradient runs decoder <- DMS <- renderer.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from diffgi.dms import extract_batch
+from diffgi.render import render_normals
+from diffgi.tessellate import tessellate
+
+
+def _meshes(gi: torch.Tensor, extractor: str):
+    if extractor == "dms":
+        return extract_batch(gi[:, 3], gi[:, :3])
+    if extractor == "tessellate":
+        return [tessellate(g[3] > 0, g[:3]) for g in gi]
+    raise ValueError(f"unknown extractor {extractor!r}; choose 'dms' or 'tessellate'")
+
+
+def normal_loss(pred: torch.Tensor, target: torch.Tensor, size: int = 128, extractor: str = "dms") -> torch.Tensor:
+    """Mean L1 between the normal maps of the extracted meshes of ``pred`` and ``target`` ``(B, 4, R, R)``.
+
+    A reconstruction with no inside pixel contributes the L1 of the target's
+    maps against an empty image (no gradient reaches it through the mesh).
+    """
+    with torch.no_grad():
+        targets = [render_normals(m.verts_v3, m.faces_f3, size) if len(m.faces_f3) else None
+                   for m in _meshes(target, extractor)]
+    losses = []
+    for mesh, ref in zip(_meshes(pred, extractor), targets, strict=True):
+        img = (render_normals(mesh.verts_v3, mesh.faces_f3, size) if len(mesh.faces_f3)
+               else pred.new_zeros(4, size, size, 3))
+        ref = ref if ref is not None else torch.zeros_like(img)
+        losses.append((img - ref).abs().mean())
+    return torch.stack(losses).mean()
+
+
+def vae_loss(
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    posterior,
+    l_tsdf: float = 1.0,
+    l_normal: float = 0.1,
+    l_kl: float = 1e-6,
+    render_size: int = 128,
+    extractor: str = "dms",
+) -> dict[str, torch.Tensor]:
+    """The loss terms and their weighted sum (key ``"total"``); ``l_normal = 0`` skips the rendering."""
+    if pred.shape != target.shape or pred.dim() != 4 or pred.shape[1] != 4:
+        raise ValueError(f"pred and target must both be (B, 4, R, R), got {tuple(pred.shape)} and "
+                         f"{tuple(target.shape)}")
+    terms = {
+        "pos": (pred[:, :3] - target[:, :3]).abs().mean(),
+        "tsdf": (pred[:, 3] - target[:, 3]).abs().mean(),
+        "kl": posterior.kl().mean() if posterior is not None else pred.new_zeros(()),
+    }
+    terms["normal"] = normal_loss(pred, target, render_size, extractor) if l_normal > 0 else pred.new_zeros(())
+    terms["total"] = terms["pos"] + l_tsdf * terms["tsdf"] + l_normal * terms["normal"] + l_kl * terms["kl"]
+    return terms
