@@ -19,7 +19,7 @@ from torch import nn
 
 LAYOUTS: dict[str, dict] = {
     "sd15": {"block_out_channels": [128, 256, 512, 512], "layers_per_block": 2, "norm_num_groups": 32},
-    "small": {"block_out_channels": [32, 64, 128, 128], "layers_per_block": 1, "norm_num_groups": 16},
+    "small": {"block_out_channels": [16, 48, 96, 128], "layers_per_block": 1, "norm_num_groups": 8},
     "tiny": {"block_out_channels": [8, 8, 16, 16], "layers_per_block": 1, "norm_num_groups": 4},
 }
 WEIGHTS, CONFIG = "model.safetensors", "config.json"
