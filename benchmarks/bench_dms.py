@@ -12,11 +12,10 @@ forward + backward <= 5 ms, forward within 3x of find_contours.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from pathlib import Path
 
 import torch
+from _timing import median_ms
 from skimage.measure import find_contours
 
 from diffgi.convert import mesh_to_gi
@@ -25,17 +24,6 @@ from diffgi.obj_io import load_mesh
 from diffgi.tessellate import tessellate
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "resources" / "examples" / "skirt.obj"
-
-
-def _median_ms(fn, repeats: int) -> float:
-    for _ in range(3):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
 
 
 def main() -> None:
@@ -57,10 +45,10 @@ def main() -> None:
         m = extract(t, p)
         (m.verts_v3.square().sum() + m.xy_v2.square().sum()).backward()
 
-    ref = _median_ms(lambda: find_contours(gi.tsdf, 0, fully_connected="low"), args.repeats)
-    fwd = _median_ms(lambda: extract(tsdf, pos), args.repeats)
-    both = _median_ms(fwd_bwd, args.repeats)
-    tess = _median_ms(lambda: tessellate(tsdf > 0, pos), args.repeats)
+    ref = median_ms(lambda: find_contours(gi.tsdf, 0, fully_connected="low"), args.repeats, warmup=3)
+    fwd = median_ms(lambda: extract(tsdf, pos), args.repeats, warmup=3)
+    both = median_ms(fwd_bwd, args.repeats, warmup=3)
+    tess = median_ms(lambda: tessellate(tsdf > 0, pos), args.repeats, warmup=3)
     print(f"256^2 GI of {EXAMPLE.name}: DMS mesh {len(mesh.verts_v3)} vertices, {len(mesh.faces_f3)} faces; "
           f"torch threads {torch.get_num_threads()}; median of {args.repeats}")
     print(f"find_contours (reference, contours only): {ref:6.2f} ms")

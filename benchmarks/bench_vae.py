@@ -13,23 +13,12 @@ from __future__ import annotations
 
 import argparse
 import resource
-import statistics
-import time
 
 import torch
+from _timing import median_ms
 
 from diffgi.models.vae import DiffGIVAE
 from diffgi.models.vae_loss import vae_loss
-
-
-def _median_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
 
 
 def main() -> None:
@@ -43,7 +32,7 @@ def main() -> None:
     for layout in ("small",) + (() if args.skip_sd15 else ("sd15",)):
         vae = DiffGIVAE(layout).eval()
         with torch.no_grad():
-            results[layout] = _median_ms(lambda v=vae: v.decode(z), args.repeats)
+            results[layout] = median_ms(lambda v=vae: v.decode(z), args.repeats)
     ref = results.get("sd15")
     print(f"torch threads {torch.get_num_threads()}; decode 1 x 32x32x4 -> 256^2x4, median of {args.repeats}")
     for layout, ms in results.items():
@@ -63,7 +52,7 @@ def main() -> None:
         loss.backward()
         opt.step()
 
-    step_ms = _median_ms(step, max(2, args.repeats // 2))
+    step_ms = median_ms(step, max(2, args.repeats // 2))
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"training step (small, batch 4, 256^2, with L_normal): {step_ms / 1e3:.2f} s; peak RSS {peak_mb:.0f} MB")
 
