@@ -12,9 +12,9 @@ in the same run (the reference). Target: <= 0.1 s per mesh on 2 CPU cores.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
+from _timing import median_ms
 from scipy import ndimage
 
 from diffgi.charts import layout_mesh_charts, mesh_charts
@@ -35,15 +35,6 @@ def _mesh_with_faces(target: int):
     return mesh
 
 
-def _time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return times
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--faces", type=int, default=50_000)
@@ -55,8 +46,7 @@ def main() -> None:
     m, fc, names = mesh_charts(mesh)
     layout = layout_mesh_charts(m, fc, names, 1024, 4.0 * 1024 / args.resolution)
     mask = rasterize(layout_triangles(m, fc, layout), 1024)[0] >= 0
-    ndimage.distance_transform_edt(mask)  # warm-up
-    edt = statistics.median(_time(lambda: ndimage.distance_transform_edt(mask), args.repeats))
+    edt = median_ms(lambda: ndimage.distance_transform_edt(mask), args.repeats) / 1e3
 
     print(f"mesh: {len(mesh.faces_f3)} faces, {len(names)} charts, fill {layout.fill_ratio:.1%}; "
           f"{args.resolution}^2 from a 1024^2 base grid; {args.repeats} runs each")

@@ -106,20 +106,29 @@ class ClothMesh:
     seam_pairs: np.ndarray
 
 
-def _edge_params(pattern: Pattern, spacing: float) -> dict[tuple[int, int], np.ndarray]:
-    """Arc-length parameters of the vertices on every panel edge (start included, end excluded).
-
-    Sewn edges get the same number of samples on both sides of each seam.
-    """
-    params: dict[tuple[int, int], list[np.ndarray]] = {}
+def _seam_params(pattern: Pattern, spacing: float) -> list[tuple[int, int, np.ndarray, int, int, np.ndarray]]:
+    """Per seam ``(panel_a, edge_a, t_a, panel_b, edge_b, t_b)``: matching arc-length parameters on both edges."""
+    out = []
     for s in pattern.seams:
         ka, kb = pattern.panel_names.index(s.panel_a), pattern.panel_names.index(s.panel_b)
         la = pattern.panels[ka].edge_length(s.edge_a) * (s.range_a[1] - s.range_a[0])
         n = max(int(np.ceil(la / spacing)), 2)
         t = np.linspace(0.0, 1.0, n + 1)
-        params.setdefault((ka, s.edge_a), []).append(s.range_a[0] + (s.range_a[1] - s.range_a[0]) * t)
-        tb = t[::-1] if s.reverse else t
-        params.setdefault((kb, s.edge_b), []).append(s.range_b[0] + (s.range_b[1] - s.range_b[0]) * tb)
+        ta = s.range_a[0] + (s.range_a[1] - s.range_a[0]) * t
+        tb = s.range_b[0] + (s.range_b[1] - s.range_b[0]) * (t[::-1] if s.reverse else t)
+        out.append((ka, s.edge_a, ta, kb, s.edge_b, tb))
+    return out
+
+
+def _edge_params(pattern: Pattern, seams: list, spacing: float) -> dict[tuple[int, int], np.ndarray]:
+    """Arc-length parameters of the vertices on every panel edge (start included, end excluded).
+
+    Sewn edges carry the parameters of their seams, so both sides get the same samples.
+    """
+    params: dict[tuple[int, int], list[np.ndarray]] = {}
+    for ka, ea, ta, kb, eb, tb in seams:
+        params.setdefault((ka, ea), []).append(ta)
+        params.setdefault((kb, eb), []).append(tb)
     out = {}
     for k, panel in enumerate(pattern.panels):
         for e in range(len(panel.edges)):
@@ -134,7 +143,8 @@ def _edge_params(pattern: Pattern, spacing: float) -> dict[tuple[int, int], np.n
 
 def cloth_mesh(pattern: Pattern, settings: DrapeSettings = DrapeSettings()) -> ClothMesh:
     """Triangulate the panels with matching vertices along seams; place them in 3D (metres)."""
-    params = _edge_params(pattern, settings.spacing_cm)
+    seams = _seam_params(pattern, settings.spacing_cm)
+    params = _edge_params(pattern, seams, settings.spacing_cm)
     uvs, xyzs, faces, owner = [], [], [], []
     index: dict[tuple[int, int, float], int] = {}  # (panel, edge, t) -> global vertex
     offset = 0
@@ -155,18 +165,11 @@ def cloth_mesh(pattern: Pattern, settings: DrapeSettings = DrapeSettings()) -> C
         faces.append(f + offset)
         owner.append(np.full(len(uv), k))
         offset += len(uv)
-    pairs = []
-    for s in pattern.seams:
-        ka, kb = pattern.panel_names.index(s.panel_a), pattern.panel_names.index(s.panel_b)
-        la = pattern.panels[ka].edge_length(s.edge_a) * (s.range_a[1] - s.range_a[0])
-        n = max(int(np.ceil(la / settings.spacing_cm)), 2)
-        t = np.linspace(0.0, 1.0, n + 1)
-        ta = s.range_a[0] + (s.range_a[1] - s.range_a[0]) * t
-        tb = s.range_b[0] + (s.range_b[1] - s.range_b[0]) * (t[::-1] if s.reverse else t)
-        for x, y in zip(ta, tb, strict=True):
-            va = _vertex_at(index, pattern, ka, s.edge_a, x)
-            vb = _vertex_at(index, pattern, kb, s.edge_b, y)
-            pairs.append((va, vb))
+    pairs = [
+        (_vertex_at(index, pattern, ka, ea, x), _vertex_at(index, pattern, kb, eb, y))
+        for ka, ea, ta, kb, eb, tb in seams
+        for x, y in zip(ta, tb, strict=True)
+    ]
     return ClothMesh(np.concatenate(uvs), np.concatenate(xyzs), np.concatenate(faces), np.concatenate(owner),
                      np.unique(np.array(pairs, dtype=np.int64).reshape(-1, 2), axis=0))
 
