@@ -30,29 +30,25 @@ _AXES = {
 }
 
 
-def _visible_faces(screen_v3: np.ndarray, faces_f3: np.ndarray, size: int) -> np.ndarray:
+def _visible_faces(screen_v3: np.ndarray, faces_f3: np.ndarray, size: int) -> torch.Tensor:
     """``(size * size,)`` index of the nearest face at each pixel centre (``-1`` for background).
 
     ``screen_v3`` holds pixel ``x``, pixel ``y`` (down) and depth (larger is nearer).
     """
     tri = screen_v3[faces_f3]  # (F, 3, 3)
     coef, _ = barycentric_coefficients(tri[:, :, :2])
-    best = np.full(size * size, -np.inf)
-    face_at = np.full(size * size, -1, dtype=np.int64)
+    best = torch.full((size * size,), -torch.inf, dtype=torch.float64)
+    face_at = torch.full((size * size,), -1, dtype=torch.int64)
     depth_aff = np.einsum("fk,fkd->fd", tri[:, :, 2], coef)  # depth = a x + b y + c per face
     for face, row, j0, n in scanline_spans(tri[:, :, :2], coef, size):
         run, pi, pj = expand_spans(row, j0, n)
         f = face[run]
-        d = depth_aff[f, 0] * (pj + 0.5) + depth_aff[f, 1] * (pi + 0.5) + depth_aff[f, 2]
-        pix = pi * size + pj
-        order = np.lexsort((-d, pix))  # by pixel, nearest first
-        pix, f, d = pix[order], f[order], d[order]
-        first = np.ones(len(pix), dtype=bool)
-        first[1:] = pix[1:] != pix[:-1]
-        pix, f, d = pix[first], f[first], d[first]
-        nearer = d > best[pix]
-        best[pix[nearer]] = d[nearer]
-        face_at[pix[nearer]] = f[nearer]
+        d = torch.from_numpy(depth_aff[f, 0] * (pj + 0.5) + depth_aff[f, 1] * (pi + 0.5) + depth_aff[f, 2])
+        pix = torch.from_numpy(pi * size + pj)
+        best.scatter_reduce_(0, pix, d, reduce="amax")
+        # the nearest face of this chunk wins where it ties the running best (ties: any of them)
+        win = d >= best[pix]
+        face_at[pix[win]] = torch.from_numpy(f)[win]
     return face_at
 
 
@@ -98,7 +94,7 @@ def render_normals(
         sz = verts_v3 @ az
         with torch.no_grad():
             screen = torch.stack([sx, sy, sz], dim=1).detach().double().cpu().numpy()
-            face_at = torch.from_numpy(_visible_faces(screen, faces.cpu().numpy(), size)).to(verts_v3.device)
+            face_at = _visible_faces(screen, faces.cpu().numpy(), size).to(verts_v3.device)
         img = torch.zeros(size * size, 3, dtype=verts_v3.dtype, device=verts_v3.device)
         pix = torch.nonzero(face_at >= 0).squeeze(1)
         if len(pix):
