@@ -17,7 +17,14 @@ from diffgi.render import render_normals
 from diffgi.tessellate import tessellate
 
 
-def _meshes(gi: torch.Tensor, extractor: str):
+def extract_meshes(gi: torch.Tensor, extractor: str = "dms") -> list:
+    """The meshes of a batch of network-space geometry images ``(B, 4, R, R)``.
+
+    ``dms`` extracts the zero level of the boundary channel with differentiable
+    marching squares; ``tessellate`` (the occupancy baseline) triangulates the
+    pixels whose boundary channel is positive. Gradients reach the positions
+    (and, for DMS, the boundary channel).
+    """
     if extractor == "dms":
         return extract_batch(gi[:, 3], gi[:, :3])
     if extractor == "tessellate":
@@ -25,17 +32,22 @@ def _meshes(gi: torch.Tensor, extractor: str):
     raise ValueError(f"unknown extractor {extractor!r}; choose 'dms' or 'tessellate'")
 
 
-def normal_loss(pred: torch.Tensor, target: torch.Tensor, size: int = 128, extractor: str = "dms") -> torch.Tensor:
+def normal_loss(pred: torch.Tensor, target: torch.Tensor, size: int = 128, extractor: str = "dms",
+                target_extractor: str | None = None) -> torch.Tensor:
     """Mean L1 between the normal maps of the extracted meshes of ``pred`` and ``target`` ``(B, 4, R, R)``.
+
+    ``target_extractor`` (default: ``extractor``) lets the occupancy ablation
+    tessellate its prediction while rendering the same reference surface (the
+    DMS mesh of a TSDF target) as the TSDF variant.
 
     A reconstruction with no inside pixel contributes the L1 of the target's
     maps against an empty image (no gradient reaches it through the mesh).
     """
     with torch.no_grad():
         targets = [render_normals(m.verts_v3, m.faces_f3, size) if len(m.faces_f3) else None
-                   for m in _meshes(target, extractor)]
+                   for m in extract_meshes(target, target_extractor or extractor)]
     losses = []
-    for mesh, ref in zip(_meshes(pred, extractor), targets, strict=True):
+    for mesh, ref in zip(extract_meshes(pred, extractor), targets, strict=True):
         img = (render_normals(mesh.verts_v3, mesh.faces_f3, size) if len(mesh.faces_f3)
                else pred.new_zeros(4, size, size, 3))
         ref = ref if ref is not None else torch.zeros_like(img)
@@ -52,8 +64,14 @@ def vae_loss(
     l_kl: float = 1e-6,
     render_size: int = 128,
     extractor: str = "dms",
+    normal_target: torch.Tensor | None = None,
+    target_extractor: str | None = None,
 ) -> dict[str, torch.Tensor]:
-    """The loss terms and their weighted sum (key ``"total"``); ``l_normal = 0`` skips the rendering."""
+    """The loss terms and their weighted sum (key ``"total"``); ``l_normal = 0`` skips the rendering.
+
+    ``normal_target`` (default ``target``) is the image whose mesh, extracted
+    with ``target_extractor``, gives the reference normal maps.
+    """
     if pred.shape != target.shape or pred.dim() != 4 or pred.shape[1] != 4:
         raise ValueError(f"pred and target must both be (B, 4, R, R), got {tuple(pred.shape)} and "
                          f"{tuple(target.shape)}")
@@ -62,6 +80,10 @@ def vae_loss(
         "tsdf": (pred[:, 3] - target[:, 3]).abs().mean(),
         "kl": posterior.kl().mean() if posterior is not None else pred.new_zeros(()),
     }
-    terms["normal"] = normal_loss(pred, target, render_size, extractor) if l_normal > 0 else pred.new_zeros(())
+    if l_normal > 0:
+        ref = target if normal_target is None else normal_target
+        terms["normal"] = normal_loss(pred, ref, render_size, extractor, target_extractor)
+    else:
+        terms["normal"] = pred.new_zeros(())
     terms["total"] = terms["pos"] + l_tsdf * terms["tsdf"] + l_normal * terms["normal"] + l_kl * terms["kl"]
     return terms

@@ -1,0 +1,1 @@
+"""Pieces every training script shares: configs, torch.distributed, checkpoints, EMA, batches, TensorBoard."""

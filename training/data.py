@@ -1,0 +1,107 @@
+"""Geometry-image datasets made by ``training/make_dataset.py``: a manifest and one ``gi.exr`` per garment.
+
+Each item is the network input ``(4, R, R)`` (positions normalised by the
+garment's own centre and scale, the boundary channel as ``tsdf / truncation``
+or, for the occupancy ablation, as ``+-1``) and the TSDF reference of the
+same garment, from which evaluation extracts the ground-truth mesh.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import torch
+from torch.utils.data import Dataset
+
+from diffgi.geometry_image import GeometryImage
+from diffgi.models.gi_tensor import to_tensor
+
+BOUNDARIES = ("tsdf", "occupancy")
+
+
+def garment_folder(root: Path, entry: dict) -> Path:
+    """The folder of one manifest entry (synthetic ``gNNNNNN`` or a converted mesh's relative path)."""
+    if "source" in entry:
+        return root / "garments" / entry["source"]
+    return root / "garments" / f"g{entry['index']:06d}"
+
+
+def read_split(root: str | os.PathLike[str], split: str) -> list[Path]:
+    """The ``gi.exr`` files of the garments of ``split`` (``train``, ``val``, ``test`` or ``all``).
+
+    Raises:
+        FileNotFoundError: no ``manifest.json`` under ``root``.
+        ValueError: an unknown split.
+    """
+    root = Path(root)
+    manifest = root / "manifest.json"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"{root}: no manifest.json; make the dataset with training/make_dataset.py")
+    if split not in ("train", "val", "test", "all"):
+        raise ValueError(f"unknown split {split!r}; choose train, val, test or all")
+    entries = json.loads(manifest.read_text())["garments"]
+    return [garment_folder(root, e) / "gi.exr" for e in entries
+            if e.get("status") == "done" and (split == "all" or e.get("split") == split)]
+
+
+def boundary_channel(x: torch.Tensor, boundary: str) -> torch.Tensor:
+    """``x`` ``(..., 4, R, R)`` with its TSDF channel kept or replaced by the occupancy ``+-1``."""
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"unknown boundary {boundary!r}; choose {' or '.join(BOUNDARIES)}")
+    if boundary == "tsdf":
+        return x
+    out = x.clone()
+    out[..., 3, :, :] = torch.where(x[..., 3, :, :] > 0, 1.0, -1.0)
+    return out
+
+
+class GIDataset(Dataset):
+    """The geometry images of one split, as ``(input_4rr, reference_4rr)`` pairs.
+
+    An item is asked for by index, or by ``(index, k)`` for the image rotated
+    by ``k`` quarter turns in its plane (the charts keep their shapes and the
+    garment is the same; :class:`~training.common.batches.StepBatchSampler`
+    draws ``k`` with ``rot90=True``).
+
+    Args:
+        root: the dataset folder (holding ``manifest.json``).
+        split: ``train``, ``val``, ``test`` or ``all``.
+        boundary: ``tsdf`` (DiffGI) or ``occupancy`` (the binary-mask ablation).
+        limit: use at most this many garments (0: all).
+        cache: keep decoded images in memory after the first read.
+    """
+
+    def __init__(self, root: str | os.PathLike[str], split: str, boundary: str = "tsdf", limit: int = 0,
+                 cache: bool = True) -> None:
+        if boundary not in BOUNDARIES:
+            raise ValueError(f"unknown boundary {boundary!r}; choose {' or '.join(BOUNDARIES)}")
+        self.files = read_split(root, split)
+        if limit > 0:
+            self.files = self.files[:limit]
+        self.boundary, self.cache = boundary, cache
+        self._cache: dict[int, torch.Tensor] = {}
+        self.resolution = GeometryImage.load(self.files[0]).resolution if self.files else 0
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def reference(self, i: int) -> torch.Tensor:
+        """``(4, R, R)`` the TSDF tensor of garment ``i``, unrotated."""
+        if i in self._cache:
+            return self._cache[i]
+        gi = GeometryImage.load(self.files[i])
+        if gi.resolution != self.resolution:
+            raise ValueError(f"{self.files[i]}: {gi.resolution}^2, but the split is {self.resolution}^2")
+        x = to_tensor(gi)
+        if self.cache:
+            self._cache[i] = x
+        return x
+
+    def __getitem__(self, key: int | tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+        i, k = key if isinstance(key, tuple) else (key, 0)
+        ref = self.reference(i)
+        if k % 4:
+            ref = torch.rot90(ref, k, dims=(1, 2))
+        return boundary_channel(ref, self.boundary), ref
