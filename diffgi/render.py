@@ -52,11 +52,27 @@ def _visible_faces(screen_v3: np.ndarray, faces_f3: np.ndarray, size: int) -> to
     return face_at
 
 
+def nvdiffrast_available() -> bool:
+    """Whether the nvdiffrast backend can run here (the package imports and CUDA is present)."""
+    if not torch.cuda.is_available():
+        return False
+    try:
+        import nvdiffrast.torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def render_normals(
     verts_v3: torch.Tensor, faces_f3: torch.Tensor, size: int = 256, views: tuple[str, ...] = VIEWS,
-    smooth: bool = True,
+    smooth: bool = True, backend: str = "auto",
 ) -> torch.Tensor:
     """Normal maps of a mesh (positions already in the ``[-1, 1]`` reference cube).
+
+    ``backend``: ``torch`` (the scanline z-buffer here, any device),
+    ``nvdiffrast`` (CUDA hardware-style rasterisation; depths must stay within
+    ``[-2, 2]``) or ``auto`` (nvdiffrast for CUDA tensors when it imports).
+    The two agree except on edge pixels (tested where both run).
 
     Args:
         verts_v3: ``(V, 3)`` float positions (gradients flow to them).
@@ -64,6 +80,7 @@ def render_normals(
         size: image side in pixels.
         views: which of ``front``, ``back``, ``left``, ``right``.
         smooth: interpolate area-weighted vertex normals (else flat face normals).
+        backend: ``auto``, ``torch`` or ``nvdiffrast``.
 
     Returns:
         ``(len(views), size, size, 3)`` normals; zero where no face is seen.
@@ -80,11 +97,17 @@ def render_normals(
     unknown = [v for v in views if v not in _AXES]
     if unknown:
         raise ValueError(f"unknown view(s) {unknown}; choose from {', '.join(VIEWS)}")
+    if backend not in ("auto", "torch", "nvdiffrast"):
+        raise ValueError(f"unknown backend {backend!r}; choose auto, torch or nvdiffrast")
+    if backend == "nvdiffrast" and not nvdiffrast_available():
+        raise ValueError("the nvdiffrast backend needs CUDA and the nvdiffrast package (pip install nvdiffrast)")
     faces = faces_f3.to(torch.int64)
     tri = verts_v3[faces]  # (F, 3, 3)
     face_n = torch.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=1)  # area-weighted
-    if smooth:
-        vn = torch.zeros_like(verts_v3).index_add(0, faces.reshape(-1), face_n.repeat_interleave(3, dim=0))
+    vn = torch.zeros_like(verts_v3).index_add(0, faces.reshape(-1), face_n.repeat_interleave(3, dim=0)) \
+        if smooth else None
+    if backend == "nvdiffrast" or (backend == "auto" and verts_v3.is_cuda and nvdiffrast_available()):
+        return _render_nvdiffrast(verts_v3, faces, face_n, vn, size, views)
     out = []
     for view in views:
         ax, ay, az = (torch.tensor(a, dtype=verts_v3.dtype, device=verts_v3.device) for a in _AXES[view])
@@ -118,6 +141,32 @@ def render_normals(
             facing = torch.where(facing == 0, torch.ones_like(facing), facing)
             img = img.index_put((pix,), n * facing[:, None])
         out.append(img.view(size, size, 3))
+    return torch.stack(out)
+
+
+def _render_nvdiffrast(verts_v3, faces, face_n, vn, size: int, views: tuple[str, ...]) -> torch.Tensor:
+    """The same maps with nvdiffrast: one orthographic clip-space pass per view."""
+    import nvdiffrast.torch as dr
+
+    ctx = dr.RasterizeCudaContext(device=verts_v3.device)
+    tri32 = faces.to(torch.int32).contiguous()
+    out = []
+    for view in views:
+        ax, ay, az = (torch.tensor(a, dtype=verts_v3.dtype, device=verts_v3.device) for a in _AXES[view])
+        # clip space: x right, y up, depth smaller = nearer; w = 1 (orthographic)
+        pos = torch.stack([verts_v3 @ ax, verts_v3 @ ay, -0.5 * (verts_v3 @ az), torch.ones_like(verts_v3[:, 0])], 1)
+        rast, _ = dr.rasterize(ctx, pos[None].float().contiguous(), tri32, resolution=[size, size])
+        tri_id = rast[0, ..., 3].long() - 1  # (size, size), -1 for background
+        if vn is not None:
+            n, _ = dr.interpolate(vn[None].float().contiguous(), rast, tri32)
+            n = n[0]
+        else:
+            n = face_n.float()[tri_id.clamp_min(0)]
+        n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+        facing = torch.sign(n.detach() @ az.float())
+        facing = torch.where(facing == 0, torch.ones_like(facing), facing)
+        img = torch.where((tri_id >= 0)[..., None], n * facing[..., None], torch.zeros_like(n))
+        out.append(img.flip(0).to(verts_v3.dtype))  # nvdiffrast's row 0 is the bottom of the image
     return torch.stack(out)
 
 

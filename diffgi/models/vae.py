@@ -10,19 +10,19 @@ Weights live in a folder as ``config.json`` (layout and architecture) and
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from diffgi.models.serial import SerialMixin
+
 LAYOUTS: dict[str, dict] = {
     "sd15": {"block_out_channels": [128, 256, 512, 512], "layers_per_block": 2, "norm_num_groups": 32},
     "small": {"block_out_channels": [16, 48, 96, 128], "layers_per_block": 1, "norm_num_groups": 8},
     "tiny": {"block_out_channels": [8, 8, 16, 16], "layers_per_block": 1, "norm_num_groups": 4},
 }
-WEIGHTS, CONFIG = "model.safetensors", "config.json"
 
 
 def _autoencoder_config(layout: str, in_channels: int = 4) -> dict:
@@ -40,7 +40,7 @@ def _autoencoder_config(layout: str, in_channels: int = 4) -> dict:
     }
 
 
-class DiffGIVAE(nn.Module):
+class DiffGIVAE(SerialMixin, nn.Module):
     """The autoencoder and its layout name.
 
     ``encode(x)`` takes ``(B, 4, R, R)`` geometry images (positions normalised to
@@ -54,6 +54,7 @@ class DiffGIVAE(nn.Module):
 
         self.layout = layout
         self.ae = AutoencoderKL(**_autoencoder_config(layout))
+        self.register_config(layout=layout)
 
     def encode(self, x: torch.Tensor):
         """The posterior ``DiagonalGaussianDistribution`` of ``x`` ``(B, 4, R, R)``."""
@@ -73,21 +74,9 @@ class DiffGIVAE(nn.Module):
         z = post.sample() if sample else post.mode()
         return self.decode(z), post
 
-    def save_pretrained(self, folder: str | os.PathLike[str]) -> None:
-        """Write ``config.json`` and ``model.safetensors`` (atomically)."""
-        from safetensors.torch import save_file
-
-        from diffgi.atomic import atomic_path, write_text_atomic
-
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        with atomic_path(folder / WEIGHTS) as tmp:
-            save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(tmp))
-        write_text_atomic(folder / CONFIG, json.dumps({"model": "DiffGIVAE", "layout": self.layout}, indent=1) + "\n")
-
     @classmethod
     def from_pretrained(cls, folder: str | os.PathLike[str], layout: str | None = None) -> DiffGIVAE:
-        """Load a folder written by :meth:`save_pretrained`.
+        """Load a folder written by ``save_pretrained`` (``config.json`` + ``model.safetensors``).
 
         Args:
             folder: the model folder.
@@ -97,24 +86,7 @@ class DiffGIVAE(nn.Module):
             FileNotFoundError: missing folder, config or weights.
             ValueError: another model or layout, or weights that do not fit.
         """
-        from safetensors.torch import load_file
-
-        folder = Path(folder)
-        for name in (CONFIG, WEIGHTS):
-            if not (folder / name).is_file():
-                raise FileNotFoundError(f"{folder}: no {name}; not a DiffGI-VAE folder")
-        cfg = json.loads((folder / CONFIG).read_text())
-        if cfg.get("model") != "DiffGIVAE":
-            raise ValueError(f"{folder}: holds a {cfg.get('model')!r}, not a DiffGIVAE")
-        if layout is not None and cfg["layout"] != layout:
-            raise ValueError(f"{folder}: a {cfg['layout']!r} VAE, but a {layout!r} one was asked for")
-        model = cls(cfg["layout"])
-        state = load_file(str(folder / WEIGHTS))
-        try:
-            model.load_state_dict(state, strict=True)
-        except RuntimeError as exc:
-            raise ValueError(f"{folder}: the weights do not fit the {cfg['layout']!r} layout ({exc})") from exc
-        return model
+        return super().from_pretrained(folder, expect=None if layout is None else {"layout": layout})
 
     @classmethod
     def from_sd15(cls, path: str | os.PathLike[str] | None = None) -> DiffGIVAE:

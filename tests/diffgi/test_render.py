@@ -7,6 +7,7 @@ import pytest
 import torch
 import trimesh
 
+from diffgi import render
 from diffgi.render import VIEWS, normal_consistency, render_normals
 
 
@@ -88,3 +89,24 @@ def test_bad_input():
         render_normals(torch.full_like(v, float("nan")), f)
     with pytest.raises(ValueError, match="float"):
         render_normals(v.long(), f)
+
+
+@pytest.mark.skipif(not render.nvdiffrast_available(), reason="nvdiffrast and CUDA are not both present")
+def test_nvdiffrast_matches_the_torch_rasteriser():
+    verts, faces = _sphere()
+    v, f = verts.float().cuda(), faces.cuda()
+    a = render.render_normals(v, f, 128, backend="torch").cpu()
+    b = render.render_normals(v, f, 128, backend="nvdiffrast").cpu()
+    seen_a, seen_b = a.abs().sum(-1) > 0, b.abs().sum(-1) > 0
+    assert (seen_a != seen_b).float().mean() < 0.01  # coverage differs only on edge pixels
+    both = seen_a & seen_b
+    assert (a[both] - b[both]).abs().mean() < 0.01
+
+
+def test_backend_errors():
+    v, f = _sphere()
+    with pytest.raises(ValueError, match="unknown backend"):
+        render.render_normals(v, f, 16, backend="opengl")
+    if not render.nvdiffrast_available():
+        with pytest.raises(ValueError, match="needs CUDA and the nvdiffrast package"):
+            render.render_normals(v, f, 16, backend="nvdiffrast")

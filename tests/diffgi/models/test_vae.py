@@ -46,7 +46,7 @@ def test_save_and_load_are_exact(tmp_path, batch):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     with torch.no_grad():
         assert torch.allclose(vae(x, sample=False)[0], back(x, sample=False)[0], atol=1e-6)
-    with pytest.raises(ValueError, match="'tiny' VAE, but a 'small'"):
+    with pytest.raises(ValueError, match="layout='tiny', but layout='small' was asked for"):
         DiffGIVAE.from_pretrained(tmp_path / "vae", layout="small")
     (tmp_path / "vae" / "config.json").write_text(json.dumps({"model": "DiffGIVAE", "layout": "small"}))
     with pytest.raises(ValueError, match="do not fit"):

@@ -1,0 +1,14 @@
+"""Tiny models run on one torch thread: hand-offs cost more than they save, and stall when a core is busy."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
