@@ -18,8 +18,13 @@ from diffgi.geometry_image import GeometryImage
 from diffgi.tsdf import exact_tsdf, polygon_mask
 
 
-def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: int = 1024) -> GeometryImage:
+def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: int = 1024,
+                rotations: np.ndarray | None = None) -> GeometryImage:
     """Geometry image of a draped garment (a :class:`~diffgi.mesh.UVMesh` with pattern UVs, one group per panel).
+
+    ``rotations`` (``(C,)`` quarter turns, one per panel) turns the panels in
+    the layout before packing: the augmentation that re-lays out the same
+    garment.
 
     Raises:
         ValueError: the mesh's groups are not the pattern's panels.
@@ -27,7 +32,7 @@ def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: 
     if list(mesh.group_names) != pattern.panel_names:
         raise ValueError(f"the drape's groups {mesh.group_names} are not the panels {pattern.panel_names}")
     gi = mesh_to_gi(mesh, resolution=resolution, base_resolution=base_resolution, charts="groups",
-                    seams=seams_meta(pattern), source=pattern.name)
+                    seams=seams_meta(pattern), source=pattern.name, rotations=rotations)
     layout = gi.meta.layout
     factor = base_resolution / resolution
     seg, _ = outline_segments(pattern, layout, resolution)
