@@ -16,7 +16,7 @@ import torch
 from torch.utils.data import Dataset
 
 from diffgi.geometry_image import GeometryImage
-from diffgi.models.gi_tensor import to_tensor
+from diffgi.models.gi_tensor import FRAMES, to_tensor
 
 BOUNDARIES = ("tsdf", "occupancy")
 
@@ -69,14 +69,20 @@ class GIDataset(Dataset):
         root: the dataset folder (holding ``manifest.json``).
         split: ``train``, ``val``, ``test`` or ``all``.
         boundary: ``tsdf`` (DiffGI) or ``occupancy`` (the binary-mask ablation).
+        frame: positions in each ``garment``'s own box, or in the fixed ``body``
+            frame (synthetic drapes on the standard mannequin; what the drape
+            generators need).
         limit: use at most this many garments (0: all).
         cache: keep decoded images in memory after the first read.
     """
 
     def __init__(self, root: str | os.PathLike[str], split: str, boundary: str = "tsdf", limit: int = 0,
-                 cache: bool = True) -> None:
+                 cache: bool = True, frame: str = "garment") -> None:
         if boundary not in BOUNDARIES:
             raise ValueError(f"unknown boundary {boundary!r}; choose {' or '.join(BOUNDARIES)}")
+        if frame not in FRAMES:
+            raise ValueError(f"unknown position frame {frame!r}; choose {' or '.join(FRAMES)}")
+        self.frame = frame
         self.files = read_split(root, split)
         if limit > 0:
             self.files = self.files[:limit]
@@ -94,7 +100,7 @@ class GIDataset(Dataset):
         gi = GeometryImage.load(self.files[i])
         if gi.resolution != self.resolution:
             raise ValueError(f"{self.files[i]}: {gi.resolution}^2, but the split is {self.resolution}^2")
-        x = to_tensor(gi)
+        x = to_tensor(gi, self.frame)
         if self.cache:
             self._cache[i] = x
         return x

@@ -31,20 +31,22 @@ from training.data import BOUNDARIES, GIDataset
 PAPER_RECON = {"CD (1e-3)": 0.46, "EMD": 0.16, "JSD (1e-3)": 1.24, "NC": 0.96}
 
 
-def trained_boundary(folder: Path) -> str | None:
-    """The ``data.boundary`` a model folder was trained with, from its checkpoint or run config."""
-    for candidate in (folder.parent / "state.json", folder.parent.parent.parent / "config.json"):
+def trained_data(folder: Path, key: str) -> str | None:
+    """A ``data`` setting (``boundary``, ``frame``) a model folder was trained with, from its checkpoint or run."""
+    for candidate in (folder.parent / "state.json", folder.parent.parent.parent / "config.json",
+                      folder / "training.json"):
         if candidate.is_file():
             cfg = json.loads(candidate.read_text())
             cfg = cfg.get("config", cfg)
-            if isinstance(cfg.get("data"), dict) and cfg["data"].get("boundary") in BOUNDARIES:
-                return cfg["data"]["boundary"]
+            if isinstance(cfg.get("data"), dict) and key in cfg["data"]:
+                return cfg["data"][key]
     return None
 
 
 def evaluate_recon(model_path: str | Path, data: str | Path, split: str = "test", limit: int = 0,
                    boundary: str | None = None, settings: recon.ScoreSettings | None = None,
-                   batch: int = 4, device: str = "cpu", progress: bool = True) -> dict[str, float]:
+                   batch: int = 4, device: str = "cpu", progress: bool = True,
+                   frame: str | None = None) -> dict[str, float]:
     """Mean Table 1 scores of a VAE on a split (also ``F1``, ``HD``, ``empty`` and ``garments``).
 
     Raises:
@@ -53,9 +55,12 @@ def evaluate_recon(model_path: str | Path, data: str | Path, split: str = "test"
     """
     settings = settings or recon.ScoreSettings()
     folder = model_folder(model_path)
-    boundary = boundary or trained_boundary(folder) or "tsdf"
+    boundary = boundary or trained_data(folder, "boundary") or "tsdf"
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"boundary {boundary!r}: choose {' or '.join(BOUNDARIES)}")
+    frame = frame or trained_data(folder, "frame") or "garment"
     vae = DiffGIVAE.from_pretrained(folder).to(device).eval()
-    ds = GIDataset(data, split, boundary, limit, cache=False)
+    ds = GIDataset(data, split, boundary, limit, cache=False, frame=frame)
     if len(ds) == 0:
         raise ValueError(f"{data}: the {split!r} split has no garments")
     rows = []

@@ -45,7 +45,8 @@ from training.data import GIDataset
 
 DEFAULTS: dict = {
     "run": {"out": "runs/vae", "device": "auto", "seed": 0},
-    "data": {"root": "data/synthetic", "boundary": "tsdf", "rot90": True, "limit": 0, "workers": 0},
+    "data": {"root": "data/synthetic", "boundary": "tsdf", "frame": "garment", "rot90": True, "limit": 0,
+             "workers": 0},
     "model": {"layout": "small", "sd15_path": ""},
     "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0},
     "train": {"steps": 20000, "batch_size": 8, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500,
@@ -111,10 +112,11 @@ def train(cfg: dict, resume: bool = False) -> Path:
     t_cfg, l_cfg, log = cfg["train"], cfg["loss"], cfg["log"]
     boundary = cfg["data"]["boundary"]
     torch.manual_seed(cfg["run"]["seed"] + ctx.rank)
-    train_set = GIDataset(cfg["data"]["root"], "train", boundary, cfg["data"]["limit"])
+    frame = cfg["data"]["frame"]
+    train_set = GIDataset(cfg["data"]["root"], "train", boundary, cfg["data"]["limit"], frame=frame)
     if len(train_set) == 0:
         raise ValueError(f"{cfg['data']['root']}: the train split is empty; make a dataset first")
-    val_set = GIDataset(cfg["data"]["root"], "val", boundary, log["val_limit"]) if ctx.main else None
+    val_set = GIDataset(cfg["data"]["root"], "val", boundary, log["val_limit"], frame=frame) if ctx.main else None
     vae = build_model(cfg).to(ctx.device).train()
     opt = torch.optim.AdamW(vae.parameters(), lr=t_cfg["lr"], weight_decay=t_cfg["weight_decay"])
     ema = EMA(vae, t_cfg["ema_decay"])

@@ -10,6 +10,7 @@ import sys
 import pytest
 import torch
 
+from diffgi.geometry_image import GeometryImage
 from diffgi.models.vae import DiffGIVAE
 from training import ablation, evaluate, train_vae
 from training.common.checkpoint import latest_checkpoint
@@ -43,6 +44,11 @@ def test_dataset_items(gi_dataset):
     occ = boundary_channel(ref, "occupancy")
     assert set(occ[3].unique().tolist()) == {-1.0, 1.0} and torch.equal(occ[:3], ref[:3])
     assert torch.equal(occ[3] > 0, ref[3] > 0)
+    body, _ = GIDataset(gi_dataset, "train", frame="body")[0]
+    gi = GeometryImage.load(ds.files[0])
+    assert torch.allclose(body[1], torch.from_numpy(gi.position[1]) - 1.0) and torch.equal(body[3], ref[3])
+    with pytest.raises(ValueError, match="unknown position frame"):
+        GIDataset(gi_dataset, "train", frame="world")
     with pytest.raises(FileNotFoundError, match="no manifest.json"):
         GIDataset(gi_dataset / "garments", "train")
     with pytest.raises(ValueError, match="unknown split"):
@@ -125,7 +131,8 @@ def test_evaluate_and_ablation_tables(gi_dataset, tmp_path, capsys):
     # the occupancy variants trained on +-1 boundary channels and without the normal term where asked
     assert _events(out / "occ").Scalars("train/normal")[-1].value == 0
     assert _events(out / "occ+normal").Scalars("train/normal")[-1].value > 0
-    assert evaluate.trained_boundary(latest_checkpoint(out / "occ") / "ema") == "occupancy"
+    assert evaluate.trained_data(latest_checkpoint(out / "occ") / "ema", "boundary") == "occupancy"
+    assert evaluate.trained_data(latest_checkpoint(out / "occ") / "ema", "frame") == "garment"
 
 
 def test_torchrun_two_processes(gi_dataset, tmp_path):

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import distance_to_mesh
 
 from diffgi.dms import extract
 from diffgi.garment import templates
 from diffgi.garment.drape_gi import drape_to_gi
 from diffgi.garment.layout import flat_mesh
-from helpers import distance_to_mesh
 
 
 @pytest.fixture(scope="module")
