@@ -3,6 +3,13 @@
     diffgi convert MESH OUT.exr [--resolution 256] [--preview PNG]
     diffgi convert MESH_DIR OUT_DIR [--preview PNG_DIR]     (a progress bar, one EXR per mesh)
     diffgi extract GI.exr OUT.obj [--eps 1e-5]              (differentiable marching squares)
+    diffgi drape PATTERN OUT.obj [--weights DIR] [--steps N] [--seed S] [--gi OUT.exr]
+    diffgi generate --label NAME OUT.obj   |   diffgi generate --image NORMALS.png OUT.obj
+
+``drape`` reads a native pattern, a GarmentCode specification or a DXF-AAMA
+file (told apart by content) and drapes it with the shipped weights (or
+``--weights``); ``generate`` makes a garment from a family name or a
+front-view normal map.
 
 Errors are one line on stderr and exit code 2; no partial output is left.
 """
@@ -39,7 +46,87 @@ def _build_parser() -> argparse.ArgumentParser:
     ext.add_argument("gi", type=Path, help="a geometry image EXR")
     ext.add_argument("out", type=Path, help="output OBJ (v, vt, one g per chart)")
     ext.add_argument("--eps", type=float, default=1e-5, help="regulariser of the crossing formula")
+    drp = sub.add_parser("drape", help="drape a sewing pattern with the learned model (OBJ with UVs and panels)")
+    drp.add_argument("pattern", type=Path, help="native pattern JSON, GarmentCode specification or DXF-AAMA")
+    drp.add_argument("out", type=Path, help="output OBJ (pattern-cm UVs, one g per panel)")
+    drp.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
+    drp.add_argument("--steps", type=int, help="sampler steps (default: the pipeline's)")
+    drp.add_argument("--seed", type=int, default=0)
+    drp.add_argument("--no-weld", action="store_true", help="keep the panels apart (no seam welding)")
+    drp.add_argument("--decoded-boundary", action="store_true", help="use the decoded TSDF, not the pattern's")
+    drp.add_argument("--gi", type=Path, help="also write the geometry image (EXR)")
+    gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
+    what = gen.add_mutually_exclusive_group(required=True)
+    what.add_argument("--label", help="a garment family (tee, shirt, dress, skirt, trousers)")
+    what.add_argument("--image", type=Path, help="a front-view normal map (RGB PNG)")
+    gen.add_argument("out", type=Path, help="output OBJ")
+    gen.add_argument("--weights", type=Path, help="a pipeline folder (default: the shipped weights)")
+    gen.add_argument("--steps", type=int)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--guidance", type=float, help="classifier-free guidance scale")
     return parser
+
+
+def _check_obj(out: Path) -> None:
+    if out.suffix.lower() != ".obj":
+        raise ValueError(f"{out}: give an .obj output file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+
+def _report(result, out: Path) -> str:
+    t = result.timings
+    return (f"{len(result.mesh.verts_v3)} vertices, {len(result.mesh.faces_f3)} faces, "
+            f"{len(result.mesh.group_names)} panels in {t.get('total', 0.0) * 1e3:.0f} ms -> {out}")
+
+
+def _drape(args: argparse.Namespace) -> int:
+    from diffgi.garment.io import load_any
+    from diffgi.obj_io import write_obj
+    from diffgi.pipeline import DrapePipeline
+
+    _check_obj(args.out)
+    pattern = load_any(args.pattern)
+    pipe = DrapePipeline.from_pretrained(args.weights)
+    result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
+                  weld=not args.no_weld)
+    write_obj(args.out, result.mesh, comment=f"diffgi drape {args.pattern.name} seed {args.seed}")
+    if args.gi is not None:
+        result.gi.save(args.gi)
+    print(f"{args.pattern.name}: " + _report(result, args.out))
+    return 0
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from diffgi.obj_io import write_obj
+    from diffgi.pipeline import ImagePipeline, LabelPipeline
+
+    _check_obj(args.out)
+    if args.label is not None:
+        result = LabelPipeline.from_pretrained(args.weights)(args.label, args.seed, args.steps, args.guidance)
+        what = f"label {args.label}"
+    else:
+        image = _read_rgb(args.image)  # check the input before loading any weights
+        result = ImagePipeline.from_pretrained(args.weights)(image, args.seed, args.steps, args.guidance)
+        what = f"image {args.image.name}"
+    write_obj(args.out, result.mesh, comment=f"diffgi generate {what} seed {args.seed}")
+    print(f"{what}: " + _report(result, args.out))
+    return 0
+
+
+def _read_rgb(path: Path):
+    """An ``(H, W, 3)`` uint8 image (alpha dropped); ValueError for grey or unreadable files."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such image")
+    buf = oiio.ImageBuf(str(path))
+    if buf.has_error:
+        raise ValueError(f"{path}: not a readable image ({buf.geterror()})")
+    px = buf.get_pixels(oiio.UINT8)
+    if px.ndim != 3 or px.shape[2] < 3:
+        raise ValueError(f"{path}: a {px.shape[2] if px.ndim == 3 else 1}-channel image; give an RGB normal map")
+    return np.ascontiguousarray(px[:, :, :3])
 
 
 def _extract(args: argparse.Namespace) -> int:
@@ -134,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
             return _convert(args)
         if args.command == "extract":
             return _extract(args)
+        if args.command == "drape":
+            return _drape(args)
+        if args.command == "generate":
+            return _generate(args)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"diffgi: error: {exc}", file=sys.stderr)
         return 2

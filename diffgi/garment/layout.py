@@ -96,3 +96,41 @@ def flat_mesh(pattern: Pattern, max_area: float = 4.0) -> UVMesh:
     for k, (uv, faces) in enumerate(panel_triangles(pattern, max_area)):
         parts.append((pattern.panels[k].name, uv, placed_positions(pattern, k, uv), faces))
     return merge_panels(parts)
+
+
+def keep_layout(old: Layout, pattern: Pattern) -> Layout | None:
+    """The previous layout re-used for an edited pattern, or ``None`` if the edit does not fit in it.
+
+    Unchanged panels keep their placement exactly (so the latent outside an
+    edited panel still describes the same pixels). An edited panel keeps its
+    box's corner and rotation; its box may grow as long as it stays on the
+    canvas and clear of the other boxes by the layout's padding.
+    """
+    if [c.name for c in old.charts] != pattern.panel_names:
+        return None
+    charts, boxes = [], []
+    for c, panel in zip(old.charts, pattern.panels, strict=True):
+        o = panel.outline()
+        lo, hi = o.min(axis=0), o.max(axis=0)
+        if np.all(lo >= np.asarray(c.uv_min) - 1e-9) and np.all(hi <= np.asarray(c.uv_max) + 1e-9):
+            charts.append(c)
+        else:
+            charts.append(type(c)(c.name, (float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])), c.rotation,
+                                  c.offset))
+        w = (charts[-1].uv_max[0] - charts[-1].uv_min[0]) * old.px_per_uv
+        h = (charts[-1].uv_max[1] - charts[-1].uv_min[1]) * old.px_per_uv
+        w, h = (h, w) if charts[-1].rotation % 2 else (w, h)
+        boxes.append((c.offset[0], c.offset[1], c.offset[0] + w, c.offset[1] + h))
+    half = old.padding / 2
+    for k, (x0, y0, x1, y1) in enumerate(boxes):
+        if x0 < half - 1e-6 or y0 < half - 1e-6 or x1 > old.resolution - half + 1e-6 or \
+                y1 > old.resolution - half + 1e-6:
+            return None
+        for q in range(k + 1, len(boxes)):
+            a0, b0, a1, b1 = boxes[q]
+            if x0 < a1 + old.padding - 1e-6 and a0 < x1 + old.padding - 1e-6 and \
+                    y0 < b1 + old.padding - 1e-6 and b0 < y1 + old.padding - 1e-6:
+                if charts[k] is old.charts[k] and charts[q] is old.charts[q]:
+                    continue  # both unchanged: as they were
+                return None
+    return Layout(old.resolution, old.px_per_uv, old.padding, tuple(charts), old.fill_ratio)

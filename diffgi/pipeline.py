@@ -1,0 +1,445 @@
+"""Generation pipelines: condition -> latent -> VAE decode -> GeometryImage -> DMS -> welded mesh.
+
+- :class:`DrapePipeline`: a drawn sewing pattern -> its draped garment (UNet-Tiny
+  on the pattern's exact TSDF). The decoded TSDF is replaced by the pattern's own
+  (switchable), so the garment's edges are exactly the drawn edges; sewn edges
+  are welded; local edits re-sample only inside a latent mask.
+- :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG).
+- :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens).
+
+A pipeline folder holds ``pipeline.json`` (task, sampler, latent statistics,
+labels, frame), ``vae/`` and ``generator/`` (``config.json`` +
+``model.safetensors`` each) and, for images, ``dino/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from diffgi import flow
+from diffgi.atomic import write_text_atomic
+from diffgi.charts import Layout
+from diffgi.dms import extract
+from diffgi.geometry_image import GeometryImage, GIMeta
+from diffgi.mesh import UVMesh
+from diffgi.models.gi_tensor import BODY_FRAME
+from diffgi.models.vae import DiffGIVAE
+
+CONFIG = "pipeline.json"
+TASKS = ("occupancy", "label", "image")
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """How a pipeline samples and decodes (stored as ``pipeline.json``)."""
+
+    task: str
+    steps: int = 4
+    method: str = "euler"
+    guidance: float = 1.0
+    condition: str = "tsdf"  # occupancy task: the pattern's exact TSDF / truncation, or its +-1 occupancy
+    latent_shift: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    latent_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    labels: tuple[str, ...] = ()
+    resolution: int = 256
+    base_resolution: int = 1024
+    truncation: float = 15.0
+    frame_center: tuple[float, float, float] = BODY_FRAME[0]
+    frame_scale: float = BODY_FRAME[1]
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"unknown pipeline task {self.task!r}; choose {', '.join(TASKS)}")
+        if self.steps < 1:
+            raise ValueError(f"steps must be at least 1, got {self.steps}")
+        if self.condition not in ("tsdf", "occupancy"):
+            raise ValueError(f"condition {self.condition!r}: choose tsdf or occupancy")
+
+    @classmethod
+    def from_json(cls, text: str) -> PipelineConfig:
+        d = json.loads(text)
+        d.pop("pipeline", None)
+        for key in ("latent_shift", "latent_scale", "labels", "frame_center"):
+            if key in d:
+                d[key] = tuple(d[key])
+        return cls(**d)
+
+
+@dataclass
+class GarmentResult:
+    """A generated garment.
+
+    Attributes:
+        mesh: the garment (metres, Y up), one group per panel; UVs are pattern
+            centimetres for a drape, canvas ``[0, 1]`` otherwise.
+        gi: the decoded geometry image (positions in metres).
+        latent: ``(1, 4, h, w)`` the normalised latent (for local edits).
+        layout: the chart layout the garment was made in.
+        timings: seconds per stage (``sampling``, ``decode``, ``dms``, ``weld``, ``total``).
+        seam_gap: per-seam maximum 3D gap in metres before welding (empty if none).
+    """
+
+    mesh: UVMesh
+    gi: GeometryImage
+    latent: torch.Tensor
+    layout: Layout | None
+    timings: dict[str, float] = field(default_factory=dict)
+    seam_gap: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class _Pipeline:
+    """Shared: the folder format, the sampler call and the decoding of a latent."""
+
+    default_folder: str
+
+    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig) -> None:
+        self.vae = vae.eval()
+        self.generator = generator.eval()
+        self.config = config
+
+    # -- folders ---------------------------------------------------------------------------------------------
+    def save_pretrained(self, folder: str | os.PathLike[str]) -> None:
+        """Write ``pipeline.json``, ``vae/`` and ``generator/``."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        self.vae.save_pretrained(folder / "vae")
+        self.generator.save_pretrained(folder / "generator")
+        self._save_extra(folder)
+        write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
+                                                      indent=1) + "\n")
+
+    def _save_extra(self, folder: Path) -> None:
+        pass
+
+    @classmethod
+    def from_pretrained(cls, folder: str | os.PathLike[str] | None = None):
+        """Load a pipeline folder (default: the weights shipped in ``resources/weights``).
+
+        Raises:
+            FileNotFoundError: a missing folder or part of it.
+            ValueError: a folder of another pipeline, or parts that do not fit together.
+        """
+        folder = Path(folder) if folder is not None else default_weights() / cls.default_folder
+        path = folder / CONFIG
+        if not path.is_file():
+            raise FileNotFoundError(f"{folder}: no {CONFIG}; not a pipeline folder")
+        d = json.loads(path.read_text())
+        if d.get("pipeline") != cls.__name__:
+            raise ValueError(f"{folder}: a {d.get('pipeline')!r} folder, but a {cls.__name__} was asked for")
+        config = PipelineConfig.from_json(path.read_text())
+        vae = DiffGIVAE.from_pretrained(folder / "vae")
+        generator = cls._generator_class().from_pretrained(folder / "generator")
+        return cls._assemble(folder, vae, generator, config)
+
+    @classmethod
+    def _assemble(cls, folder: Path, vae, generator, config):
+        return cls(vae, generator, config)
+
+    # -- stages ----------------------------------------------------------------------------------------------
+    def _noise(self, seed: int) -> torch.Tensor:
+        h = self.config.resolution // 8
+        return flow.noise_like((1, 4, h, h), seed)
+
+    @torch.no_grad()
+    def _sample(self, noise: torch.Tensor, cond: dict, uncond: dict | None, steps: int | None,
+                mask: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
+        c = self.config
+        guidance = c.guidance if uncond is not None else 1.0
+        return flow.sample(self.generator, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
+                           guidance=guidance, mask=mask, reference=reference)
+
+    @torch.no_grad()
+    def _decode(self, z: torch.Tensor) -> torch.Tensor:
+        c = self.config
+        shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)
+        scale = torch.tensor(c.latent_scale, dtype=z.dtype).view(1, -1, 1, 1)
+        return self.vae.decode(z * scale + shift)[0]
+
+    def _positions(self, x: torch.Tensor) -> np.ndarray:
+        c = self.config
+        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+        return x[:3].numpy().astype(np.float32) * np.float32(c.frame_scale) + center
+
+    def _meta(self, layout: Layout | None, seams: tuple[dict, ...], source: str) -> GIMeta:
+        c = self.config
+        charts = layout.charts if layout is not None else ()
+        return GIMeta(resolution=c.resolution, base_resolution=c.base_resolution, truncation=c.truncation,
+                      tsdf_method="exact", px_per_uv=layout.px_per_uv if layout else 1.0,
+                      padding=layout.padding if layout else 0.0, fill_ratio=layout.fill_ratio if layout else 0.0,
+                      charts=charts, seams=seams, center=tuple(c.frame_center), scale=float(c.frame_scale),
+                      source=source)
+
+
+def default_weights() -> Path:
+    """The folder of the shipped weights (``resources/weights``)."""
+    return Path(__file__).resolve().parents[1] / "resources" / "weights"
+
+
+def _timed(timings: dict[str, float], stage: str, t0: float) -> float:
+    now = time.perf_counter()
+    timings[stage] = timings.get(stage, 0.0) + now - t0
+    return now
+
+
+def _free_garment(pipe: _Pipeline, z: torch.Tensor, timings: dict[str, float], t0: float,
+                  weld_tolerance: float, source: str) -> GarmentResult:
+    """Decode the latent of a garment that has no pattern: its charts are the TSDF's connected components.
+
+    ``t0`` is when the whole call started (for ``timings["total"]``).
+    """
+    from scipy import ndimage
+
+    from diffgi.charts import ChartPlacement
+
+    t = time.perf_counter()
+    x = pipe._decode(z)
+    t = _timed(timings, "decode", t)
+    tsdf = (x[3].clamp(-1, 1) * pipe.config.truncation).numpy().astype(np.float32)
+    comp, n = ndimage.label(tsdf > 0)
+    charts = tuple(ChartPlacement(f"chart_{k}", (0.0, 0.0), (1.0, 1.0), 0, (0.0, 0.0)) for k in range(n))
+    meta = replace(pipe._meta(None, (), source), charts=charts)
+    gi = GeometryImage(pipe._positions(x), tsdf, (comp - 1).astype(np.int32), meta)
+    dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
+    if len(dms.faces_f3) == 0:
+        raise ValueError("the generated garment has no surface; try another seed or more steps")
+    mesh = dms.to_uvmesh(meta.chart_names)
+    t = _timed(timings, "dms", t)
+    if weld_tolerance > 0:
+        from diffgi.seams import weld_by_proximity
+
+        mesh, _ = weld_by_proximity(mesh, weld_tolerance)
+    _timed(timings, "weld", t)
+    timings["total"] = time.perf_counter() - t0
+    return GarmentResult(mesh, gi, z, None, timings)
+
+
+class LabelPipeline(_Pipeline):
+    """A garment family name -> a garment, with classifier-free guidance."""
+
+    default_folder = "label"
+
+    @staticmethod
+    def _generator_class():
+        from diffgi.models.dit import LabelDiT
+
+        return LabelDiT
+
+    def __call__(self, label: str, seed: int = 0, steps: int | None = None, guidance: float | None = None,
+                 weld_tolerance: float = 0.004) -> GarmentResult:
+        """Generate one garment of class ``label``.
+
+        Raises:
+            ValueError: a label the model does not know (the message lists the known ones).
+        """
+        from diffgi.models.conditioning import LabelVocabulary
+
+        vocab = LabelVocabulary(self.config.labels)
+        index = vocab.index(label)
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {}
+        cond = {"labels": torch.tensor([index])}
+        uncond = {"labels": torch.tensor([vocab.null_index])}
+        pipe = self if guidance is None else _with(self, guidance=guidance)
+        z = pipe._sample(self._noise(seed), cond, uncond if pipe.config.guidance != 1.0 else None, steps)
+        _timed(timings, "sampling", t0)
+        return _free_garment(self, z, timings, t0, weld_tolerance, f"label:{label}")
+
+
+class ImagePipeline(_Pipeline):
+    """A front-view normal map (``(H, W, 3)`` uint8) -> a garment, through DINOv2 tokens."""
+
+    default_folder = "image"
+
+    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig, encoder) -> None:
+        super().__init__(vae, generator, config)
+        self.encoder = encoder
+
+    @staticmethod
+    def _generator_class():
+        from diffgi.models.dit import ImageDiT
+
+        return ImageDiT
+
+    def _save_extra(self, folder: Path) -> None:
+        self.encoder.model.save_pretrained(str(folder / "dino"), safe_serialization=True)
+
+    @classmethod
+    def _assemble(cls, folder: Path, vae, generator, config):
+        from diffgi.models.conditioning import DinoEncoder
+
+        return cls(vae, generator, config, DinoEncoder.from_pretrained(folder / "dino"))
+
+    def __call__(self, image: np.ndarray, seed: int = 0, steps: int | None = None, guidance: float | None = None,
+                 weld_tolerance: float = 0.004) -> GarmentResult:
+        """Generate the garment seen in ``image``.
+
+        Raises:
+            ValueError: an image of the wrong shape, dtype or mode.
+        """
+        image = np.asarray(image)
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise ValueError(f"expected an (H, W, 3) uint8 RGB normal map, got {image.shape} {image.dtype}")
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {}
+        with torch.no_grad():
+            tokens = self.encoder.encode(image[None])
+        pipe = self if guidance is None else _with(self, guidance=guidance)
+        uncond = {"tokens": torch.zeros_like(tokens)} if pipe.config.guidance != 1.0 else None
+        z = pipe._sample(self._noise(seed), {"tokens": tokens}, uncond, steps)
+        _timed(timings, "sampling", t0)
+        return _free_garment(self, z, timings, t0, weld_tolerance, "image")
+
+
+def _with(pipe: _Pipeline, **changes) -> _Pipeline:
+    """A shallow copy of a pipeline with some sampler settings changed."""
+    import copy
+
+    other = copy.copy(pipe)
+    other.config = replace(pipe.config, **changes)
+    return other
+
+
+@dataclass(frozen=True)
+class Edit:
+    """A local edit: re-drape only the changed panels of a previous result, the rest held to its latent."""
+
+    previous: GarmentResult
+    panels: tuple[str, ...]
+
+
+class DrapePipeline(_Pipeline):
+    """A sewing pattern -> its draped garment (UNet-Tiny on the pattern's exact TSDF)."""
+
+    default_folder = "drape"
+
+    @staticmethod
+    def _generator_class():
+        from diffgi.models.unet import UNetTiny
+
+        return UNetTiny
+
+    def condition(self, pattern, layout: Layout | None = None) -> tuple[torch.Tensor, np.ndarray, np.ndarray, Layout]:
+        """The generator's condition for a pattern.
+
+        Returns:
+            ``(cond_11rr, tsdf_rr, chart_rr, layout)``: the map the UNet sees
+            (``tsdf / truncation`` or ``+-1``), the exact TSDF in base pixels,
+            the panel index of every pixel (``-1`` outside) and the layout.
+
+        Raises:
+            ValueError: an empty pattern.
+        """
+        from diffgi.garment.layout import chart_map, pattern_layout, pattern_tsdf
+
+        if not pattern.panels:
+            raise ValueError("the pattern has no panels; draw or load one first")
+        c = self.config
+        layout = layout or pattern_layout(pattern, c.base_resolution)
+        tsdf = pattern_tsdf(pattern, layout, c.resolution, c.truncation)
+        chart = np.where(tsdf > 0, chart_map(pattern, layout, c.resolution), -1).astype(np.int32)
+        if not (tsdf > 0).any():
+            raise ValueError("the pattern's panels cover no pixel of the canvas; are they degenerate?")
+        m = np.clip(tsdf / c.truncation, -1, 1) if c.condition == "tsdf" else np.where(tsdf > 0, 1.0, -1.0)
+        return torch.from_numpy(m.astype(np.float32))[None, None], tsdf, chart, layout
+
+    def edit_mask(self, charts: list[np.ndarray], panels: list[int], grow: int = 1) -> torch.Tensor:
+        """``(1, 1, h, w)`` latent mask (1 = re-sample) over the pixels of ``panels`` in any of the chart maps
+        (before and after the edit), grown by ``grow`` latent cells."""
+        from scipy import ndimage
+
+        h = self.config.resolution // 8
+        hit = np.logical_or.reduce([np.isin(c, panels) for c in charts])
+        sel = hit.reshape(h, 8, h, 8).any(axis=(1, 3))
+        if grow > 0:
+            sel = ndimage.binary_dilation(sel, iterations=grow)
+        return torch.from_numpy(sel.astype(np.float32))[None, None]
+
+    def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
+                 weld: bool = True, edit: Edit | None = None) -> GarmentResult:
+        """Drape a pattern.
+
+        Args:
+            pattern: a :class:`~diffgi.garment.pattern.Pattern`.
+            seed: the noise seed (the same seed gives the same garment).
+            steps: sampler steps (default the pipeline's).
+            exact_boundary: replace the decoded TSDF by the pattern's exact one.
+            weld: weld the sewn edges into one connected mesh.
+            edit: re-sample only the edited panels of a previous result (same
+                seed, same layout when the edit fits in it; else a full drape).
+
+        Raises:
+            ValueError: an empty or degenerate pattern.
+        """
+        from diffgi.garment.layout import keep_layout, seams_meta
+
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {}
+        kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
+        cond, tsdf, chart, layout = self.condition(pattern, kept)
+        noise = self._noise(seed)
+        mask = reference = None
+        if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
+            names = pattern.panel_names
+            mask = self.edit_mask([chart, edit.previous.gi.chart], [names.index(p) for p in edit.panels if p in names])
+            reference = edit.previous.latent
+        t = _timed(timings, "condition", t0)
+        z = self._sample(noise, {"occupancy": cond}, None, steps, mask, reference)
+        t = _timed(timings, "sampling", t)
+        x = self._decode(z)
+        t = _timed(timings, "decode", t)
+        pos = self._positions(x)
+        if not exact_boundary:
+            tsdf = (x[3].clamp(-1, 1) * self.config.truncation).numpy().astype(np.float32)
+            chart = _nearest_chart(chart, tsdf)
+        gi = GeometryImage(pos, tsdf.astype(np.float32), chart, self._meta(layout, seams_meta(pattern), pattern.name))
+        dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
+        if len(dms.faces_f3) == 0:
+            raise ValueError("the drape has no surface; the pattern's panels are too small for the canvas")
+        t = _timed(timings, "dms", t)
+        gap = np.zeros(0)
+        if weld and pattern.seams:
+            from diffgi import seams
+
+            mesh, report = seams.weld(dms, pattern, layout, self.config.resolution)
+            gap = np.asarray(report.gap_before_max_m)
+        else:
+            mesh = dms.to_uvmesh(pattern.panel_names)
+        mesh = _pattern_uvs(mesh, layout, self.config.resolution, pattern.panel_names)
+        _timed(timings, "weld", t)
+        timings["total"] = time.perf_counter() - t0
+        return GarmentResult(mesh, gi, z, layout, timings, gap)
+
+
+def _nearest_chart(chart_rr: np.ndarray, tsdf_rr: np.ndarray) -> np.ndarray:
+    """Chart ids for a decoded TSDF: the nearest panel of the pattern's own map."""
+    from scipy import ndimage
+
+    known = chart_rr >= 0
+    _, (qi, qj) = ndimage.distance_transform_edt(~known, return_indices=True)
+    return np.where(tsdf_rr > 0, chart_rr[qi, qj], -1).astype(np.int32)
+
+
+def _pattern_uvs(mesh: UVMesh, layout: Layout, resolution: int, panel_names: list[str]) -> UVMesh:
+    """The mesh with its canvas UVs turned into pattern centimetres (each panel's flat coordinates)."""
+    aff = layout.chart_affines()  # (C, 2, 3): pattern cm -> canvas base px
+    factor = layout.resolution / resolution
+    uv = np.asarray(mesh.uvs_t2, dtype=np.float64)
+    xy = np.stack([uv[:, 0] * resolution, (1.0 - uv[:, 1]) * resolution], 1) * factor  # base px
+    chart_of_group = np.array([panel_names.index(g) if g in panel_names else -1 for g in mesh.group_names])
+    corner_chart = np.repeat(chart_of_group[mesh.face_groups_f], 3)
+    uv_chart = np.full(len(uv), -1)
+    uv_chart[np.asarray(mesh.face_uvs_f3).reshape(-1)] = corner_chart
+    out = uv.copy()
+    for k in range(len(aff)):
+        sel = uv_chart == k
+        if sel.any():
+            a, b = aff[k, :, :2], aff[k, :, 2]
+            out[sel] = (xy[sel] - b) @ np.linalg.inv(a).T
+    return replace(mesh, uvs_t2=out)

@@ -1,0 +1,88 @@
+"""``diffgi drape`` and ``diffgi generate`` on tiny random pipelines; pattern formats told apart by content."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from diffgi import cli
+from diffgi.garment import templates
+from diffgi.garment.io import load_any, sniff
+from diffgi.garment.io.dxf import save_dxf
+from diffgi.garment.io.native import save_pattern
+from diffgi.image_io import write_image
+from diffgi.models.dit import LabelDiT
+from diffgi.models.unet import unet_from_preset
+from diffgi.models.vae import DiffGIVAE
+from diffgi.obj_io import read_obj
+from diffgi.pipeline import DrapePipeline, LabelPipeline, PipelineConfig
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    root = tmp_path_factory.mktemp("weights")
+    torch.manual_seed(0)
+    DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test"), PipelineConfig("occupancy", steps=1)) \
+        .save_pretrained(root / "drape")
+    LabelPipeline(DiffGIVAE("tiny"), LabelDiT(2, hidden_size=32, depth=1, num_heads=2),
+                  PipelineConfig("label", steps=1, labels=("skirt", "tee"))).save_pretrained(root / "label")
+    return root
+
+
+def test_formats_are_told_apart_by_content(tmp_path, garmentcode_dir):
+    pattern = templates.make("skirt")
+    save_pattern(tmp_path / "a.txt", pattern)  # the suffix does not matter
+    save_dxf(tmp_path / "b.dat", pattern)
+    spec = sorted(garmentcode_dir.glob("*specification.json"))[0]
+    assert [sniff(tmp_path / "a.txt"), sniff(tmp_path / "b.dat"), sniff(spec)] == ["native", "dxf", "garmentcode"]
+    assert load_any(tmp_path / "a.txt").panel_names == pattern.panel_names
+    assert len(load_any(tmp_path / "b.dat").panels) == len(pattern.panels)
+    (tmp_path / "c.json").write_text('{"hello": 1}')
+    with pytest.raises(ValueError, match="neither a native pattern nor a GarmentCode"):
+        sniff(tmp_path / "c.json")
+    (tmp_path / "d.bin").write_bytes(b"\x00\x01garbage")
+    with pytest.raises(ValueError, match="not a pattern file"):
+        sniff(tmp_path / "d.bin")
+
+
+def test_drape_command_writes_an_obj_with_panels_and_uvs(weights, tmp_path, capsys):
+    pattern = templates.make("skirt")
+    save_pattern(tmp_path / "skirt.json", pattern)
+    out = tmp_path / "out" / "skirt.obj"
+    args = ["drape", str(tmp_path / "skirt.json"), str(out), "--weights", str(weights / "drape"), "--no-weld",
+            "--gi", str(tmp_path / "skirt.exr")]
+    assert cli.main(args) == 0
+    assert "vertices" in capsys.readouterr().out
+    mesh = read_obj(out)
+    assert mesh.group_names == pattern.panel_names and mesh.uvs_t2 is not None
+    assert (tmp_path / "skirt.exr").is_file()
+    first = mesh.verts_v3.copy()
+    assert cli.main(args) == 0
+    assert np.array_equal(read_obj(out).verts_v3, first)  # the same seed, the same garment
+
+
+def test_drape_and_generate_errors(weights, tmp_path, capsys):
+    save_pattern(tmp_path / "p.json", templates.make("skirt"))
+    assert cli.main(["drape", str(tmp_path / "p.json"), str(tmp_path / "o.obj"), "--weights",
+                     str(tmp_path / "none")]) == 2
+    assert "not a pipeline folder" in capsys.readouterr().err
+    assert cli.main(["drape", str(tmp_path / "missing.json"), str(tmp_path / "o.obj")]) == 2
+    assert "no such pattern file" in capsys.readouterr().err
+    assert cli.main(["drape", str(tmp_path / "p.json"), str(tmp_path / "o.ply")]) == 2
+    assert "give an .obj" in capsys.readouterr().err
+    assert cli.main(["generate", "--label", "coat", str(tmp_path / "g.obj"), "--weights", str(weights / "label")]) == 2
+    assert "unknown label 'coat'" in capsys.readouterr().err
+    import OpenImageIO as oiio
+
+    write_image(tmp_path / "grey.png", np.zeros((8, 8, 1), np.uint8), oiio.ImageSpec(8, 8, 1, oiio.UINT8))
+    assert cli.main(["generate", "--image", str(tmp_path / "grey.png"), str(tmp_path / "g.obj"), "--weights",
+                     str(weights / "label")]) == 2
+    assert "1-channel image" in capsys.readouterr().err
+    assert not (tmp_path / "o.obj").exists() and not (tmp_path / "g.obj").exists()
+
+
+def test_generate_label(weights, tmp_path):
+    assert cli.main(["generate", "--label", "tee", str(tmp_path / "g.obj"), "--weights", str(weights / "label"),
+                     "--guidance", "1.0"]) == 0
+    assert len(read_obj(tmp_path / "g.obj").faces_f3) > 0

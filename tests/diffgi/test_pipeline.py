@@ -1,0 +1,140 @@
+"""Pipelines on tiny random models: determinism, save/load, exact pattern edges, local edits, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from diffgi.garment import templates
+from diffgi.garment.layout import keep_layout, pattern_layout
+from diffgi.models.dit import LabelDiT
+from diffgi.models.unet import unet_from_preset
+from diffgi.models.vae import DiffGIVAE
+from diffgi.pipeline import DrapePipeline, Edit, LabelPipeline, PipelineConfig
+
+
+def _perturbed(model, seed=0, std=0.05):
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn(p.shape, generator=g) * std)
+    return model
+
+
+@pytest.fixture(scope="module")
+def drape_pipe():
+    torch.manual_seed(0)
+    return DrapePipeline(DiffGIVAE("tiny"), _perturbed(unet_from_preset("UNet-Test")),
+                         PipelineConfig(task="occupancy", steps=2))
+
+
+@pytest.fixture(scope="module")
+def tee():
+    body, design = templates.Body(), templates.Design()
+    return body, design, templates.make("tee", body, design)
+
+
+def test_drape_is_deterministic_and_round_trips(drape_pipe, tee, tmp_path):
+    _, _, pattern = tee
+    a = drape_pipe(pattern, seed=3, weld=False)
+    b = drape_pipe(pattern, seed=3, weld=False)
+    c = drape_pipe(pattern, seed=4, weld=False)
+    assert np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3) and not np.array_equal(a.latent, c.latent)
+    drape_pipe.save_pretrained(tmp_path / "p")
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == ["generator", "pipeline.json", "vae"]
+    back = DrapePipeline.from_pretrained(tmp_path / "p")
+    d = back(pattern, seed=3, weld=False)
+    assert torch.equal(a.latent, d.latent) and np.array_equal(a.mesh.verts_v3, d.mesh.verts_v3)
+    assert set(a.timings) >= {"sampling", "decode", "dms", "weld", "total"}
+
+
+def test_drape_edges_are_the_drawn_edges(drape_pipe, tee):
+    _, _, pattern = tee
+    r = drape_pipe(pattern, seed=0, weld=False)
+    assert r.mesh.group_names == pattern.panel_names
+    # boundary vertices, in pattern cm (the UVs), lie on their panel's outline
+    from diffgi.metrics import boundary_edges
+
+    edges = boundary_edges(r.mesh.faces_f3)
+    for k, panel in enumerate(pattern.panels):
+        faces = np.flatnonzero(r.mesh.face_groups_f == k)
+        on = np.isin(edges, r.mesh.faces_f3[faces]).all(axis=1)
+        verts = np.unique(edges[on])
+        uv = r.mesh.uvs_t2[verts]  # DMS meshes keep one UV per vertex
+        o = panel.outline(0.05)
+        seg_a, seg_b = o, np.roll(o, -1, axis=0)
+        d = np.min(_point_segment(uv, seg_a, seg_b), axis=1)
+        assert np.percentile(d, 99) < 0.05, (panel.name, d.max())  # cm
+    assert r.gi.meta.center == (0.0, 1.0, 0.0)  # the body frame: positions in metres
+
+
+def _point_segment(p, a, b):
+    ab = b - a
+    t = np.clip(((p[:, None] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)[None], 0, 1)
+    q = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(p[:, None] - q, axis=-1)
+
+
+def test_sleeve_edit_keeps_the_rest(drape_pipe, tee):
+    body, design, pattern = tee
+    first = drape_pipe(pattern, seed=5, weld=False)
+    shorter = templates.make("tee", body, dataclasses.replace(design, sleeve_length=design.sleeve_length - 6))
+    sleeves = tuple(n for n in pattern.panel_names if "sleeve" in n)
+    assert keep_layout(first.layout, shorter) is not None
+    edited = drape_pipe(shorter, seed=5, weld=False, edit=Edit(first, sleeves))
+    mask = drape_pipe.edit_mask([edited.gi.chart, first.gi.chart],
+                                [pattern.panel_names.index(s) for s in sleeves])
+    keep = mask[0, 0] == 0
+    assert keep.any() and (~keep).any()
+    assert torch.equal(edited.latent[0][:, keep], first.latent[0][:, keep])  # exactly held outside the mask
+    assert not torch.equal(edited.latent, first.latent)
+    # panels away from the sleeves move little; a full re-drape with another seed moves them a lot
+    other = drape_pipe(shorter, seed=6, weld=False)
+    body_px = np.isin(first.gi.chart, [pattern.panel_names.index(n) for n in ("front", "back")])
+    held = np.abs(edited.gi.position[:, body_px] - first.gi.position[:, body_px]).mean()
+    fresh = np.abs(other.gi.position[:, body_px] - first.gi.position[:, body_px]).mean()
+    assert held < 0.25 * fresh, (held, fresh)
+
+
+def test_layout_kept_only_when_the_edit_fits(tee):
+    body, design, pattern = tee
+    layout = pattern_layout(pattern, 1024)
+    assert keep_layout(layout, pattern).charts == layout.charts
+    huge = templates.make("tee", body, dataclasses.replace(design, sleeve_length=design.sleeve_length + 40))
+    assert keep_layout(layout, huge) is None
+
+
+def test_label_pipeline(tmp_path):
+    torch.manual_seed(0)
+    labels = ("dress", "skirt", "tee")
+    gen = _perturbed(LabelDiT(num_classes=3, hidden_size=32, depth=1, num_heads=2))
+    pipe = LabelPipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="label", steps=2, guidance=2.0, labels=labels))
+    a = pipe("skirt", seed=1, weld_tolerance=0.0)
+    pipe.save_pretrained(tmp_path / "l")
+    b = LabelPipeline.from_pretrained(tmp_path / "l")("skirt", seed=1, weld_tolerance=0.0)
+    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
+    assert not torch.equal(a.latent, pipe("tee", seed=1, weld_tolerance=0.0).latent)
+    with pytest.raises(ValueError, match="unknown label 'coat'"):
+        pipe("coat")
+
+
+def test_bad_input(drape_pipe, tmp_path):
+    empty = templates.make("tee")
+    empty = dataclasses.replace(empty, panels=(), seams=())
+    with pytest.raises(ValueError, match="no panels"):
+        drape_pipe(empty)
+    drape_pipe.save_pretrained(tmp_path / "p")
+    with pytest.raises(ValueError, match="but a LabelPipeline was asked for"):
+        LabelPipeline.from_pretrained(tmp_path / "p")
+    DiffGIVAE("small").save_pretrained(tmp_path / "p" / "generator")  # weights of another model
+    with pytest.raises(ValueError, match="not a UNetTiny"):
+        DrapePipeline.from_pretrained(tmp_path / "p")
+    with pytest.raises(FileNotFoundError, match="not a pipeline folder"):
+        DrapePipeline.from_pretrained(tmp_path / "nothing")
+    cfg = json.loads((tmp_path / "p" / "pipeline.json").read_text())
+    with pytest.raises(ValueError, match="unknown pipeline task"):
+        PipelineConfig.from_json(json.dumps({**cfg, "task": "poem"}))
