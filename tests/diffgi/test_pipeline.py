@@ -138,3 +138,20 @@ def test_bad_input(drape_pipe, tmp_path):
     cfg = json.loads((tmp_path / "p" / "pipeline.json").read_text())
     with pytest.raises(ValueError, match="unknown pipeline task"):
         PipelineConfig.from_json(json.dumps({**cfg, "task": "poem"}))
+
+
+def test_welded_drape_is_one_manifold_piece(drape_pipe, tee):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    _, _, pattern = tee
+    r = drape_pipe(pattern, seed=2)
+    f = r.mesh.faces_f3
+    n = len(r.mesh.verts_v3)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    assert counts.max() <= 2  # no non-manifold edges
+    pieces, _ = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    assert pieces == 1  # six panels sewn into one garment
+    assert len(r.seam_gap) == len(pattern.seams) and r.mesh.group_names == pattern.panel_names
+    assert n < len(drape_pipe(pattern, seed=2, weld=False).mesh.verts_v3)
