@@ -5,6 +5,7 @@
         ema/          the same for the EMA weights
         trainer.safetensors   optimiser tensors and the RNG states
         state.json    step, the resolved config, optimiser hyper-parameters, EMA update count
+        ...           any extra text files the script passes (``extras``), e.g. a generator's latent stats
 
 A checkpoint is written into a temporary folder and renamed into place, so a
 crash mid-write leaves the previous checkpoints intact; only the newest
@@ -25,6 +26,7 @@ from torch import nn
 from training.common.ema import EMA
 
 PREFIX = "step-"
+RESERVED = ("model", "ema", "trainer.safetensors", "state.json")
 
 
 def _optimizer_split(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict]:
@@ -55,11 +57,16 @@ def _optimizer_join(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
 
 
 def save_checkpoint(run: str | os.PathLike[str], step: int, model: nn.Module, optimizer: torch.optim.Optimizer,
-                    ema: EMA | None, config: dict, keep: int = 3) -> Path:
+                    ema: EMA | None, config: dict, keep: int = 3, extras: dict[str, str] | None = None) -> Path:
     """Write the checkpoint of ``step`` under ``run/checkpoints``; returns its folder.
 
     ``model`` (and ``ema.model``) must have ``save_pretrained(folder)``.
+    ``extras`` maps file names to text written beside ``state.json`` in the
+    same atomic rename (plain names only, none of the checkpoint's own).
     """
+    for name in extras or {}:
+        if not name or Path(name).name != name or name in RESERVED:
+            raise ValueError(f"checkpoint extra {name!r}: give a plain file name other than {', '.join(RESERVED)}")
     root = Path(run) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"{PREFIX}{step:07d}"
@@ -80,6 +87,8 @@ def save_checkpoint(run: str | os.PathLike[str], step: int, model: nn.Module, op
         state = {"step": step, "config": config, "optimizer": opt_meta,
                  "ema_updates": ema.updates if ema is not None else None}
         (tmp / "state.json").write_text(json.dumps(state, indent=1) + "\n")
+        for name, text in (extras or {}).items():
+            (tmp / name).write_text(text, encoding="utf-8")
         if final.exists():
             old = root / f".{final.name}.old-{os.getpid()}"
             os.replace(final, old)

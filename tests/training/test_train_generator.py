@@ -1,0 +1,222 @@
+"""train_generator (label, image, occupancy) and evaluate on a tiny latent cache of five flat garments."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+from gen_fixtures import pattern_dataset, tiny_vae
+
+from diffgi.models.dit import ImageDiT, LabelDiT, dit_from_preset
+from diffgi.models.unet import UNetTiny
+from training import evaluate, latents, train_generator
+from training.common.checkpoint import latest_checkpoint, save_checkpoint
+from training.common.generation import build_generator, load_generator
+
+pytest.importorskip("tensorboard")
+pytest.importorskip("transformers")
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
+
+CLASSES = {"label": LabelDiT, "image": ImageDiT, "occupancy": UNetTiny}
+
+
+def _events(run):
+    files = glob.glob(str(run / "tb" / "events.out.tfevents.*"))
+    assert files, "no TensorBoard events written"
+    acc = EventAccumulator(files[0], size_guidance={"images": 0, "scalars": 0})
+    acc.Reload()
+    return acc
+
+
+def _read(file, tag):
+    acc = EventAccumulator(file, size_guidance={"scalars": 0})
+    acc.Reload()
+    return acc.Scalars(tag)
+
+
+def _args(task, data, run, cache, *extra):
+    return ["--config", f"training/configs/gen_{task}_tiny.toml", f"data.root='{data}'", f"run.out='{run}'",
+            f"data.cache='{cache}'", *extra]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """One two-step run per task; the first builds the shared cache from the VAE (data.vae)."""
+    data, vae = pattern_dataset(tmp_path_factory), tiny_vae(tmp_path_factory)
+    root = tmp_path_factory.mktemp("gen_runs")
+    cache = root / "cache"
+    out = {}
+    for task in ("label", "image", "occupancy"):
+        extra = [f"data.vae='{vae}'"] if task == "label" else []
+        assert train_generator.main(_args(task, data, root / task, cache, *extra)) == 0
+        out[task] = root / task
+    return data, vae, cache, out
+
+
+@pytest.mark.parametrize("task", ["label", "image", "occupancy"])
+def test_two_step_run_writes_loadable_checkpoints_and_events(runs, task):
+    data, vae, cache_dir, out = runs
+    cache = latents.load_cache(cache_dir)
+    ckpt = latest_checkpoint(out[task])
+    assert ckpt.name == "step-0000002"
+    for part in ("model", "ema"):
+        net = CLASSES[task].from_pretrained(ckpt / part).eval()
+        x = torch.zeros(2, 4, 8, 8)
+        cond = {"label": {"labels": torch.tensor([0, 3])}, "image": {"tokens": torch.ones(2, 17, 32)},
+                "occupancy": {"occupancy": torch.zeros(2, 1, 64, 64)}}[task]
+        with torch.no_grad():
+            assert net(x, torch.full((2,), 0.5), **cond).shape == (2, 4, 8, 8)
+    # what a pipeline needs lies beside state.json
+    info = json.loads((ckpt / "generator.json").read_text())
+    assert info["task"] == task and info["resolution"] == 64 and info["latent_size"] == 8
+    assert json.loads((ckpt / "labels.json").read_text()) == {"names": ["skirt", "tee", "trousers"], "null_index": 3}
+    assert json.loads((ckpt / "latent_stats.json").read_text()) == cache.meta["stats"]
+    gen = load_generator(out[task])
+    assert gen.task == task and gen.labels.names == ("skirt", "tee", "trousers")
+    assert torch.equal(gen.shift, cache.stats()[0]) and torch.equal(gen.scale, cache.stats()[1])
+    if task == "image":
+        assert gen.dino.hidden_size == 32 and (out[task] / "dino_tiny" / "model.safetensors").is_file()
+    acc = _events(out[task])
+    for tag in ("train/loss", "train/lr", "train/grad_norm"):
+        assert [e.step for e in acc.Scalars(tag)] == [1, 2], tag
+    assert all(e.value > 0 for e in acc.Scalars("train/loss"))
+    images = acc.Tags()["images"]
+    gi = acc.Images(next(t for t in images if "geometry_image" in t))[-1]
+    normals = acc.Images(next(t for t in images if "normals" in t))[-1]
+    if task == "label":  # one row per sample (classes 0 and 1)
+        assert (gi.width, gi.height) == (2 * 64, 2 * 64) and (normals.width, normals.height) == (4 * 32, 2 * 32)
+    else:  # reconstruction beside / above each of the two samples
+        assert (gi.width, gi.height) == (4 * 64, 2 * 64) and (normals.width, normals.height) == (4 * 32, 4 * 32)
+    assert any("condition" in t for t in images) == (task == "image")
+
+
+def test_dit_sizes_replace_the_presets():
+    with torch.device("meta"):  # configs only
+        net = build_generator("label", "DiT-S/2", 32, 256, 5, sizes={"patch_size": 4, "depth": 0})
+        assert net.config == {**dit_from_preset("DiT-S/2", LabelDiT, num_classes=5).config, "patch_size": 4}
+        assert build_generator("image", "", 8, 64, 1, cond_dim=32).config["hidden_size"] == 1024  # DiT-L/2
+    with pytest.raises(ValueError, match="is a UNet"):
+        build_generator("label", "UNet-Tiny", 8, 64, 1)
+
+
+def test_occupancy_samples_keep_the_pattern(runs):
+    """The decoded TSDF is replaced by the condition's exact one: the DMS topology is the pattern's."""
+    _, _, cache_dir, out = runs
+    cache = latents.load_cache(cache_dir)
+    gen = load_generator(out["occupancy"])
+    cond_map = cache.tensors["cond"][:2].float()
+    cond, uncond = gen.conditions(cond_b1rr=cond_map)
+    assert uncond is None and cond["occupancy"].shape == (2, 1, 64, 64)
+    z = gen.sample(cond, uncond, [0, 1], steps=2)
+    assert z.shape == (2, 4, 8, 8) and torch.equal(z, gen.sample(cond, uncond, [0, 1], steps=2))
+    x = gen.decode(z, cond_map)
+    assert torch.equal(x[:, 3:4], cond_map)
+
+
+def test_resume_continues_bit_for_bit(runs, tmp_path):
+    data, _, cache, _ = runs
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    more = ("train.steps=4", "log.image_every=100")
+    assert train_generator.main(_args("image", data, straight, cache, *more)) == 0
+    assert train_generator.main(_args("image", data, split, cache, *more, "train.stop_at=2")) == 0
+    assert latest_checkpoint(split).name == "step-0000002"
+    assert train_generator.main(_args("image", data, split, cache, *more) + ["--resume"]) == 0
+    a = ImageDiT.from_pretrained(latest_checkpoint(straight) / "ema").state_dict()
+    b = ImageDiT.from_pretrained(latest_checkpoint(split) / "ema").state_dict()
+    assert latest_checkpoint(split).name == "step-0000004"
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    fresh = ImageDiT.from_pretrained(split / "checkpoints" / "step-0000002" / "model").state_dict()
+    assert not all(torch.equal(a[k], v) for k, v in fresh.items())  # it did train on
+    loss = [sorted((e.step, e.value) for f in glob.glob(str(r / "tb" / "events.*")) for e in _read(f, "train/loss"))
+            for r in (straight, split)]
+    assert loss[0] == loss[1] and [s for s, _ in loss[0]] == [1, 2, 3, 4]  # the second session's file continues
+
+
+def test_cached_tokens_train_like_tokens_on_the_fly(runs, tmp_path):
+    data, _, cache, out = runs
+    assert train_generator.main(_args("image", data, tmp_path / "r", cache, "data.cache_tokens=true")) == 0
+    a = [e.value for e in _events(out["image"]).Scalars("train/loss")]
+    b = [e.value for e in _events(tmp_path / "r").Scalars("train/loss")]
+    assert a[0] == b[0] and a[1] == pytest.approx(b[1], rel=1e-4)  # float16 tokens: not bitwise the same
+
+
+def test_evaluate_tables(runs, capsys):
+    data, _, _, out = runs
+    capsys.readouterr()
+    common = ["--data", str(data), "--steps", "2", "--samples", "2000"]
+    assert evaluate.main(["--task", "occupancy", str(out["occupancy"]), *common]) == 0
+    table = capsys.readouterr().out
+    assert "| Model | CD (1e-3) | F1 | HD | BCD | #V |" in table and "(test, 2 garments, 2 steps)" in table
+    rows = [line.split("|") for line in table.splitlines() if line.startswith("| ")][1:]
+    assert float(rows[0][2]) > 0 and rows[0][-2] == rows[1][-2]  # the pattern's TSDF: the ground truth's vertices
+    assert evaluate.main(["--task", "image", str(out["image"]), *common]) == 0
+    assert "| Model | CD (1e-3) | F1 | HD | BCD | #V |" in capsys.readouterr().out
+    assert evaluate.main(["--task", "label", str(out["label"]), *common, "--per-class", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "| Class | samples | empty | #V | CD-NN (1e-3) | NN same class |" in text
+    assert "| skirt | 1.000 |" in text and "| all | 3.000 |" in text and "P-FID/P-KID skipped" in text
+    dino = out["image"] / "dino_tiny"
+    assert evaluate.main(["--task", "label", str(out["label"]), *common, "--per-class", "1",
+                          "--features", str(dino)]) == 0
+    assert "FID " in capsys.readouterr().out
+    assert evaluate.main(["--task", "label", str(out["occupancy"]), *common]) == 2
+    err = capsys.readouterr().err
+    assert "a generator of the occupancy task, not label" in err and err.count("\n") == 1
+
+
+def _one_line_error(capsys, needle):
+    err = capsys.readouterr().err
+    assert needle in err and err.startswith("train_generator: error:") and err.count("\n") == 1, err
+
+
+def test_bad_inputs_exit_2(runs, tmp_path, capsys):
+    data, vae, cache, out = runs
+    capsys.readouterr()
+    assert train_generator.main(["--task", "dress", "run.out='x'"]) == 2
+    _one_line_error(capsys, "unknown task 'dress'; choose one of label, image, occupancy")
+    assert train_generator.main(_args("label", data, tmp_path / "r", tmp_path / "none")) == 2
+    _one_line_error(capsys, "holds no latent cache; give data.vae=")
+    assert train_generator.main(["--task", "image"] + _args("label", data, tmp_path / "r", cache)) == 2
+    _one_line_error(capsys, "--task image, but")
+    assert train_generator.main(_args("label", data, tmp_path / "r", cache, "data.variants=3")) == 2
+    _one_line_error(capsys, "data.variants = 3 (cache: 2)")
+    assert train_generator.main(_args("occupancy", data, tmp_path / "r", cache, "data.condition='sdf'")) == 2
+    _one_line_error(capsys, "data.condition 'sdf'")
+    assert train_generator.main(_args("image", data, tmp_path / "r", cache, "model.dino_tiny=false")) == 2
+    _one_line_error(capsys, "needs model.dino_path")
+    assert train_generator.main(_args("label", data, tmp_path / "r", cache, "model.hidden_size=30")) == 2
+    _one_line_error(capsys, "hidden_size 30 must divide by num_heads 2")
+    assert train_generator.main(_args("occupancy", data, tmp_path / "r", cache, "model.depth=3")) == 2
+    _one_line_error(capsys, "model.depth: DiT sizes")
+    # resuming with a cache of another vocabulary
+    other = tmp_path / "other"
+    shutil.copytree(cache, other)
+    meta = json.loads((other / "cache.json").read_text())
+    meta["labels"] = ["dress", "shirt", "skirt"]
+    (other / "cache.json").write_text(json.dumps(meta))
+    run = tmp_path / "label"
+    shutil.copytree(out["label"], run)
+    assert train_generator.main(_args("label", data, run, other, "train.steps=3") + ["--resume"]) == 2
+    _one_line_error(capsys, "label vocabulary mismatch")
+    # a checkpoint extra may not replace the checkpoint's own files
+    with pytest.raises(ValueError, match="plain file name"):
+        save_checkpoint(tmp_path / "c", 1, torch.nn.Linear(1, 1), None, None, {}, extras={"state.json": "{}"})
+
+
+def test_torchrun_two_processes_build_the_cache_once(runs, tmp_path):
+    data, vae, _, _ = runs
+    run = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "training.train_generator", *_args("occupancy", data, run, tmp_path / "cache", f"data.vae='{vae}'")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "2 process(es)" in proc.stderr and latents.has_cache(tmp_path / "cache")
+    assert latest_checkpoint(run).name == "step-0000002"
+    UNetTiny.from_pretrained(latest_checkpoint(run) / "ema")
