@@ -9,11 +9,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from helpers import FIXTURES  # noqa: E402
+from helpers import FIXTURES, REPO  # noqa: E402, F401
 
 from diffgi.shapes import skirt_mesh  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")

@@ -11,6 +11,7 @@ from diffgi.garment.io.garmentcode import flat_mesh as garmentcode_mesh  # noqa:
 from diffgi.mesh import UVMesh
 from diffgi.metrics import point_to_surface
 
+REPO = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 
 

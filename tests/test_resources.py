@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import REPO
+from helpers import REPO
 
 from diffgi.obj_io import read_obj
 from diffgi.shapes import skirt_mesh

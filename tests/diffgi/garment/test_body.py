@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from conftest import REPO
+from helpers import REPO
 
 from diffgi.garment.body import mannequin, torso_circumference
 from diffgi.garment.templates import Body
