@@ -23,3 +23,16 @@ def distance_to_mesh(points_n3: np.ndarray, mesh: UVMesh) -> np.ndarray:
 def sample_surface(mesh: UVMesh, n: int, seed: int = 0) -> np.ndarray:
     """``(n, 3)`` area-uniform random points on the surface."""
     return metrics.sample_surface(mesh.verts_v3, mesh.faces_f3, n, seed)
+
+
+def read_events(run: Path):
+    """The TensorBoard events of a training run (``RUN/tb``), loaded in full."""
+    import glob
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    files = glob.glob(str(Path(run) / "tb" / "events.out.tfevents.*"))
+    assert files, f"no TensorBoard events written under {run}"
+    acc = EventAccumulator(files[0], size_guidance={"images": 0, "scalars": 0})
+    acc.Reload()
+    return acc

@@ -33,7 +33,6 @@ and ``generator.json`` + ``labels.json`` + ``latent_stats.json`` for a pipeline)
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -52,6 +51,7 @@ from training.common import distributed
 from training.common.batches import StepBatchSampler
 from training.common.board import Board, gi_picture, normals_picture
 from training.common.checkpoint import latest_checkpoint, load_checkpoint, model_folder, save_checkpoint
+from training.common.cli import run_training, training_parser
 from training.common.config import load_config
 from training.common.ema import EMA
 from training.common.generation import (
@@ -321,24 +321,11 @@ def resolve_config(config: Path | None, overrides: list[str], task: str | None) 
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit code."""
-    parser = argparse.ArgumentParser(prog="train_generator", description=__doc__.splitlines()[0])
+    parser = training_parser("train_generator", __doc__.splitlines()[0], "gen_*.toml")
     parser.add_argument("--task", help="label, image or occupancy (default: the config's run.task)")
-    parser.add_argument("--config", type=Path, help="a TOML file (training/configs/gen_*.toml)")
-    parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in run.out")
-    parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    parser.add_argument("overrides", nargs="*", metavar="section.key=value")
     args = parser.parse_args(argv)
-    try:
-        cfg = resolve_config(args.config, args.overrides, args.task)
-        if args.print_config:
-            print(json.dumps(cfg, indent=1))
-            return 0
-        last = train(cfg, args.resume)
-    except (ValueError, FileNotFoundError, FloatingPointError) as exc:
-        print(f"train_generator: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"train_generator: last checkpoint {last}")
-    return 0
+    return run_training("train_generator", args, lambda: resolve_config(args.config, args.overrides, args.task),
+                        train)
 
 
 if __name__ == "__main__":

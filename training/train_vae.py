@@ -21,7 +21,6 @@ the resolved config). A resumed run continues bit for bit where it stopped.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -39,6 +38,7 @@ from training.common import distributed
 from training.common.batches import StepBatchSampler
 from training.common.board import Board, gi_picture, normals_picture
 from training.common.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from training.common.cli import run_training, training_parser
 from training.common.config import load_config
 from training.common.ema import EMA
 from training.data import GIDataset
@@ -190,23 +190,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit code."""
-    parser = argparse.ArgumentParser(prog="train_vae", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", type=Path, help="a TOML file (training/configs/vae_*.toml)")
-    parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in run.out")
-    parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    parser.add_argument("overrides", nargs="*", metavar="section.key=value")
-    args = parser.parse_args(argv)
-    try:
-        cfg = load_config(DEFAULTS, args.config, args.overrides)
-        if args.print_config:
-            print(json.dumps(cfg, indent=1))
-            return 0
-        last = train(cfg, args.resume)
-    except (ValueError, FileNotFoundError, FloatingPointError) as exc:
-        print(f"train_vae: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"train_vae: last checkpoint {last}")
-    return 0
+    args = training_parser("train_vae", __doc__.splitlines()[0], "vae_*.toml").parse_args(argv)
+    return run_training("train_vae", args, lambda: load_config(DEFAULTS, args.config, args.overrides), train)
 
 
 if __name__ == "__main__":

@@ -21,17 +21,10 @@ from training.common.generation import build_generator, load_generator
 
 pytest.importorskip("tensorboard")
 pytest.importorskip("transformers")
+from helpers import read_events  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
 CLASSES = {"label": LabelDiT, "image": ImageDiT, "occupancy": UNetTiny}
-
-
-def _events(run):
-    files = glob.glob(str(run / "tb" / "events.out.tfevents.*"))
-    assert files, "no TensorBoard events written"
-    acc = EventAccumulator(files[0], size_guidance={"images": 0, "scalars": 0})
-    acc.Reload()
-    return acc
 
 
 def _read(file, tag):
@@ -82,7 +75,7 @@ def test_two_step_run_writes_loadable_checkpoints_and_events(runs, task):
     assert torch.equal(gen.shift, cache.stats()[0]) and torch.equal(gen.scale, cache.stats()[1])
     if task == "image":
         assert gen.dino.hidden_size == 32 and (out[task] / "dino_tiny" / "model.safetensors").is_file()
-    acc = _events(out[task])
+    acc = read_events(out[task])
     for tag in ("train/loss", "train/lr", "train/grad_norm"):
         assert [e.step for e in acc.Scalars(tag)] == [1, 2], tag
     assert all(e.value > 0 for e in acc.Scalars("train/loss"))
@@ -141,8 +134,8 @@ def test_resume_continues_bit_for_bit(runs, tmp_path):
 def test_cached_tokens_train_like_tokens_on_the_fly(runs, tmp_path):
     data, _, cache, out = runs
     assert train_generator.main(_args("image", data, tmp_path / "r", cache, "data.cache_tokens=true")) == 0
-    a = [e.value for e in _events(out["image"]).Scalars("train/loss")]
-    b = [e.value for e in _events(tmp_path / "r").Scalars("train/loss")]
+    a = [e.value for e in read_events(out["image"]).Scalars("train/loss")]
+    b = [e.value for e in read_events(tmp_path / "r").Scalars("train/loss")]
     assert a[0] == b[0] and a[1] == pytest.approx(b[1], rel=1e-4)  # float16 tokens: not bitwise the same
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import glob
 import os
 import subprocess
 import sys
@@ -17,17 +16,9 @@ from training.common.checkpoint import latest_checkpoint
 from training.data import GIDataset, boundary_channel
 
 pytest.importorskip("tensorboard")
-from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
+from helpers import read_events  # noqa: E402
 
 TINY = "training/configs/vae_tiny.toml"
-
-
-def _events(run):
-    files = glob.glob(str(run / "tb" / "events.out.tfevents.*"))
-    assert files, "no TensorBoard events written"
-    acc = EventAccumulator(files[0], size_guidance={"images": 0, "scalars": 0})
-    acc.Reload()
-    return acc
 
 
 def _args(data, run, *extra):
@@ -64,7 +55,7 @@ def test_two_step_run_writes_a_loadable_checkpoint_and_events(gi_dataset, tmp_pa
         vae = DiffGIVAE.from_pretrained(ckpt / part, layout="tiny")
         with torch.no_grad():
             assert vae.decode(torch.zeros(1, 4, 8, 8)).shape == (1, 4, 64, 64)
-    acc = _events(run)
+    acc = read_events(run)
     scalars = acc.Tags()["scalars"]
     for tag in ("train/total", "train/pos", "train/tsdf", "train/normal", "train/kl", "train/lr", "val/CD_1e-3",
                 "val/NC"):
@@ -126,11 +117,11 @@ def test_evaluate_and_ablation_tables(gi_dataset, tmp_path, capsys):
         ckpt = latest_checkpoint(out / name)
         assert ckpt.name == "step-0000002"
         DiffGIVAE.from_pretrained(ckpt / "ema")
-        assert _events(out / name).Tags()["scalars"]
+        assert read_events(out / name).Tags()["scalars"]
     assert (out / "ablation.md").is_file()
     # the occupancy variants trained on +-1 boundary channels and without the normal term where asked
-    assert _events(out / "occ").Scalars("train/normal")[-1].value == 0
-    assert _events(out / "occ+normal").Scalars("train/normal")[-1].value > 0
+    assert read_events(out / "occ").Scalars("train/normal")[-1].value == 0
+    assert read_events(out / "occ+normal").Scalars("train/normal")[-1].value > 0
     assert evaluate.trained_data(latest_checkpoint(out / "occ") / "ema", "boundary") == "occupancy"
     assert evaluate.trained_data(latest_checkpoint(out / "occ") / "ema", "frame") == "garment"
 
