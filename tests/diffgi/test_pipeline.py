@@ -155,3 +155,29 @@ def test_welded_drape_is_one_manifold_piece(drape_pipe, tee):
     assert pieces == 1  # six panels sewn into one garment
     assert len(r.seam_gap) == len(pattern.seams) and r.mesh.group_names == pattern.panel_names
     assert n < len(drape_pipe(pattern, seed=2, weld=False).mesh.verts_v3)
+
+
+def test_image_pipeline(tmp_path):
+    pytest.importorskip("transformers")
+    from diffgi.models.conditioning import DinoEncoder
+    from diffgi.models.dit import ImageDiT
+    from diffgi.pipeline import ImagePipeline
+
+    torch.manual_seed(0)
+    dino = DinoEncoder.from_config({"hidden_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2,
+                                    "intermediate_size": 64, "patch_size": 8, "image_size": 32})
+    gen = _perturbed(ImageDiT(cond_dim=32, hidden_size=32, depth=1, num_heads=2))
+    pipe = ImagePipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="image", steps=2, guidance=1.5), dino)
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
+    a = pipe(image, seed=2, weld_tolerance=0.0)
+    pipe.save_pretrained(tmp_path / "i")
+    assert sorted(p.name for p in (tmp_path / "i").iterdir()) == ["dino", "generator", "pipeline.json", "vae"]
+    b = ImagePipeline.from_pretrained(tmp_path / "i")(image, seed=2, weld_tolerance=0.0)
+    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
+    other = pipe(255 - image, seed=2, weld_tolerance=0.0)
+    assert not torch.equal(a.latent, other.latent)  # the image conditions the garment
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
+        pipe(image[..., :1])
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
+        pipe(image.astype(np.float32))
