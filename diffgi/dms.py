@@ -60,6 +60,27 @@ class DMSMesh:
         """``(F,)`` chart id of each face (that of its first vertex)."""
         return self.chart_v[self.faces_f3[:, 0]] if len(self.faces_f3) else self.chart_v[:0]
 
+    def position_blend(self):
+        """``(V, R R)`` sparse matrix taking the flat position map (pixel ``i R + j``) to the vertices.
+
+        For a fixed TSDF the vertices are bilinear blends of pixel positions
+        (corners: one pixel; crossings: the two ends of their grid edge), so
+        ``blend @ position.reshape(3, -1).T`` reproduces ``verts_v3``.
+        """
+        from scipy.sparse import csr_matrix
+
+        r = self.resolution
+        xy = self.xy_v2.detach().cpu().double().numpy() - 0.5  # pixel-centre coordinates
+        j0 = np.clip(np.floor(xy[:, 0]), 0, r - 1).astype(np.int64)
+        i0 = np.clip(np.floor(xy[:, 1]), 0, r - 1).astype(np.int64)
+        fx = np.clip(xy[:, 0] - j0, 0.0, 1.0)
+        fy = np.clip(xy[:, 1] - i0, 0.0, 1.0)
+        j1, i1 = np.minimum(j0 + 1, r - 1), np.minimum(i0 + 1, r - 1)
+        rows = np.repeat(np.arange(len(xy)), 4)
+        cols = np.stack([i0 * r + j0, i0 * r + j1, i1 * r + j0, i1 * r + j1], 1).ravel()
+        vals = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], 1).ravel()
+        return csr_matrix((vals, (rows, cols)), shape=(len(xy), r * r))
+
     def to_uvmesh(self, chart_names: list[str] | None = None) -> UVMesh:
         """A detached :class:`~diffgi.mesh.UVMesh` with one group per chart (for OBJ export).
 

@@ -399,22 +399,57 @@ class DrapePipeline(_Pipeline):
             tsdf = (x[3].clamp(-1, 1) * self.config.truncation).numpy().astype(np.float32)
             chart = _nearest_chart(chart, tsdf)
         gi = GeometryImage(pos, tsdf.astype(np.float32), chart, self._meta(layout, seams_meta(pattern), pattern.name))
-        dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
-        if len(dms.faces_f3) == 0:
-            raise ValueError("the drape has no surface; the pattern's panels are too small for the canvas")
+        t = _timed(timings, "decode", t)
+        plan = self._plan(pattern, layout, gi, weld) if exact_boundary else _mesh_plan(pattern, layout, gi, weld)
         t = _timed(timings, "dms", t)
-        gap = np.zeros(0)
-        if weld and pattern.seams:
-            from diffgi import seams
-
-            mesh, report = seams.weld(dms, pattern, layout, self.config.resolution)
-            gap = np.asarray(report.gap_before_max_m)
-        else:
-            mesh = dms.to_uvmesh(pattern.panel_names)
-        mesh = _pattern_uvs(mesh, layout, self.config.resolution, pattern.panel_names)
+        flat = gi.position.reshape(3, -1).T.astype(np.float64)  # (R R, 3)
+        mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
+        gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         _timed(timings, "weld", t)
         timings["total"] = time.perf_counter() - t0
-        return GarmentResult(mesh, gi, z, layout, timings, gap)
+        return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0))
+
+    def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> _MeshPlan:
+        """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""
+        key = (pattern, layout, weld)
+        plans = self.__dict__.setdefault("_plans", {})
+        if key not in plans:
+            if len(plans) >= 4:
+                plans.pop(next(iter(plans)))
+            plans[key] = _mesh_plan(pattern, layout, gi, weld)
+        return plans[key]
+
+
+@dataclass(frozen=True)
+class _MeshPlan:
+    """What turns a geometry image of a fixed TSDF into the garment mesh: sparse blends of its pixels.
+
+    ``blend`` ``(V, R R)`` gives the (welded) vertices from the flat position map,
+    ``mesh`` the faces, pattern-cm UVs and groups; ``dms_blend`` and ``weld``
+    give the seam gaps before welding.
+    """
+
+    blend: object
+    mesh: UVMesh
+    dms_blend: object
+    weld: object
+
+
+def _mesh_plan(pattern, layout: Layout, gi: GeometryImage, weld: bool) -> _MeshPlan:
+    dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
+    if len(dms.faces_f3) == 0:
+        raise ValueError("the drape has no surface; the pattern's panels are too small for the canvas")
+    resolution = gi.resolution
+    dms_blend = dms.position_blend()
+    if weld and pattern.seams:
+        from diffgi import seams
+
+        plan = seams.plan_weld(dms, pattern, layout, resolution)
+        mesh, blend = plan.mesh, (plan.weights @ dms_blend).tocsr()
+    else:
+        plan, mesh, blend = None, dms.to_uvmesh(pattern.panel_names), dms_blend
+    return _MeshPlan(blend, _pattern_uvs(mesh, layout, resolution, pattern.panel_names), dms_blend, plan)
+
 
 
 def _nearest_chart(chart_rr: np.ndarray, tsdf_rr: np.ndarray) -> np.ndarray:

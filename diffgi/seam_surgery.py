@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -226,10 +226,14 @@ class Builder:
         self.pos, self.uv, self.chart, self.node_pos = [m.pos_p3], [m.uv_n2], [m.chart_n], [m.node_pos]
         self.n_nodes, self.n_pos = len(m.node_pos), len(m.pos_p3)
         self.on_edge: dict[tuple[int, float], int] = {}  # (half-edge, fraction) -> node
+        self.blend_idx: list[np.ndarray] = []  # every added vertex as a blend of the original vertices
+        self.blend_w: list[np.ndarray] = []
 
     def add(self, corners: np.ndarray, w: np.ndarray) -> int:
         """A new node and vertex at the blend ``w`` of the nodes ``corners``."""
         m = self.m
+        self.blend_idx.append(m.node_pos[corners])
+        self.blend_w.append(np.asarray(w, dtype=np.float64))
         self.pos.append(w @ m.pos_p3[m.node_pos[corners]][None])
         self.uv.append(w @ m.uv_n2[corners][None])
         self.chart.append(m.chart_n[corners[:1]])
@@ -253,6 +257,16 @@ class Builder:
         p, q, lam = (k, k + 1, lam) if c.forward else (k + 1, k, 1.0 - lam)  # p comes first along the boundary
         f_q = c.f[q] if c.h[q] == c.h[p] else 1.0
         return self.point(int(c.h[p]), c.f[p] + lam * (f_q - c.f[p]))
+
+
+def blend_matrix(bld: Builder) -> csr_matrix:
+    """``(P_all, P)``: every vertex (original, then added) as a blend of the original ``P`` vertices."""
+    n = bld.m.pos_p3.shape[0]
+    rows = [np.arange(n)] + [np.full(len(i), n + k) for k, i in enumerate(bld.blend_idx)]
+    cols = [np.arange(n)] + bld.blend_idx
+    vals = [np.ones(n)] + bld.blend_w
+    return csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n + len(bld.blend_idx), n))
 
 
 def split_faces(m: Nodes, bld: Builder) -> tuple[np.ndarray, np.ndarray]:

@@ -21,10 +21,11 @@ the same chains, sees their vertices already shared and changes nothing.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
+from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
 from diffgi.charts import Layout
@@ -37,6 +38,7 @@ from diffgi.seam_surgery import (
     Builder,
     Chain,
     Nodes,
+    blend_matrix,
     boundary_of,
     chain_gaps,
     lerp_boundary,
@@ -180,8 +182,41 @@ def _chains(m: Nodes, pattern: Pattern, layout: Layout, tol: float) -> tuple[Bou
     return bnd, out
 
 
-def weld(mesh: DMSMesh | UVMesh, pattern: Pattern, layout: Layout, resolution: int | None = None,
-         tol_px: float = 1.0, snap_px: float = 0.1) -> tuple[UVMesh, WeldReport]:
+@dataclass(frozen=True)
+class WeldPlan:
+    """A weld computed once for a mesh topology, applied to any positions of it.
+
+    The welded positions are a fixed sparse blend of the input vertices (the
+    topology, the inserted points' fractions and the merges depend on the
+    canvas only), so garments that share a pattern and layout weld with one
+    sparse product.
+
+    Attributes:
+        weights: ``(V_out, V_in)`` sparse blend from input to welded vertices.
+        mesh: the welded mesh of the positions the plan was made from.
+        report: what the weld did (its gaps are those of the planning positions).
+    """
+
+    weights: object
+    mesh: UVMesh
+    report: WeldReport
+    _gap_state: tuple = ()
+
+    def apply(self, verts_v3: np.ndarray) -> UVMesh:
+        """The welded mesh for new ``(V_in, 3)`` positions of the same topology."""
+        verts_v3 = np.asarray(verts_v3, dtype=np.float64)
+        if verts_v3.shape != (self.weights.shape[1], 3):
+            raise ValueError(f"expected ({self.weights.shape[1]}, 3) positions, got {verts_v3.shape}")
+        return replace(self.mesh, verts_v3=np.asarray(self.weights @ verts_v3))
+
+    def gaps(self, verts_v3: np.ndarray) -> np.ndarray:
+        """``(S, 2)`` per-seam mean and largest gap (metres) before welding, for new positions."""
+        m, bnd, chains = self._gap_state
+        return chain_gaps(replace(m, pos_p3=np.asarray(verts_v3, dtype=np.float64)), bnd, chains)
+
+
+def plan_weld(mesh: DMSMesh | UVMesh, pattern: Pattern, layout: Layout, resolution: int | None = None,
+              tol_px: float = 1.0, snap_px: float = 0.1) -> WeldPlan:
     """Weld the panels of a DMS mesh along the pattern's seams into one connected mesh.
 
     For each seam, each side's chain of boundary vertices (same chart, within
@@ -205,7 +240,7 @@ def weld(mesh: DMSMesh | UVMesh, pattern: Pattern, layout: Layout, resolution: i
         snap_px: parameters of the two sides this close (GI pixels) share a vertex without insertion.
 
     Returns:
-        ``(mesh, report)``: a detached mesh (for viewing and export; train with
+        The :class:`WeldPlan`; its ``mesh`` is the welded mesh: a detached mesh (for viewing and export; train with
         :func:`seam_loss`), positions in metres, each panel's own UVs kept per
         face corner (OBJ convention ``u = x / R``, ``v = 1 - y / R``), one group per panel.
 
@@ -235,7 +270,18 @@ def weld(mesh: DMSMesh | UVMesh, pattern: Pattern, layout: Layout, resolution: i
                         len(pos) - info["verts_after"], tuple(welded), tuple(skipped), info["collapsed_faces"],
                         info["nonmanifold_edges"], info["flipped_edges"], tuple(gap[:, 0].tolist()),
                         tuple(gap[:, 1].tolist()))
-    return out, report
+    blend = blend_matrix(bld)
+    label = info["label"]
+    merge = csr_matrix((1.0 / np.bincount(label)[label], (label, np.arange(len(label)))),
+                       shape=(info["verts_after"], len(label)))
+    return WeldPlan((merge @ blend).tocsr(), out, report, (m, bnd, chains))
+
+
+def weld(mesh: DMSMesh | UVMesh, pattern: Pattern, layout: Layout, resolution: int | None = None,
+         tol_px: float = 1.0, snap_px: float = 0.1) -> tuple[UVMesh, WeldReport]:
+    """Weld the panels along the pattern's seams: :func:`plan_weld`'s mesh and report (see there)."""
+    plan = plan_weld(mesh, pattern, layout, resolution, tol_px, snap_px)
+    return plan.mesh, plan.report
 
 
 def seam_gap(mesh: DMSMesh | UVMesh, pattern: Pattern, layout: Layout, resolution: int | None = None,

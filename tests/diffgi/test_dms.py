@@ -209,3 +209,18 @@ def test_gradient_moves_the_boundary_the_right_way():
 def test_bad_input(tsdf, pos, msg):
     with pytest.raises(ValueError, match=msg):
         extract(tsdf, pos)
+
+
+@pytest.mark.parametrize("field", FIELDS, ids=["rand0", "rand3", "shape"])
+def test_vertices_are_a_fixed_blend_of_the_position_map(field):
+    rng = np.random.default_rng(1)
+    r = field.shape[0]
+    pos = rng.normal(size=(3, r, r))
+    mesh = extract(torch.from_numpy(field), torch.from_numpy(pos))
+    blend = mesh.position_blend()
+    assert blend.shape == (len(mesh.verts_v3), r * r)
+    assert np.abs(blend @ pos.reshape(3, -1).T - mesh.verts_v3.numpy()).max() < 1e-12
+    other = rng.normal(size=(3, r, r))  # new positions, same TSDF: the same blend
+    again = extract(torch.from_numpy(field), torch.from_numpy(other))
+    assert np.abs(blend @ other.reshape(3, -1).T - again.verts_v3.numpy()).max() < 1e-12
+    assert np.allclose(np.asarray(blend.sum(axis=1)).ravel(), 1.0)

@@ -155,6 +155,15 @@ def test_welded_drape_is_one_manifold_piece(drape_pipe, tee):
     assert pieces == 1  # six panels sewn into one garment
     assert len(r.seam_gap) == len(pattern.seams) and r.mesh.group_names == pattern.panel_names
     assert n < len(drape_pipe(pattern, seed=2, weld=False).mesh.verts_v3)
+    # the kept plan (a sparse blend of pixels) gives what DMS + weld give on this geometry image
+    from diffgi import seams
+    from diffgi.dms import extract
+
+    gi = r.gi
+    direct, _ = seams.weld(extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position),
+                                   torch.from_numpy(gi.chart)), pattern, r.layout, gi.resolution)
+    # (float32 DMS against the plan's float64 blend: micrometres)
+    assert np.abs(direct.verts_v3 - r.mesh.verts_v3).max() < 2e-5 and np.array_equal(direct.faces_f3, f)
 
 
 def test_image_pipeline(tmp_path):

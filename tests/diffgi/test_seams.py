@@ -22,7 +22,7 @@ from diffgi.garment.drape_gi import drape_to_gi
 from diffgi.garment.layout import flat_mesh, outline_segments
 from diffgi.garment.pattern import Seam
 from diffgi.mesh import UVMesh
-from diffgi.seams import SeamCurve, seam_curves, seam_gap, seam_loss, weld, weld_by_proximity
+from diffgi.seams import SeamCurve, plan_weld, seam_curves, seam_gap, seam_loss, weld, weld_by_proximity
 
 R = 128
 OFFSET = 0.003  # metres
@@ -262,3 +262,18 @@ def test_bad_inputs_raise(skirt):
         seam_loss(torch.zeros(1, 3, 64, 64), curves)
     with pytest.raises(ValueError, match=r"\(B, 3, R, R\)"):
         seam_loss(torch.zeros(3, R, R), curves)
+
+
+def test_weld_plan_applies_to_new_positions(skirt):
+    pattern, gi, dms = skirt
+    plan = plan_weld(dms, pattern, gi.meta.layout)
+    v = dms.verts_v3.double().numpy()
+    assert np.abs(plan.apply(v).verts_v3 - plan.mesh.verts_v3).max() < 1e-12
+    moved = v + np.random.default_rng(0).normal(scale=0.01, size=v.shape)
+    again, _ = weld(replace(dms, verts_v3=torch.from_numpy(moved)), pattern, gi.meta.layout)
+    assert np.abs(plan.apply(moved).verts_v3 - again.verts_v3).max() < 1e-12
+    assert np.array_equal(plan.apply(moved).faces_f3, again.faces_f3)
+    assert np.allclose(plan.gaps(moved), seam_gap(replace(dms, verts_v3=torch.from_numpy(moved)), pattern,
+                                                  gi.meta.layout), equal_nan=True)
+    with pytest.raises(ValueError, match="positions"):
+        plan.apply(v[:-1])
