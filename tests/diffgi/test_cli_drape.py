@@ -86,3 +86,23 @@ def test_generate_label(weights, tmp_path):
     assert cli.main(["generate", "--label", "tee", str(tmp_path / "g.obj"), "--weights", str(weights / "label"),
                      "--guidance", "1.0"]) == 0
     assert len(read_obj(tmp_path / "g.obj").faces_f3) > 0
+
+
+def test_generate_image(tmp_path):
+    pytest.importorskip("transformers")
+    import OpenImageIO as oiio
+
+    from diffgi.models.conditioning import DinoEncoder
+    from diffgi.models.dit import ImageDiT
+    from diffgi.pipeline import ImagePipeline
+
+    torch.manual_seed(0)
+    dino = DinoEncoder.from_config({"hidden_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2,
+                                    "intermediate_size": 64, "patch_size": 8, "image_size": 32})
+    ImagePipeline(DiffGIVAE("tiny"), ImageDiT(cond_dim=32, hidden_size=32, depth=1, num_heads=2),
+                  PipelineConfig("image", steps=1), dino).save_pretrained(tmp_path / "image")
+    rgba = np.random.default_rng(0).integers(0, 256, (24, 24, 4), dtype=np.uint8)
+    write_image(tmp_path / "front.png", rgba, oiio.ImageSpec(24, 24, 4, oiio.UINT8))  # alpha is dropped
+    assert cli.main(["generate", "--image", str(tmp_path / "front.png"), str(tmp_path / "g.obj"), "--weights",
+                     str(tmp_path / "image")]) == 0
+    assert len(read_obj(tmp_path / "g.obj").faces_f3) > 0
