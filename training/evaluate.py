@@ -44,23 +44,11 @@ from diffgi.atomic import write_text_atomic
 from diffgi.models.vae import DiffGIVAE
 from diffgi.models.vae_loss import extract_meshes
 from training import recon
-from training.common.checkpoint import model_folder
+from training.common.checkpoint import model_folder, trained_data
 from training.data import BOUNDARIES, GIDataset
 
 # Table 1, GarmageSet, DiffGI-VAE: CD (1e-3), EMD, JSD (1e-3), NC
 PAPER_RECON = {"CD (1e-3)": 0.46, "EMD": 0.16, "JSD (1e-3)": 1.24, "NC": 0.96}
-
-
-def trained_data(folder: Path, key: str) -> str | None:
-    """A ``data`` setting (``boundary``, ``frame``) a model folder was trained with, from its checkpoint or run."""
-    for candidate in (folder.parent / "state.json", folder.parent.parent.parent / "config.json",
-                      folder / "training.json"):
-        if candidate.is_file():
-            cfg = json.loads(candidate.read_text())
-            cfg = cfg.get("config", cfg)
-            if isinstance(cfg.get("data"), dict) and key in cfg["data"]:
-                return cfg["data"][key]
-    return None
 
 
 def evaluate_recon(model_path: str | Path, data: str | Path, split: str = "test", limit: int = 0,
@@ -130,7 +118,7 @@ def evaluate_conditional(model_path: str | Path, data: str | Path, task: str, sp
     gen = load_generator(model_path, vae, dino, device)
     if gen.task != task:
         raise ValueError(f"{model_path}: a generator of the {gen.task} task, not {task}; pass --task {gen.task}")
-    ds = GIDataset(data, split, "tsdf", limit, cache=False)
+    ds = GIDataset(data, split, "tsdf", limit, cache=False, frame=gen.info.get("frame", "garment"))
     if len(ds) == 0:
         raise ValueError(f"{data}: the {split!r} split has no garments")
     if ds.resolution != gen.info["resolution"]:
@@ -207,7 +195,7 @@ def evaluate_label(model_path: str | Path, data: str | Path, split: str = "train
     gen = load_generator(model_path, vae, None, device)
     if gen.task != "label":
         raise ValueError(f"{model_path}: a generator of the {gen.task} task, not label; pass --task {gen.task}")
-    ds = GIDataset(data, split, "tsdf", limit, cache=False)
+    ds = GIDataset(data, split, "tsdf", limit, cache=False, frame=gen.info.get("frame", "garment"))
     if len(ds) == 0:
         raise ValueError(f"{data}: the {split!r} split has no garments")
     families = _split_families(Path(data), split)[: len(ds)]

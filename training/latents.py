@@ -122,7 +122,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     from tqdm import tqdm
 
     from diffgi.models.vae import DiffGIVAE
-    from training.common.checkpoint import model_folder
+    from training.common.checkpoint import model_folder, trained_data
 
     root, out = Path(data_root), Path(out)
     if variants < 1:
@@ -143,6 +143,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         raise ValueError(f"{root}: the {split!r} split has no finished garments")
     vae_dir = model_folder(vae_folder)
     vae = DiffGIVAE.from_pretrained(vae_dir).to(device).eval()
+    frame = trained_data(vae_dir, "frame") or "garment"  # encode positions in the frame the VAE learned
     rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("mean", "logvar", "label", "cond", "image", "garment",
                                                           "variant")}
     pending: list[torch.Tensor] = []
@@ -171,10 +172,10 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
                 layouts += _relayouts(folder, gi, variants - 1, rng)
             else:
                 plain += 1
-        x0 = to_tensor(gi)
+        x0 = to_tensor(gi, frame)
         image = front_normals(x0, image_size)  # the 3D surface is the same in every layout
         for k, layout in enumerate(layouts):
-            x = x0 if k == 0 else to_tensor(layout)
+            x = x0 if k == 0 else to_tensor(layout, frame)
             pending.append(x)
             rows["cond"].append(x[3:4].to(torch.float16))
             rows["image"].append(image)
@@ -192,7 +193,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     shift, scale = latent_stats(tensors["mean"])
     meta = {
         "version": 1, "data_root": str(root.resolve()), "split": split, "variants": variants, "seed": seed,
-        "limit": limit, "image_size": image_size, "resolution": resolution,
+        "limit": limit, "image_size": image_size, "resolution": resolution, "frame": frame,
         "latent_size": int(tensors["mean"].shape[-1]), "rows": int(tensors["mean"].shape[0]),
         "garments": len(chosen), "relaid_out": len(chosen) - plain if variants > 1 else 0,
         "labels": labels, "stats": {"shift": shift, "scale": scale},

@@ -237,7 +237,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
         info = {"task": task, "condition": cfg["data"]["condition"], "vae": meta["vae"]["folder"],
                 "vae_sha256": meta["vae"]["sha256"], "dino": str(dino_dir.resolve()) if dino_dir else None,
                 "dino_size": cfg["model"]["dino_size"], "image_size": meta["image_size"],
-                "resolution": meta["resolution"], "latent_size": meta["latent_size"], "cache": meta["folder"]}
+                "resolution": meta["resolution"], "latent_size": meta["latent_size"], "cache": meta["folder"],
+                "frame": meta.get("frame", "garment")}
         extras = checkpoint_extras(info, cache.labels, meta["stats"]["shift"], meta["stats"]["scale"])
         vae_dir = _vae_folder(cfg["data"]["vae"] or meta["vae"]["folder"]) if ctx.main else None
         shift, scale = cache.stats(ctx.device)

@@ -213,3 +213,37 @@ def test_torchrun_two_processes_build_the_cache_once(runs, tmp_path):
     assert "2 process(es)" in proc.stderr and latents.has_cache(tmp_path / "cache")
     assert latest_checkpoint(run).name == "step-0000002"
     UNetTiny.from_pretrained(latest_checkpoint(run) / "ema")
+
+
+def test_export_pipelines(runs, tmp_path, capsys):
+    import numpy as np
+
+    from diffgi.garment import templates
+    from diffgi.pipeline import LabelPipeline
+    from training import export_pipeline
+
+    data, vae, cache_dir, out = runs
+    assert export_pipeline.main([str(out["label"]), str(tmp_path / "label"), "--steps", "2", "--guidance", "2"]) == 0
+    pipe = LabelPipeline.from_pretrained(tmp_path / "label")
+    assert pipe.config.labels == tuple(latents.load_cache(cache_dir).labels) and pipe.config.guidance == 2.0
+    a = pipe(pipe.config.labels[0], seed=1, weld_tolerance=0.0)
+    assert np.array_equal(a.mesh.verts_v3, pipe(pipe.config.labels[0], seed=1, weld_tolerance=0.0).mesh.verts_v3)
+    # the tiny VAE here learned garment-frame positions: a drape pipeline refuses it
+    assert export_pipeline.main([str(out["occupancy"]), str(tmp_path / "drape")]) == 2
+    assert "data.frame = 'body'" in capsys.readouterr().err and not (tmp_path / "drape").exists()
+    # a body-frame VAE (its folder says how it was trained): the occupancy run exports a working DrapePipeline
+    import shutil
+
+    from diffgi.pipeline import DrapePipeline
+
+    body_vae = tmp_path / "vae_body"
+    shutil.copytree(vae, body_vae)
+    (body_vae / "training.json").write_text('{"data": {"frame": "body"}}')
+    run = tmp_path / "occ_body"
+    assert train_generator.main(_args("occupancy", data, run, tmp_path / "cache_body", f"data.vae='{body_vae}'",
+                                      "train.steps=1")) == 0
+    assert latents.load_cache(tmp_path / "cache_body").meta["frame"] == "body"
+    assert export_pipeline.main([str(run), str(tmp_path / "drape"), "--steps", "1"]) == 0
+    drape = DrapePipeline.from_pretrained(tmp_path / "drape")
+    result = drape(templates.make("skirt"), seed=0)
+    assert result.mesh.group_names == templates.make("skirt").panel_names and len(result.mesh.faces_f3) > 0

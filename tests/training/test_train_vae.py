@@ -12,7 +12,7 @@ import torch
 from diffgi.geometry_image import GeometryImage
 from diffgi.models.vae import DiffGIVAE
 from training import ablation, evaluate, train_vae
-from training.common.checkpoint import latest_checkpoint
+from training.common.checkpoint import latest_checkpoint, trained_data
 from training.data import GIDataset, boundary_channel
 
 pytest.importorskip("tensorboard")
@@ -122,8 +122,8 @@ def test_evaluate_and_ablation_tables(gi_dataset, tmp_path, capsys):
     # the occupancy variants trained on +-1 boundary channels and without the normal term where asked
     assert read_events(out / "occ").Scalars("train/normal")[-1].value == 0
     assert read_events(out / "occ+normal").Scalars("train/normal")[-1].value > 0
-    assert evaluate.trained_data(latest_checkpoint(out / "occ") / "ema", "boundary") == "occupancy"
-    assert evaluate.trained_data(latest_checkpoint(out / "occ") / "ema", "frame") == "garment"
+    assert trained_data(latest_checkpoint(out / "occ") / "ema", "boundary") == "occupancy"
+    assert trained_data(latest_checkpoint(out / "occ") / "ema", "frame") == "garment"
 
 
 def test_torchrun_two_processes(gi_dataset, tmp_path):

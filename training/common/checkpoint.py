@@ -177,3 +177,16 @@ def model_folder(path: str | os.PathLike[str], prefer_ema: bool = True) -> Path:
         if (path / name / "config.json").is_file():
             return path / name
     raise FileNotFoundError(f"{path}: neither a model folder (config.json) nor a checkpoint or run folder")
+
+
+def trained_data(folder: str | os.PathLike[str], key: str) -> str | None:
+    """A ``data`` setting (``boundary``, ``frame``) a model folder was trained with, from its checkpoint or run."""
+    folder = Path(folder)
+    for candidate in (folder.parent / "state.json", folder.parent.parent.parent / "config.json",
+                      folder / "training.json"):
+        if candidate.is_file():
+            cfg = json.loads(candidate.read_text())
+            cfg = cfg.get("config", cfg)
+            if isinstance(cfg.get("data"), dict) and key in cfg["data"]:
+                return cfg["data"][key]
+    return None
