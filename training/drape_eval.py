@@ -17,76 +17,14 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from diffgi import metrics
 from diffgi.mesh import UVMesh
+from training.uv_locate import locate
 
 COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "CD (1e-3)", "HD", "BCD", "seam gap before (mm)",
            "seam gap after (mm)", "latency (ms)")
 TARGETS = {"vertex error (cm)": 1.5, "seam gap after (mm)": 0.0}  # at most
-
-
-def _closest_on_triangles(p_nk2: np.ndarray, tri_nk32: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """2D distance from points to triangles and barycentric weights of the closest points; ``(N,k)``, ``(N,k,3)``."""
-    a, b, c = tri_nk32[..., 0, :], tri_nk32[..., 1, :], tri_nk32[..., 2, :]
-    v0, v1, v2 = b - a, c - a, p_nk2 - a
-    d00, d01, d11 = (v0 * v0).sum(-1), (v0 * v1).sum(-1), (v1 * v1).sum(-1)
-    d20, d21 = (v2 * v0).sum(-1), (v2 * v1).sum(-1)
-    den = d00 * d11 - d01 * d01
-    ok = np.abs(den) > 1e-20 * np.maximum(d00 * d11, 1e-300)  # degenerate triangles: only their edges count
-    safe = np.where(ok, den, 1.0)
-    wb, wc = (d11 * d20 - d01 * d21) / safe, (d00 * d21 - d01 * d20) / safe
-    w = np.stack([1 - wb - wc, wb, wc], -1)
-    inside = ok & (w.min(-1) >= -1e-12)
-    dist = np.where(inside, 0.0, np.inf)
-    weights = np.where(inside[..., None], np.clip(w, 0, None), 0.0)
-    for i, j in ((0, 1), (1, 2), (2, 0)):
-        u, e = tri_nk32[..., i, :], tri_nk32[..., j, :] - tri_nk32[..., i, :]
-        t = np.clip(((p_nk2 - u) * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-300), 0, 1)
-        d = np.linalg.norm(p_nk2 - (u + t[..., None] * e), axis=-1)
-        better = d < dist
-        dist = np.where(better, d, dist)
-        wt = np.zeros(weights.shape)
-        wt[..., i], wt[..., j] = 1 - t, t
-        weights = np.where(better[..., None], wt, weights)
-    return dist, weights / weights.sum(-1, keepdims=True)
-
-
-def locate(points_p2: np.ndarray, tri_f32: np.ndarray, k: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The triangle of a 2D triangulation containing each point, or nearest to it.
-
-    Candidates are the triangles of the ``k`` nearest centroids (cKDTree); each is tested exactly
-    (barycentric). A point inside none of them is settled once its ``k``-th candidate centroid is
-    farther than its best distance plus the largest centroid-to-corner radius, otherwise ``k`` grows.
-
-    Returns:
-        ``(face_p, weights_p3, distance_p)``: the triangle, the barycentric weights of the point
-        (of its closest point on the triangle when outside every triangle) and that 2D distance
-        (``0`` inside).
-    """
-    if len(tri_f32) == 0:
-        raise ValueError("locate: no triangles to look the points up in")
-    centroid = tri_f32.mean(axis=1)
-    reach = float(np.linalg.norm(tri_f32 - centroid[:, None], axis=2).max())
-    tree = cKDTree(centroid)
-    face, weights = np.zeros(len(points_p2), np.int64), np.zeros((len(points_p2), 3))
-    best = np.full(len(points_p2), np.inf)
-    todo, k = np.arange(len(points_p2)), min(k, len(tri_f32))
-    while len(todo):
-        cd, idx = tree.query(points_p2[todo], k=k)
-        cd, idx = cd.reshape(len(todo), -1), idx.reshape(len(todo), -1)
-        d, w = _closest_on_triangles(points_p2[todo, None, :], tri_f32[idx])
-        j = d.argmin(axis=1)
-        rows = np.arange(len(todo))
-        better = d[rows, j] < best[todo]
-        sel = todo[better]
-        face[sel], weights[sel], best[sel] = idx[rows, j][better], w[rows, j][better], d[rows, j][better]
-        if k == len(tri_f32):
-            break
-        todo = todo[(best[todo] > 0) & (cd[:, -1] <= best[todo] + reach)]
-        k = min(4 * k, len(tri_f32))
-    return face, weights, best
 
 
 def _corners(mesh: UVMesh, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,26 +90,48 @@ def _project(p_n2: np.ndarray, line_m2: np.ndarray) -> tuple[np.ndarray, np.ndar
     return d[rows, j], (s0[j] + lam[rows, j] * length[j]) / max(s0[-1], 1e-12)
 
 
-def _side_nodes(mesh: UVMesh, group: int, panel, edge: int, rng: tuple[float, float], tol_cm: float):
-    """Outline vertices of one panel on a sewn stretch: vertex ids and parameters ``t`` (0..1 along the stretch).
-
-    An outline vertex belongs to the drawn edge it is nearest to (both at a shared corner) and
-    to the stretch if within ``tol_cm`` of it.
-    """
+def _outline(mesh: UVMesh, group: int) -> tuple[np.ndarray, np.ndarray]:
+    """UV ids and vertex ids of a panel's outline: the boundary of the panel's UV triangulation."""
     sel = mesh.face_groups_f == group
     fu, fv = mesh.face_uvs_f3[sel], mesh.faces_f3[sel]
     e = np.sort(np.concatenate([fu[:, [0, 1]], fu[:, [1, 2]], fu[:, [2, 0]]]), axis=1)
     uniq, counts = np.unique(e, axis=0, return_counts=True)
-    nodes = np.unique(uniq[counts == 1])  # UV ids on the panel's outline (its UV topology's boundary)
+    nodes = np.unique(uniq[counts == 1])
     vert_of_uv = np.zeros(len(mesh.uvs_t2), np.int64)
     vert_of_uv[fu.ravel()] = fv.ravel()
-    uv = mesh.uvs_t2[nodes]
-    dist = np.stack([_project(uv, panel.edge_points(k, 0.1))[0] for k in range(len(panel.edges))], 1)
-    d, frac = _project(uv, panel.edge_points(edge, 0.1))
-    lo, hi = min(rng), max(rng)
-    keep = (d <= tol_cm) & (d <= dist.min(axis=1) + 1e-9) & (frac >= lo - 1e-9) & (frac <= hi + 1e-9)
-    t = (frac[keep] - rng[0]) / (rng[1] - rng[0]) if rng[1] != rng[0] else np.zeros(int(keep.sum()))
-    return vert_of_uv[nodes[keep]], t
+    return nodes, vert_of_uv[nodes]
+
+
+class _Panels:
+    """Per panel of a mesh, its outline vertices and their distance and arc fraction on each drawn edge."""
+
+    def __init__(self, mesh: UVMesh, pattern) -> None:
+        self.mesh, self.pattern, self._cache = mesh, pattern, {}
+
+    def outline(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vertex ids ``(n,)``, distances ``(n, E)`` (cm) and arc fractions ``(n, E)`` of a panel's outline."""
+        if name not in self._cache:
+            if name not in self.mesh.group_names:
+                raise ValueError(f"a seam sews panel {name!r}, which is not a group of the mesh "
+                                 f"(groups: {', '.join(self.mesh.group_names)})")
+            nodes, verts = _outline(self.mesh, self.mesh.group_names.index(name))
+            panel = self.pattern.panel(name)
+            proj = [_project(self.mesh.uvs_t2[nodes], panel.edge_points(k, 0.1)) for k in range(len(panel.edges))]
+            self._cache[name] = (verts, np.stack([d for d, _ in proj], 1), np.stack([f for _, f in proj], 1))
+        return self._cache[name]
+
+    def side(self, name: str, edge: int, rng: tuple[float, float], tol_cm: float) -> tuple[np.ndarray, np.ndarray]:
+        """Vertex ids and parameters ``t`` (0..1 along the stretch) of the outline vertices on a sewn stretch.
+
+        An outline vertex belongs to the drawn edge it is nearest to (both at a shared corner) and
+        to the stretch if within ``tol_cm`` of it.
+        """
+        verts, dist, frac = self.outline(name)
+        d, f = dist[:, edge], frac[:, edge]
+        lo, hi = min(rng), max(rng)
+        keep = (d <= tol_cm) & (d <= dist.min(axis=1) + 1e-9) & (f >= lo - 1e-9) & (f <= hi + 1e-9)
+        t = (f[keep] - rng[0]) / (rng[1] - rng[0]) if rng[1] != rng[0] else np.zeros(int(keep.sum()))
+        return verts[keep], t
 
 
 def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
@@ -181,9 +141,11 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
     welded seam still has two sides) within ``tol_cm`` of the sewn stretch of the drawn edge and
     nearer to that edge than to the panel's other edges (not the next edge's first vertices); each
     outline vertex gets the parameter ``t`` of its projection onto the stretch (side B reversed
-    when the seam says so). A vertex of one side that the other side also uses (welded) measures
-    ``0``; any other measures its distance to the other side's chain interpolated at its ``t``.
-    So a welded seam is exactly ``0`` and an open one measures how far its sides are apart.
+    when the seam says so). A side vertex that is also an outline vertex of the partner panel
+    (at another pattern point, for a panel sewn to itself) is welded and measures ``0``; any
+    other measures its 3D distance to the other side's chain interpolated at its ``t``. So a
+    welded seam is exactly ``0`` (corners merged across several seams included) and an open one
+    measures how far apart its sides are.
 
     Returns:
         ``(S,)`` float64 metres in the pattern's seam order, ``NaN`` for a seam with an empty side.
@@ -192,22 +154,22 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
         ValueError: a mesh without UVs or a seam whose panel is not a group of the mesh.
     """
     _corners(mesh, "mesh")
+    panels = _Panels(mesh, pattern)
     out = np.full(len(pattern.seams), np.nan)
     for s_i, s in enumerate(pattern.seams):
         sides = []
         for k, (name, edge, rng) in enumerate(((s.panel_a, s.edge_a, s.range_a), (s.panel_b, s.edge_b, s.range_b))):
-            if name not in mesh.group_names:
-                raise ValueError(f"seam {s_i} sews panel {name!r}, which is not a group of the mesh "
-                                 f"(groups: {', '.join(mesh.group_names)})")
-            vid, t = _side_nodes(mesh, mesh.group_names.index(name), pattern.panel(name), edge, rng, tol_cm)
-            sides.append((vid, 1 - t if k == 1 and s.reverse else t))
+            vid, t = panels.side(name, edge, rng, tol_cm)
+            sides.append((vid, 1 - t if k == 1 and s.reverse else t, name))
         if min(len(sides[0][0]), len(sides[1][0])) == 0:
             continue
         worst = 0.0
-        for (va, ta), (vb, tb) in (sides, sides[::-1]):
+        for (va, ta, na), (vb, tb, nb) in (sides, sides[::-1]):
+            uses = np.bincount(panels.outline(nb)[0], minlength=len(mesh.verts_v3))  # partner outline UVs per vertex
+            welded = uses[va] - (na == nb) >= 1
             order = np.argsort(tb)
             chain = np.stack([np.interp(ta, tb[order], mesh.verts_v3[vb[order], c]) for c in range(3)], 1)
-            d = np.where(np.isin(va, vb), 0.0, np.linalg.norm(mesh.verts_v3[va] - chain, axis=1))
+            d = np.where(welded, 0.0, np.linalg.norm(mesh.verts_v3[va] - chain, axis=1))
             worst = max(worst, float(d.max()))
         out[s_i] = worst
     return out
@@ -242,8 +204,8 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
             "seam gap after (mm)": largest(after), "latency (ms)": result.timings.get("total", math.nan) * 1e3}
 
 
-def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tuple[Path, str]]:
-    """The garment folders (with ``pattern.json`` and ``drape.obj``) of a split and their families.
+def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tuple[Path, dict]]:
+    """The garment folders (with ``pattern.json`` and ``drape.obj``) of a split and their manifest entries.
 
     Raises:
         FileNotFoundError: no dataset there, or a garment without its pattern or drape.
@@ -257,7 +219,7 @@ def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tupl
     root = Path(data)
     entries = [e for e in json.loads((root / "manifest.json").read_text())["garments"]
                if e.get("status") == "done" and (split == "all" or e.get("split") == split)]
-    pairs = [(garment_folder(root, e), e.get("family", "garment")) for e in entries][: limit or None]
+    pairs = [(garment_folder(root, e), e) for e in entries][: limit or None]
     if not pairs:
         raise ValueError(f"{data}: the {split!r} split has no garments")
     for folder, _ in pairs:

@@ -25,6 +25,18 @@ the mean CD (x1e-3) from each sample to its nearest garment of the split (the
 training split by default) and how often that garment has the sampled class;
 with ``--features`` (a local DINOv2 folder) also the FID / KID of its features
 of front normal maps, samples against the split's garments.
+
+    python -m training.evaluate --task drape runs/drape_pipeline --data data/synthetic --split test --out drape.md
+
+``--task drape``: a :class:`~diffgi.pipeline.DrapePipeline` folder drapes the
+``pattern.json`` of every garment of the split (seed ``--seed`` plus the
+garment's position, the pipeline's steps unless ``--steps``, welded) and is
+scored against the garment's physics drape ``drape.obj``
+(:mod:`training.drape_eval`): mean and 95th-percentile vertex error at the
+same pattern point (cm), CD (x1e-3), HD, BCD (normalised by the physics
+drape), the largest seam gap before and after welding (mm) and the latency
+(ms), averaged over garments, against the targets (mean vertex error at most
+1.5 cm, seam gap after welding 0).
 """
 
 from __future__ import annotations
@@ -262,11 +274,39 @@ def _main_generator(args: argparse.Namespace) -> str:
     return text
 
 
+def _main_drape(args: argparse.Namespace) -> int:
+    """``--task drape``: print (and with ``--out`` write) the table; returns the exit code."""
+    from training import drape_eval
+
+    split = args.split or "test"
+    try:
+        if args.steps is not None and args.steps < 1:
+            raise ValueError(f"--steps must be at least 1, got {args.steps}")
+        means, _ = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
+                                             args.samples)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    steps = f"{args.steps} steps" if args.steps else "the pipeline's steps"
+    target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
+    table = recon.markdown_table([(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means),
+                                  ("target (at most)", target)], drape_eval.COLUMNS)
+    met = [f"{c} {means[c]:.3f} {'<=' if means[c] <= t else '>'} {t:g}: {'met' if means[c] <= t else 'NOT met'}"
+           for c, t in drape_eval.TARGETS.items()]
+    table += ("\n\nVertex error: distance from each learned vertex to the physics drape at the same pattern point. "
+              "CD, HD, BCD in the physics drape's normalisation; seam gaps are the largest over a garment's seams. "
+              "Targets: " + "; ".join(met) + ".")
+    print(table)
+    if args.out:
+        write_text_atomic(args.out, table + "\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit code."""
     parser = argparse.ArgumentParser(prog="evaluate", description=__doc__.splitlines()[0])
-    parser.add_argument("--task", choices=["recon", "label", "image", "occupancy"], required=True)
-    parser.add_argument("model", type=Path, help="a model folder, checkpoint or run")
+    parser.add_argument("--task", choices=["recon", "label", "image", "occupancy", "drape"], required=True)
+    parser.add_argument("model", type=Path, help="a model folder, checkpoint or run (drape: a pipeline folder)")
     parser.add_argument("--data", type=Path, required=True, help="a dataset folder (with manifest.json)")
     parser.add_argument("--split", choices=["train", "val", "test", "all"],
                         help="default: test (train for --task label, the garments samples are compared with)")
@@ -275,8 +315,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--boundary", choices=BOUNDARIES, help="override the boundary the model was trained with")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--out", type=Path, help="also write the table to this Markdown file")
-    gen = parser.add_argument_group("generators (--task label, image, occupancy)")
-    gen.add_argument("--steps", type=int, default=32, help="Euler steps of the flow ODE")
+    gen = parser.add_argument_group("generators (--task label, image, occupancy, drape)")
+    gen.add_argument("--steps", type=int, help="Euler steps of the flow ODE (default 32; drape: the pipeline's)")
     gen.add_argument("--seed", type=int, default=0, help="noise seed of the first sample")
     gen.add_argument("--guidance", type=float, default=1.0, help="classifier-free guidance (label, image)")
     gen.add_argument("--per-class", type=int, default=4, help="samples per class (label)")
@@ -284,6 +324,9 @@ def main(argv: list[str] | None = None) -> int:
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")
     gen.add_argument("--dino", type=Path, help="the DINOv2 folder, if not where the generator's checkpoint says")
     args = parser.parse_args(argv)
+    if args.task == "drape":
+        return _main_drape(args)
+    args.steps = args.steps or 32
     if args.task != "recon":
         try:
             table = _main_generator(args)

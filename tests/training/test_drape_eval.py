@@ -1,0 +1,136 @@
+"""Learned drapes against physics drapes: vertex error, seam gaps, ``evaluate --task drape``, the pictures."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from gen_fixtures import pattern_dataset
+
+from diffgi.garment.io.native import load_pattern
+from diffgi.garment.layout import flat_mesh
+from diffgi.models.unet import unet_from_preset
+from diffgi.models.vae import DiffGIVAE
+from diffgi.obj_io import read_obj
+from diffgi.pipeline import DrapePipeline, PipelineConfig
+from training import drape_eval, drape_pictures, evaluate
+
+RES = 64  # a 64^2 pipeline keeps the meshes small (~2-3K vertices)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return pattern_dataset(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def pipe_folder(tmp_path_factory):
+    torch.manual_seed(0)
+    pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test", latent_size=RES // 8, cond_size=RES),
+                         PipelineConfig(task="occupancy", steps=2, resolution=RES))
+    folder = tmp_path_factory.mktemp("drape_pipe") / "pipe"
+    pipe.save_pretrained(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def garment(data):
+    folder = data / "garments" / "g000004"  # trousers: four panels, six seams
+    return load_pattern(folder / "pattern.json"), read_obj(folder / "drape.obj")
+
+
+def test_vertex_error_is_zero_against_itself_and_the_shift_against_a_shifted_copy(garment):
+    _, physics = garment
+    assert np.nanmax(drape_eval.vertex_error(physics, physics)) < 1e-9
+    shift = np.array([0.006, -0.008, 0.0])  # 1 cm
+    err = drape_eval.vertex_error(replace(physics, verts_v3=physics.verts_v3 + shift), physics)
+    assert err.shape == (len(physics.verts_v3),)
+    np.testing.assert_allclose(err, 0.01, atol=1e-9)
+
+
+def test_vertex_error_matches_the_same_pattern_point_across_triangulations(garment):
+    pattern, _ = garment
+    coarse, fine = flat_mesh(pattern, max_area=30.0), flat_mesh(pattern, max_area=3.0)
+    # flat panels are affine in the pattern point: any triangulation interpolates them exactly,
+    # while the nearest *vertex* of the coarse mesh is centimetres away
+    err = drape_eval.vertex_error(fine, coarse)
+    assert err.max() < 1e-6
+    from scipy.spatial import cKDTree
+
+    assert cKDTree(coarse.verts_v3).query(fine.verts_v3)[0].max() > 0.01
+    # a panel name the reference lacks is an error that names it
+    with pytest.raises(ValueError, match="left_f"):
+        drape_eval.vertex_error(fine, replace(coarse, group_names=["a", "b", "c", "d"]))
+
+
+def test_seam_gap_after_is_zero_welded_and_the_gap_unwelded(pipe_folder, garment):
+    pattern, physics = garment
+    pipe = DrapePipeline.from_pretrained(pipe_folder)
+    welded, open_ = pipe(pattern, seed=1), pipe(pattern, seed=1, weld=False)
+    assert np.array_equal(drape_eval.seam_gap_after(welded.mesh, pattern), np.zeros(len(pattern.seams)))
+    gap = drape_eval.seam_gap_after(open_.mesh, pattern)
+    # the unwelded mesh measures what the pipeline measured before welding (its own, independent chains)
+    np.testing.assert_allclose(gap, welded.seam_gap, rtol=0.1)
+    row = drape_eval.score_drape(welded, physics, pattern, samples=2000)
+    assert set(row) == set(drape_eval.COLUMNS) and row["seam gap after (mm)"] == 0.0
+    assert row["seam gap before (mm)"] == pytest.approx(welded.seam_gap.max() * 1e3)
+
+
+def test_evaluate_task_drape_prints_the_table(pipe_folder, data, tmp_path, capsys):
+    out = tmp_path / "drape.md"
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--split", "test",
+                        "--samples", "2000", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and out.read_text().strip() == text.strip()
+    header = text.splitlines()[0]
+    assert all(c in header for c in drape_eval.COLUMNS)
+    cells = [c.strip() for c in text.splitlines()[2].split("|")[1:-1]]
+    row = dict(zip(["name", *drape_eval.COLUMNS], cells, strict=True))
+    assert "2 garments" in row["name"] and row["seam gap after (mm)"] == "0.000"
+    assert float(row["vertex error (cm)"]) > 1.5 and "NOT met" in text  # random weights miss the target
+
+
+def test_drape_pictures_writes_one_row_per_garment(pipe_folder, data, tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "pics" / "learned.png"
+    assert drape_pictures.main([str(pipe_folder), "--data", str(data), "--split", "test", "--n", "2",
+                                "--out", str(out)]) == 0
+    img = np.asarray(Image.open(out).convert("RGB")).astype(float)
+    assert img.shape == (2 * drape_pictures.ROW_H, 3 * drape_pictures.COL_W, 3)
+    for r in range(2):  # every cell of every row has something drawn in it
+        for c in range(3):
+            cell = img[r * drape_pictures.ROW_H:(r + 1) * drape_pictures.ROW_H,
+                       c * drape_pictures.COL_W:(c + 1) * drape_pictures.COL_W]
+            assert cell.std() > 10, (r, c)
+
+
+@pytest.mark.parametrize("tool", ["evaluate", "pictures"])
+def test_bad_inputs_exit_2_with_one_line(tool, pipe_folder, data, tmp_path, capsys):
+    empty = tmp_path / "empty"
+    (empty / "garments").mkdir(parents=True)
+    (empty / "manifest.json").write_text(json.dumps({"garments": []}))
+    cases = [([str(tmp_path / "missing"), "--data", str(data)], "pipeline.json"),
+             ([str(pipe_folder), "--data", str(empty)], "has no garments")]
+    for args, message in cases:
+        if tool == "evaluate":
+            rc = evaluate.main(["--task", "drape", *args])
+        else:
+            rc = drape_pictures.main([*args, "--out", str(tmp_path / "x.png")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_locate_finds_the_containing_triangle_or_the_nearest_point():
+    from training.uv_locate import locate
+
+    tri = np.array([[[0, 0], [1, 0], [0, 1]], [[1, 0], [1, 1], [0, 1]], [[5, 5], [6, 5], [5, 6]]], dtype=float)
+    face, w, d = locate(np.array([[0.25, 0.25], [0.9, 0.6], [-1.0, 0.5], [2.0, 2.0]]), tri, k=1)
+    np.testing.assert_array_equal(face[:3], [0, 1, 0])
+    np.testing.assert_allclose(w[0], [0.5, 0.25, 0.25])
+    np.testing.assert_allclose(np.einsum("pk,pkc->pc", w, tri[face]), [[0.25, 0.25], [0.9, 0.6], [0, 0.5], [1, 1]])
+    np.testing.assert_allclose(d, [0, 0, 1, np.sqrt(2)])
