@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
 from pathlib import Path
 
+from diffgi.atomic import atomic_dir
 from diffgi.models.gi_tensor import BODY_FRAME
 from diffgi.pipeline import DrapePipeline, ImagePipeline, LabelPipeline, PipelineConfig
 from training.common.generation import load_generator
@@ -46,21 +46,9 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
     cls = PIPELINES[gen.task]
     pipe = cls(gen.vae, gen.model, config, gen.dino) if gen.task == "image" else cls(gen.vae, gen.model, config)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
+    with atomic_dir(out) as tmp:
         pipe.save_pretrained(tmp)
         cls.from_pretrained(tmp)  # it loads back
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 

@@ -254,10 +254,7 @@ def train(cfg: dict, resume: bool = False) -> Path:
         where = f"resumed at step {start} from {found}" if found is not None else "from scratch"
         print(f"train_generator: {task} ({type(net).__name__}), {len(cache)} cached latents of {meta['garments']} "
               f"garments, {ctx.world} process(es) on {ctx.device}, {where}", file=sys.stderr)
-    model = net
-    if ctx.world > 1:
-        model = torch.nn.parallel.DistributedDataParallel(
-            net, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
+    model = distributed.wrap(net, ctx)
     stop = min(t_cfg["steps"], t_cfg["stop_at"]) if t_cfg["stop_at"] > 0 else t_cfg["steps"]
     sampler = StepBatchSampler(len(cache), t_cfg["batch_size"], start, stop, cfg["run"]["seed"], ctx.rank, ctx.world)
     mean, logvar = cache.tensors["mean"], cache.tensors["logvar"]

@@ -133,10 +133,7 @@ def train(cfg: dict, resume: bool = False) -> Path:
         where = f"resumed at step {start} from {found}" if found is not None else "from scratch"
         print(f"train_vae: {cfg['model']['layout']} VAE, {boundary}, {len(train_set)} train garments, "
               f"{ctx.world} process(es) on {ctx.device}, {where}", file=sys.stderr)
-    model = vae
-    if ctx.world > 1:
-        model = torch.nn.parallel.DistributedDataParallel(
-            vae, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
+    model = distributed.wrap(vae, ctx)
     stop = min(t_cfg["steps"], t_cfg["stop_at"]) if t_cfg["stop_at"] > 0 else t_cfg["steps"]
     sampler = StepBatchSampler(len(train_set), t_cfg["batch_size"], start, stop, cfg["run"]["seed"],
                                ctx.rank, ctx.world, cfg["data"]["rot90"])

@@ -23,6 +23,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from diffgi.atomic import atomic_dir
 from training.common.ema import EMA
 
 PREFIX = "step-"
@@ -70,11 +71,7 @@ def save_checkpoint(run: str | os.PathLike[str], step: int, model: nn.Module, op
     root = Path(run) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"{PREFIX}{step:07d}"
-    tmp = root / f".{final.name}.partial-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    try:
+    with atomic_dir(final) as tmp:
         model.save_pretrained(tmp / "model")
         if ema is not None:
             ema.model.save_pretrained(tmp / "ema")
@@ -89,16 +86,6 @@ def save_checkpoint(run: str | os.PathLike[str], step: int, model: nn.Module, op
         (tmp / "state.json").write_text(json.dumps(state, indent=1) + "\n")
         for name, text in (extras or {}).items():
             (tmp / name).write_text(text, encoding="utf-8")
-        if final.exists():
-            old = root / f".{final.name}.old-{os.getpid()}"
-            os.replace(final, old)
-            os.replace(tmp, final)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, final)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
     for stale in list_checkpoints(run)[:-keep] if keep > 0 else []:
         shutil.rmtree(stale)
     return final

@@ -53,6 +53,14 @@ def setup(device: str = "auto") -> Context:
     return Context(rank, world, local, dev)
 
 
+def wrap(model: torch.nn.Module, ctx: Context) -> torch.nn.Module:
+    """``model`` in DistributedDataParallel when there are several ranks, else itself."""
+    if ctx.world == 1:
+        return model
+    return torch.nn.parallel.DistributedDataParallel(
+        model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
+
+
 def mean_over_ranks(values: dict[str, float], ctx: Context) -> dict[str, float]:
     """The mean of each value over all ranks (the values themselves on one process)."""
     if ctx.world == 1 or not values:
