@@ -10,7 +10,9 @@ overrides (see :mod:`training.common.config`). The loss is
 ``data.boundary = "occupancy"`` trains the binary-mask ablation with the
 tessellation in place of DMS. ``train.batch_size`` is per process;
 ``train.stop_at = N`` ends this session at step ``N`` (with a checkpoint) so a
-long schedule can run in slices with ``--resume``.
+long schedule can run in slices with ``--resume``; ``train.precision = "bf16"``
+runs the networks under bfloat16 autocast (about 2x faster on CPUs with bf16
+units and on GPUs; the decoder's output layer and the losses stay float32).
 
 Into ``run.out``: TensorBoard events (losses, learning rate, gradient norm,
 validation CD/NC of the EMA weights, pictures of the geometry images and of the
@@ -50,7 +52,7 @@ DEFAULTS: dict = {
     "model": {"layout": "small", "sd15_path": ""},
     "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0},
     "train": {"steps": 20000, "batch_size": 8, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500,
-              "grad_clip": 1.0, "ema_decay": 0.999, "stop_at": 0},
+              "grad_clip": 1.0, "ema_decay": 0.999, "stop_at": 0, "precision": "fp32"},
     "log": {"every": 50, "image_every": 500, "val_every": 1000, "val_limit": 16, "val_samples": 20000,
             "ckpt_every": 1000, "keep": 3},
 }
@@ -66,6 +68,25 @@ def build_model(cfg: dict) -> DiffGIVAE:
             raise ValueError("model.sd15_path needs model.layout = 'sd15'")
         return DiffGIVAE.from_sd15(sd15)
     return DiffGIVAE(layout)
+
+
+def keep_output_fp32(vae: DiffGIVAE) -> None:
+    """Run the decoder's last convolution in float32 under bf16 autocast.
+
+    bf16 keeps ~3 significant digits: at the output that would quantise the
+    positions to ~4 mm, which the L1 terms could not see below. The weights
+    and their names are unchanged (only the bound ``forward`` is swapped).
+    """
+    import types
+
+    conv = vae.ae.decoder.conv_out
+    plain = type(conv).forward
+
+    def forward(self, x):
+        with torch.autocast(x.device.type, enabled=False):
+            return plain(self, x.float())
+
+    conv.forward = types.MethodType(forward, conv)
 
 
 def learning_rate(cfg: dict, step: int) -> float:
@@ -133,6 +154,11 @@ def train(cfg: dict, resume: bool = False) -> Path:
         where = f"resumed at step {start} from {found}" if found is not None else "from scratch"
         print(f"train_vae: {cfg['model']['layout']} VAE, {boundary}, {len(train_set)} train garments, "
               f"{ctx.world} process(es) on {ctx.device}, {where}", file=sys.stderr)
+    if t_cfg["precision"] not in ("fp32", "bf16"):
+        raise ValueError(f"train.precision {t_cfg['precision']!r}: choose fp32 or bf16")
+    bf16 = t_cfg["precision"] == "bf16"
+    if bf16:
+        keep_output_fp32(vae)
     model = distributed.wrap(vae, ctx)
     stop = min(t_cfg["steps"], t_cfg["stop_at"]) if t_cfg["stop_at"] > 0 else t_cfg["steps"]
     sampler = StepBatchSampler(len(train_set), t_cfg["batch_size"], start, stop, cfg["run"]["seed"],
@@ -151,7 +177,9 @@ def train(cfg: dict, resume: bool = False) -> Path:
             lr = learning_rate(cfg, step)
             for group in opt.param_groups:
                 group["lr"] = lr
-            pred, post = model(x)
+            with torch.autocast(ctx.device.type, dtype=torch.bfloat16, enabled=bf16):
+                pred, post = model(x)
+            pred = pred.float()
             use_normal = l_cfg["l_normal"] if step >= l_cfg["normal_start"] else 0.0
             terms = vae_loss(pred, x, post, l_cfg["l_tsdf"], use_normal, l_cfg["l_kl"], l_cfg["render_size"],
                              recon.extractor_of(boundary), normal_target=ref, target_extractor="dms")

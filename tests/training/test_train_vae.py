@@ -83,6 +83,16 @@ def test_resume_continues_bit_for_bit(gi_dataset, tmp_path):
     assert not all(torch.equal(a[k], v) for k, v in fresh.state_dict().items())  # it did train on
 
 
+def test_bf16_run(gi_dataset, tmp_path):
+    run = tmp_path / "bf16"
+    assert train_vae.main(_args(gi_dataset, run, "train.precision='bf16'", "log.val_every=100")) == 0
+    acc = read_events(run)
+    assert all(0 < e.value < 10 for e in acc.Scalars("train/total"))
+    vae = DiffGIVAE.from_pretrained(latest_checkpoint(run) / "model", layout="tiny")  # same weight names
+    out = vae.decode(torch.zeros(1, 4, 8, 8))
+    assert out.dtype == torch.float32
+
+
 def test_bad_settings_exit_2(gi_dataset, tmp_path, capsys):
     assert train_vae.main(_args(gi_dataset, tmp_path / "r", "train.stpes=3")) == 2
     assert "unknown config key 'train.stpes'" in capsys.readouterr().err
@@ -90,6 +100,8 @@ def test_bad_settings_exit_2(gi_dataset, tmp_path, capsys):
     assert "no manifest.json" in capsys.readouterr().err
     assert train_vae.main(_args(gi_dataset, tmp_path / "r", "model.layout='huge'")) == 2
     assert "model.layout 'huge'" in capsys.readouterr().err
+    assert train_vae.main(_args(gi_dataset, tmp_path / "r", "train.precision='fp8'")) == 2
+    assert "train.precision 'fp8'" in capsys.readouterr().err
     # resuming a run with a checkpoint of another layout
     run = tmp_path / "r2"
     assert train_vae.main(_args(gi_dataset, run, "train.steps=1", "log.val_every=100")) == 0
