@@ -74,15 +74,17 @@ class GIDataset(Dataset):
             generators need).
         limit: use at most this many garments (0: all).
         cache: keep decoded images in memory after the first read.
+        with_keys: items are ``(input, reference, key)`` with ``key`` the
+            ``(index, k)`` pair as a tensor (for caches of per-item results).
     """
 
     def __init__(self, root: str | os.PathLike[str], split: str, boundary: str = "tsdf", limit: int = 0,
-                 cache: bool = True, frame: str = "garment") -> None:
+                 cache: bool = True, frame: str = "garment", with_keys: bool = False) -> None:
         if boundary not in BOUNDARIES:
             raise ValueError(f"unknown boundary {boundary!r}; choose {' or '.join(BOUNDARIES)}")
         if frame not in FRAMES:
             raise ValueError(f"unknown position frame {frame!r}; choose {' or '.join(FRAMES)}")
-        self.frame = frame
+        self.frame, self.with_keys = frame, with_keys
         self.files = read_split(root, split)
         if limit > 0:
             self.files = self.files[:limit]
@@ -105,9 +107,11 @@ class GIDataset(Dataset):
             self._cache[i] = x
         return x
 
-    def __getitem__(self, key: int | tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    def __getitem__(self, key: int | tuple[int, int]) -> tuple[torch.Tensor, ...]:
         i, k = key if isinstance(key, tuple) else (key, 0)
         ref = self.reference(i)
         if k % 4:
             ref = torch.rot90(ref, k, dims=(1, 2))
+        if self.with_keys:
+            return boundary_channel(ref, self.boundary), ref, torch.tensor([i, k % 4])
         return boundary_channel(ref, self.boundary), ref

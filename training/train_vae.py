@@ -34,7 +34,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from diffgi.models.vae import LAYOUTS, DiffGIVAE
-from diffgi.models.vae_loss import extract_meshes, vae_loss
+from diffgi.models.vae_loss import extract_meshes, target_normals, vae_loss
 from training import recon
 from training.common import distributed
 from training.common.batches import StepBatchSampler
@@ -50,7 +50,8 @@ DEFAULTS: dict = {
     "data": {"root": "data/synthetic", "boundary": "tsdf", "frame": "garment", "rot90": True, "limit": 0,
              "workers": 0},
     "model": {"layout": "small", "sd15_path": ""},
-    "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0},
+    "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0,
+             "cache_targets": True},
     "train": {"steps": 20000, "batch_size": 8, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500,
               "grad_clip": 1.0, "ema_decay": 0.999, "stop_at": 0, "precision": "fp32"},
     "log": {"every": 50, "image_every": 500, "val_every": 1000, "val_limit": 16, "val_samples": 20000,
@@ -87,6 +88,30 @@ def keep_output_fp32(vae: DiffGIVAE) -> None:
             return plain(self, x.float())
 
     conv.forward = types.MethodType(forward, conv)
+
+
+class TargetNormals:
+    """The normal maps of the training targets, rendered once per (garment, rotation) and kept (float16).
+
+    Targets never change, so after the first epoch the normal loss renders
+    only the predictions. About 0.4 MB per entry at 128^2.
+    """
+
+    def __init__(self, size: int, keep: bool = True) -> None:
+        self.size, self.keep = size, keep
+        self.maps: dict[tuple[int, int], torch.Tensor | None] = {}
+
+    def __call__(self, keys_b2: torch.Tensor, ref_b4rr: torch.Tensor) -> list[torch.Tensor | None]:
+        keys = [tuple(int(v) for v in k) for k in keys_b2]
+        missing = [b for b, k in enumerate(keys) if k not in self.maps]
+        if missing:
+            made = target_normals(ref_b4rr[missing].float().cpu(), self.size, "dms")
+            found = dict(zip(missing, made, strict=True))
+            if not self.keep:
+                return [found[b] for b in range(len(keys))]
+            for b, m in found.items():
+                self.maps[keys[b]] = None if m is None else m.to(torch.float16)
+        return [None if self.maps[k] is None else self.maps[k].to(ref_b4rr.device) for k in keys]
 
 
 def learning_rate(cfg: dict, step: int) -> float:
@@ -134,7 +159,7 @@ def train(cfg: dict, resume: bool = False) -> Path:
     boundary = cfg["data"]["boundary"]
     torch.manual_seed(cfg["run"]["seed"] + ctx.rank)
     frame = cfg["data"]["frame"]
-    train_set = GIDataset(cfg["data"]["root"], "train", boundary, cfg["data"]["limit"], frame=frame)
+    train_set = GIDataset(cfg["data"]["root"], "train", boundary, cfg["data"]["limit"], frame=frame, with_keys=True)
     if len(train_set) == 0:
         raise ValueError(f"{cfg['data']['root']}: the train split is empty; make a dataset first")
     val_set = GIDataset(cfg["data"]["root"], "val", boundary, log["val_limit"], frame=frame) if ctx.main else None
@@ -171,7 +196,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
 
     bar = tqdm(total=t_cfg["steps"], initial=start, desc="train_vae", unit="step", disable=not ctx.main)
     try:
-        for step, (x, ref) in enumerate(loader, start=start):
+        targets = TargetNormals(l_cfg["render_size"], l_cfg["cache_targets"])
+        for step, (x, ref, keys) in enumerate(loader, start=start):
             t0 = time.perf_counter()
             x, ref = x.to(ctx.device), ref.to(ctx.device)
             lr = learning_rate(cfg, step)
@@ -182,7 +208,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
             pred = pred.float()
             use_normal = l_cfg["l_normal"] if step >= l_cfg["normal_start"] else 0.0
             terms = vae_loss(pred, x, post, l_cfg["l_tsdf"], use_normal, l_cfg["l_kl"], l_cfg["render_size"],
-                             recon.extractor_of(boundary), normal_target=ref, target_extractor="dms")
+                             recon.extractor_of(boundary), normal_target=ref, target_extractor="dms",
+                             target_maps=targets(keys, ref) if use_normal > 0 else None)
             if not bool(torch.isfinite(terms["total"])):
                 raise FloatingPointError(f"step {step}: the loss is {float(terms['total'])}; lower train.lr")
             opt.zero_grad(set_to_none=True)

@@ -32,25 +32,34 @@ def extract_meshes(gi: torch.Tensor, extractor: str = "dms") -> list:
     raise ValueError(f"unknown extractor {extractor!r}; choose 'dms' or 'tessellate'")
 
 
+@torch.no_grad()
+def target_normals(target: torch.Tensor, size: int = 128, extractor: str = "dms") -> list[torch.Tensor | None]:
+    """The ``(4, size, size, 3)`` normal maps of each target's mesh (``None`` for an empty one)."""
+    return [render_normals(m.verts_v3, m.faces_f3, size) if len(m.faces_f3) else None
+            for m in extract_meshes(target, extractor)]
+
+
 def normal_loss(pred: torch.Tensor, target: torch.Tensor, size: int = 128, extractor: str = "dms",
-                target_extractor: str | None = None) -> torch.Tensor:
+                target_extractor: str | None = None,
+                target_maps: list[torch.Tensor | None] | None = None) -> torch.Tensor:
     """Mean L1 between the normal maps of the extracted meshes of ``pred`` and ``target`` ``(B, 4, R, R)``.
 
     ``target_extractor`` (default: ``extractor``) lets the occupancy ablation
     tessellate its prediction while rendering the same reference surface (the
     DMS mesh of a TSDF target) as the TSDF variant.
 
+    ``target_maps`` (from :func:`target_normals`, e.g. kept between steps:
+    targets do not change) saves rendering them again.
+
     A reconstruction with no inside pixel contributes the L1 of the target's
     maps against an empty image (no gradient reaches it through the mesh).
     """
-    with torch.no_grad():
-        targets = [render_normals(m.verts_v3, m.faces_f3, size) if len(m.faces_f3) else None
-                   for m in extract_meshes(target, target_extractor or extractor)]
+    targets = target_maps if target_maps is not None else target_normals(target, size, target_extractor or extractor)
     losses = []
     for mesh, ref in zip(extract_meshes(pred, extractor), targets, strict=True):
         img = (render_normals(mesh.verts_v3, mesh.faces_f3, size) if len(mesh.faces_f3)
                else pred.new_zeros(4, size, size, 3))
-        ref = ref if ref is not None else torch.zeros_like(img)
+        ref = ref.to(img.dtype) if ref is not None else torch.zeros_like(img)
         losses.append((img - ref).abs().mean())
     return torch.stack(losses).mean()
 
@@ -66,11 +75,13 @@ def vae_loss(
     extractor: str = "dms",
     normal_target: torch.Tensor | None = None,
     target_extractor: str | None = None,
+    target_maps: list[torch.Tensor | None] | None = None,
 ) -> dict[str, torch.Tensor]:
     """The loss terms and their weighted sum (key ``"total"``); ``l_normal = 0`` skips the rendering.
 
     ``normal_target`` (default ``target``) is the image whose mesh, extracted
-    with ``target_extractor``, gives the reference normal maps.
+    with ``target_extractor``, gives the reference normal maps; ``target_maps``
+    passes them ready-made (see :func:`normal_loss`).
     """
     if pred.shape != target.shape or pred.dim() != 4 or pred.shape[1] != 4:
         raise ValueError(f"pred and target must both be (B, 4, R, R), got {tuple(pred.shape)} and "
@@ -82,7 +93,7 @@ def vae_loss(
     }
     if l_normal > 0:
         ref = target if normal_target is None else normal_target
-        terms["normal"] = normal_loss(pred, ref, render_size, extractor, target_extractor)
+        terms["normal"] = normal_loss(pred, ref, render_size, extractor, target_extractor, target_maps)
     else:
         terms["normal"] = pred.new_zeros(())
     terms["total"] = terms["pos"] + l_tsdf * terms["tsdf"] + l_normal * terms["normal"] + l_kl * terms["kl"]

@@ -148,3 +148,20 @@ def test_torchrun_two_processes(gi_dataset, tmp_path):
     assert "2 process(es)" in proc.stderr
     assert latest_checkpoint(run).name == "step-0000002"
     DiffGIVAE.from_pretrained(latest_checkpoint(run) / "model", layout="tiny")
+
+
+def test_target_normals_are_kept_and_match_fresh_renders(gi_dataset):
+    from diffgi.models.vae_loss import target_normals
+
+    ds = GIDataset(gi_dataset, "train", with_keys=True)
+    items = [ds[(0, 1)], ds[(1, 0)]]
+    ref = torch.stack([r for _, r, _ in items])
+    keys = torch.stack([k for _, _, k in items])
+    assert keys.tolist() == [[0, 1], [1, 0]]
+    cache = train_vae.TargetNormals(32)
+    first = cache(keys, ref)
+    fresh = target_normals(ref, 32)
+    assert all((a.float() - b).abs().max() < 1e-3 for a, b in zip(first, fresh, strict=True))
+    assert len(cache.maps) == 2
+    again = cache(keys, ref * 0)  # served from the cache, not rendered from these (blank) images
+    assert all(torch.equal(a, b) for a, b in zip(first, again, strict=True))
