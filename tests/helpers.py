@@ -26,13 +26,11 @@ def sample_surface(mesh: UVMesh, n: int, seed: int = 0) -> np.ndarray:
 
 
 def read_events(run: Path):
-    """The TensorBoard events of a training run (``RUN/tb``), loaded in full."""
-    import glob
-
+    """The TensorBoard events of a training run (``RUN/tb``, every session's file), loaded in full."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    files = glob.glob(str(Path(run) / "tb" / "events.out.tfevents.*"))
-    assert files, f"no TensorBoard events written under {run}"
-    acc = EventAccumulator(files[0], size_guidance={"images": 0, "scalars": 0})
+    folder = Path(run) / "tb"
+    assert list(folder.glob("events.out.tfevents.*")), f"no TensorBoard events written under {run}"
+    acc = EventAccumulator(str(folder), size_guidance={"images": 0, "scalars": 0})
     acc.Reload()
     return acc
