@@ -34,3 +34,19 @@ def read_events(run: Path):
     acc = EventAccumulator(str(folder), size_guidance={"images": 0, "scalars": 0})
     acc.Reload()
     return acc
+
+
+def velocity_fit_losses(model, x0, x1, t, cond: dict, steps: int, lr: float) -> list[float]:
+    """The flow-matching MSE of ``model`` over ``steps`` Adam steps on one fixed batch (the path at ``t``)."""
+    import torch
+
+    xt = (1 - t[:, None, None, None]) * x0 + t[:, None, None, None] * x1
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = torch.nn.functional.mse_loss(model(xt, t, **cond), x1 - x0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return losses

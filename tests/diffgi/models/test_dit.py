@@ -6,6 +6,7 @@ import json
 
 import pytest
 import torch
+from helpers import velocity_fit_losses
 
 from diffgi.models.dit import DIT_PRESETS, ImageDiT, LabelDiT, dit_from_preset
 from diffgi.models.serial import count_parameters
@@ -142,16 +143,8 @@ def test_adam_steps_reduce_the_flow_loss(kind):
     torch.manual_seed(0)
     m = (_label_dit if kind == "label" else _image_dit)(input_size=8).train()
     x1, x0, t = torch.randn(4, 4, 8, 8), torch.randn(4, 4, 8, 8), torch.rand(4)
-    xt = (1 - t[:, None, None, None]) * x0 + t[:, None, None, None] * x1
     cond = {"labels": torch.tensor([0, 1, 2, 3])} if kind == "label" else {"tokens": torch.randn(4, 5, 12)}
-    opt = torch.optim.Adam(m.parameters(), lr=2e-3)
-    losses = []
-    for _ in range(25):
-        loss = torch.nn.functional.mse_loss(m(xt, t, **cond), x1 - x0)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses = velocity_fit_losses(m, x0, x1, t, cond, steps=25, lr=2e-3)
     assert losses[-1] < 0.7 * losses[0]
 
 

@@ -6,6 +6,7 @@ import json
 
 import pytest
 import torch
+from helpers import velocity_fit_losses
 
 from diffgi.models.dit import LabelDiT
 from diffgi.models.serial import count_parameters
@@ -137,15 +138,7 @@ def test_adam_steps_reduce_the_flow_loss():
     occ = _pattern(4, seed=1)
     x1 = torch.nn.functional.avg_pool2d(occ, 8).repeat(1, 4, 1, 1)  # a target the pattern decides
     x0, t = torch.randn(4, 4, 32, 32), torch.rand(4)
-    xt = (1 - t[:, None, None, None]) * x0 + t[:, None, None, None] * x1
-    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(20):
-        loss = torch.nn.functional.mse_loss(m(xt, t, occupancy=occ), x1 - x0)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses = velocity_fit_losses(m, x0, x1, t, {"occupancy": occ}, steps=20, lr=3e-3)
     assert losses[-1] < 0.7 * losses[0]
 
 
