@@ -134,7 +134,7 @@ class _Panels:
         return verts[keep], t
 
 
-def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
+def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05, corner_cm: float = 0.0) -> np.ndarray:
     """Per seam, the largest 3D distance (metres) between its two sides in a mesh with pattern-cm UVs.
 
     Each side is the outline of its panel (boundary edges of the panel's UV triangulation, so a
@@ -146,6 +146,11 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
     other measures its 3D distance to the other side's chain interpolated at its ``t``. So a
     welded seam is exactly ``0`` (corners merged across several seams included) and an open one
     measures how far apart its sides are.
+
+    At a corner the extracted outline is rounded by a fraction of a pixel, so an outline vertex
+    within ``corner_cm`` of a stretch's end can be nearer to this edge while it belongs to the
+    neighbouring seam; such a vertex is left out when it is welded to a third panel (it is then
+    that seam's, and measured there).
 
     Returns:
         ``(S,)`` float64 metres in the pattern's seam order, ``NaN`` for a seam with an empty side.
@@ -160,6 +165,9 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
         sides = []
         for k, (name, edge, rng) in enumerate(((s.panel_a, s.edge_a, s.range_a), (s.panel_b, s.edge_b, s.range_b))):
             vid, t = panels.side(name, edge, rng, tol_cm)
+            if corner_cm > 0 and len(vid):
+                vid, t = _drop_corner_neighbours(mesh, pattern, vid, t, name, edge, rng, corner_cm,
+                                                 {s.panel_a, s.panel_b})
             sides.append((vid, 1 - t if k == 1 and s.reverse else t, name))
         if min(len(sides[0][0]), len(sides[1][0])) == 0:
             continue
@@ -172,6 +180,30 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05) -> np.ndarray:
             d = np.where(welded, 0.0, np.linalg.norm(mesh.verts_v3[va] - chain, axis=1))
             worst = max(worst, float(d.max()))
         out[s_i] = worst
+    return out
+
+
+def _drop_corner_neighbours(mesh: UVMesh, pattern, vid: np.ndarray, t: np.ndarray, name: str, edge: int,
+                            rng: tuple[float, float], corner_cm: float,
+                            pair: set[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(vid, t)`` without the vertices near the stretch's ends that are welded to a panel outside ``pair``."""
+    pts = pattern.panel(name).edge_points(edge, 0.05)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    ends = np.stack([np.array([np.interp(f * arc[-1], arc, pts[:, c]) for c in range(2)]) for f in rng])
+    uv = _vertex_uvs(mesh, mesh.group_names.index(name))
+    near = np.min(np.linalg.norm(uv[vid][:, None] - ends[None], axis=2), axis=1) < corner_cm
+    others = [mesh.group_names.index(g) for g in mesh.group_names if g not in pair]
+    elsewhere = np.zeros(len(mesh.verts_v3), dtype=bool)
+    elsewhere[mesh.faces_f3[np.isin(mesh.face_groups_f, others)].ravel()] = True
+    keep = ~(near & elsewhere[vid])
+    return vid[keep], t[keep]
+
+
+def _vertex_uvs(mesh: UVMesh, group: int) -> np.ndarray:
+    """``(V, 2)`` the UV each vertex has in one group's faces (NaN for vertices it does not use)."""
+    out = np.full((len(mesh.verts_v3), 2), np.nan)
+    f = np.flatnonzero(mesh.face_groups_f == group)
+    out[mesh.faces_f3[f].ravel()] = mesh.uvs_t2[mesh.face_uvs_f3[f].ravel()]
     return out
 
 
@@ -194,7 +226,7 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
     if result.layout is not None:  # a tenth of a GI pixel, in pattern cm
         tol = 0.1 * result.layout.resolution / (result.gi.resolution * result.layout.px_per_uv)
     before = np.asarray(result.seam_gap, dtype=float)
-    after = seam_gap_after(m, pattern, tol) if pattern.seams else np.zeros(0)
+    after = seam_gap_after(m, pattern, tol, corner_cm=10 * tol) if pattern.seams else np.zeros(0)
 
     def largest(x: np.ndarray) -> float:
         return float(np.nanmax(x)) * 1e3 if len(x) and np.isfinite(x).any() else math.nan

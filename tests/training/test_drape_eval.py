@@ -134,3 +134,26 @@ def test_locate_finds_the_containing_triangle_or_the_nearest_point():
     np.testing.assert_allclose(w[0], [0.5, 0.25, 0.25])
     np.testing.assert_allclose(np.einsum("pk,pkc->pc", w, tri[face]), [[0.25, 0.25], [0.9, 0.6], [0, 0.5], [1, 1]])
     np.testing.assert_allclose(d, [0, 0, 1, np.sqrt(2)])
+
+
+def test_rounded_corner_vertices_of_a_neighbouring_seam_are_not_gaps():
+    """A tee whose armpit corner (four panels) puts a vertex of the armhole seam nearest the sleeve fold."""
+    import torch
+
+    from diffgi.garment import templates
+    from diffgi.models.unet import unet_from_preset
+    from diffgi.models.vae import DiffGIVAE
+    from diffgi.pipeline import DrapePipeline, PipelineConfig
+    from training.drape_eval import seam_gap_after
+    from training.make_dataset import garment_seed
+
+    _, _, _, pattern = templates.sample(seed=garment_seed(0, 24))
+    torch.manual_seed(0)
+    pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test"), PipelineConfig("occupancy", steps=1))
+    r = pipe(pattern, seed=0)
+    px_cm = r.layout.resolution / (r.gi.resolution * r.layout.px_per_uv)
+    naive = seam_gap_after(r.mesh, pattern, 0.1 * px_cm)
+    assert np.nanmax(naive) > 0  # the rounded corner's vertex, welded to the bodice, counted against the fold
+    assert np.nanmax(seam_gap_after(r.mesh, pattern, 0.1 * px_cm, corner_cm=px_cm)) == 0
+    apart = pipe(pattern, seed=0, weld=False)
+    assert np.nanmax(seam_gap_after(apart.mesh, pattern, 0.1 * px_cm, corner_cm=px_cm)) > 0.01  # open seams still count
