@@ -50,3 +50,14 @@ def velocity_fit_losses(model, x0, x1, t, cond: dict, steps: int, lr: float) -> 
         opt.step()
         losses.append(loss.item())
     return losses
+
+
+def perturbed(model, seed: int = 0, std: float = 0.1):
+    """``model`` with every weight moved off its (partly zero) initialisation, so each path carries signal."""
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(std * torch.randn(p.shape, generator=g))
+    return model

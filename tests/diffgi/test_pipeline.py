@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from helpers import perturbed
 
 from diffgi.garment import templates
 from diffgi.garment.layout import keep_layout, pattern_layout
@@ -17,18 +18,10 @@ from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline import DrapePipeline, Edit, LabelPipeline, PipelineConfig
 
 
-def _perturbed(model, seed=0, std=0.05):
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(torch.randn(p.shape, generator=g) * std)
-    return model
-
-
 @pytest.fixture(scope="module")
 def drape_pipe():
     torch.manual_seed(0)
-    return DrapePipeline(DiffGIVAE("tiny"), _perturbed(unet_from_preset("UNet-Test")),
+    return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
                          PipelineConfig(task="occupancy", steps=2))
 
 
@@ -111,7 +104,7 @@ def test_layout_kept_only_when_the_edit_fits(tee):
 def test_label_pipeline(tmp_path):
     torch.manual_seed(0)
     labels = ("dress", "skirt", "tee")
-    gen = _perturbed(LabelDiT(num_classes=3, hidden_size=32, depth=1, num_heads=2))
+    gen = perturbed(LabelDiT(num_classes=3, hidden_size=32, depth=1, num_heads=2), std=0.05)
     pipe = LabelPipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="label", steps=2, guidance=2.0, labels=labels))
     a = pipe("skirt", seed=1, weld_tolerance=0.0)
     pipe.save_pretrained(tmp_path / "l")
@@ -175,7 +168,7 @@ def test_image_pipeline(tmp_path):
     torch.manual_seed(0)
     dino = DinoEncoder.from_config({"hidden_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2,
                                     "intermediate_size": 64, "patch_size": 8, "image_size": 32})
-    gen = _perturbed(ImageDiT(cond_dim=32, hidden_size=32, depth=1, num_heads=2))
+    gen = perturbed(ImageDiT(cond_dim=32, hidden_size=32, depth=1, num_heads=2), std=0.05)
     pipe = ImagePipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="image", steps=2, guidance=1.5), dino)
     rng = np.random.default_rng(0)
     image = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)

@@ -6,19 +6,10 @@ import json
 
 import pytest
 import torch
-from helpers import velocity_fit_losses
+from helpers import perturbed, velocity_fit_losses
 
 from diffgi.models.dit import DIT_PRESETS, ImageDiT, LabelDiT, dit_from_preset
 from diffgi.models.serial import count_parameters
-
-
-def _perturb(model: torch.nn.Module, seed: int = 0, std: float = 0.1) -> torch.nn.Module:
-    """Move every weight off its (partly zero) initialisation so each path carries signal."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(std * torch.randn(p.shape, generator=g))
-    return model
 
 
 def _label_dit(input_size: int = 32) -> LabelDiT:
@@ -44,7 +35,7 @@ def test_shapes_and_zero_initial_velocity():
 
 
 def test_label_changes_output_per_sample():
-    m = _perturb(_label_dit())
+    m = perturbed(_label_dit())
     x, t = torch.randn(2, 4, 32, 32), torch.rand(2)
     with torch.no_grad():
         a = m(x, t, labels=torch.tensor([0, 1]))
@@ -58,7 +49,7 @@ def test_label_changes_output_per_sample():
 
 
 def test_tokens_change_output_through_cross_attention():
-    m = _perturb(_image_dit())
+    m = perturbed(_image_dit())
     x, t = torch.randn(2, 4, 32, 32), torch.rand(2)
     tokens = torch.randn(2, 6, 12)
     bump = torch.randn(2, 6, 12)
@@ -101,7 +92,7 @@ def test_presets_match_the_dit_paper_sizes():
 
 
 def test_save_and_load_are_exact(tmp_path):
-    m = _perturb(_label_dit())
+    m = perturbed(_label_dit())
     m.save_pretrained(tmp_path / "dit")
     assert sorted(p.name for p in (tmp_path / "dit").iterdir()) == ["config.json", "model.safetensors"]
     back = LabelDiT.from_pretrained(tmp_path / "dit", expect={"hidden_size": 64}).eval()
@@ -130,7 +121,7 @@ def test_save_and_load_are_exact(tmp_path):
 
 
 def test_image_dit_round_trip(tmp_path):
-    m = _perturb(_image_dit(input_size=8))
+    m = perturbed(_image_dit(input_size=8))
     m.save_pretrained(tmp_path / "img")
     back = ImageDiT.from_pretrained(tmp_path / "img")
     x, t, c = torch.randn(1, 4, 8, 8), torch.rand(1), torch.randn(1, 3, 12)

@@ -6,20 +6,11 @@ import json
 
 import pytest
 import torch
-from helpers import velocity_fit_losses
+from helpers import perturbed, velocity_fit_losses
 
 from diffgi.models.dit import LabelDiT
 from diffgi.models.serial import count_parameters
 from diffgi.models.unet import UNET_PRESETS, UNetTiny, unet_from_preset
-
-
-def _perturb(model: torch.nn.Module, seed: int = 0, std: float = 0.1) -> torch.nn.Module:
-    """Move every weight off its (partly zero) initialisation so each path carries signal."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(std * torch.randn(p.shape, generator=g))
-    return model
 
 
 def _unet() -> UNetTiny:
@@ -53,7 +44,7 @@ def test_shapes_zero_start_and_sizes():
 
 
 def test_occupancy_changes_output_locally_and_per_sample():
-    m = _perturb(_unet())
+    m = perturbed(_unet())
     x, t, occ = torch.randn(2, 4, 32, 32), torch.rand(2), _pattern()
     edited = occ.clone()
     edited[1, 0, 0:40, 0:40] = 1 - edited[1, 0, 0:40, 0:40]  # edit a corner of sample 1 ("a sleeve")
@@ -68,7 +59,7 @@ def test_occupancy_changes_output_locally_and_per_sample():
 
 
 def test_occupancy_reaches_every_skip_level_and_the_bottleneck():
-    m = _perturb(_unet())
+    m = perturbed(_unet())
     x, t = torch.randn(2, 4, 32, 32), torch.rand(2)
     occ = _pattern().requires_grad_(True)
     seen: dict[int, torch.Tensor] = {}
@@ -94,7 +85,7 @@ def test_occupancy_reaches_every_skip_level_and_the_bottleneck():
 
 
 def test_removing_any_one_injection_changes_the_output():
-    m = _perturb(_unet())
+    m = perturbed(_unet())
     x, t, occ = torch.randn(1, 4, 32, 32), torch.rand(1), _pattern(1)
     with torch.no_grad():
         full = m(x, t, occupancy=occ)
@@ -106,7 +97,7 @@ def test_removing_any_one_injection_changes_the_output():
 
 
 def test_save_and_load_are_exact(tmp_path):
-    m = _perturb(_unet())
+    m = perturbed(_unet())
     m.save_pretrained(tmp_path / "unet")
     back = UNetTiny.from_pretrained(tmp_path / "unet", expect={"channels": (8, 8, 16, 16)}).eval()
     a, b = m.state_dict(), back.state_dict()
