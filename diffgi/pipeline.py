@@ -53,6 +53,7 @@ class PipelineConfig:
     truncation: float = 15.0
     frame_center: tuple[float, float, float] = BODY_FRAME[0]
     frame_scale: float = BODY_FRAME[1]
+    vae: str = "vae"  # the VAE folder, relative to the pipeline folder (pipelines may share one)
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -105,11 +106,19 @@ class _Pipeline:
         self.config = config
 
     # -- folders ---------------------------------------------------------------------------------------------
-    def save_pretrained(self, folder: str | os.PathLike[str]) -> None:
-        """Write ``pipeline.json``, ``vae/`` and ``generator/``."""
+    def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None) -> None:
+        """Write ``pipeline.json``, ``vae/`` and ``generator/``.
+
+        Args:
+            folder: the pipeline folder.
+            shared_vae: write the VAE to this folder instead (e.g. one VAE beside several
+                pipelines); ``pipeline.json`` records it relative to ``folder``.
+        """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        self.vae.save_pretrained(folder / "vae")
+        vae_dir = Path(shared_vae) if shared_vae is not None else folder / "vae"
+        self.vae.save_pretrained(vae_dir)
+        self.config = replace(self.config, vae=Path(os.path.relpath(vae_dir, folder)).as_posix())
         self.generator.save_pretrained(folder / "generator")
         self._save_extra(folder)
         write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
@@ -134,7 +143,7 @@ class _Pipeline:
         if d.get("pipeline") != cls.__name__:
             raise ValueError(f"{folder}: a {d.get('pipeline')!r} folder, but a {cls.__name__} was asked for")
         config = PipelineConfig.from_json(path.read_text())
-        vae = DiffGIVAE.from_pretrained(folder / "vae")
+        vae = DiffGIVAE.from_pretrained(folder / config.vae)
         generator = cls._generator_class().from_pretrained(folder / "generator")
         return cls._assemble(folder, vae, generator, config)
 

@@ -3,6 +3,10 @@
     python -m training.export_pipeline runs/gen_occupancy resources/weights/drape --steps 4
     python -m training.export_pipeline runs/gen_label resources/weights/label --guidance 3 --steps 16
 
+``--shared-vae resources/weights/vae`` writes the VAE there instead of into the
+pipeline folder, so several pipelines of the same VAE ship it once; a folder
+that already holds another VAE is an error, never overwritten.
+
 The generator run (or checkpoint) names its VAE and the latent statistics;
 the EMA weights are exported. The folder gets ``pipeline.json``, ``vae/`` and
 ``generator/`` (and ``dino/`` for the image task), written beside the target
@@ -16,6 +20,8 @@ import os
 import sys
 from pathlib import Path
 
+import torch
+
 from diffgi.atomic import atomic_dir
 from diffgi.models.gi_tensor import BODY_FRAME
 from diffgi.pipeline import DrapePipeline, ImagePipeline, LabelPipeline, PipelineConfig
@@ -25,11 +31,15 @@ PIPELINES = {"occupancy": DrapePipeline, "label": LabelPipeline, "image": ImageP
 
 
 def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int = 4, method: str = "euler",
-           guidance: float = 1.0, vae: str | os.PathLike[str] | None = None) -> Path:
+           guidance: float = 1.0, vae: str | os.PathLike[str] | None = None,
+           shared_vae: str | os.PathLike[str] | None = None) -> Path:
     """Write the pipeline of a generator run to ``out``; returns ``out``.
+
+    ``shared_vae``: a VAE folder outside ``out`` that the pipeline records relative to itself.
 
     Raises:
         FileNotFoundError: no generator checkpoint or VAE.
+        ValueError: ``shared_vae`` already holds a VAE with other weights.
         ValueError: a drape generator whose VAE was not trained in the body frame (its drapes would
             have no place on the mannequin), or bad sampler settings.
     """
@@ -46,10 +56,32 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
     cls = PIPELINES[gen.task]
     pipe = cls(gen.vae, gen.model, config, gen.dino) if gen.task == "image" else cls(gen.vae, gen.model, config)
     out = Path(out)
+    if shared_vae is not None:
+        shared_vae = Path(shared_vae)
+        if shared_vae.resolve().is_relative_to(out.resolve()):
+            raise ValueError(f"--shared-vae {shared_vae} must lie outside the pipeline folder {out}")
+        _check_same_vae(shared_vae, gen.vae)
+        shared_vae.parent.mkdir(parents=True, exist_ok=True)
     with atomic_dir(out) as tmp:
-        pipe.save_pretrained(tmp)
+        pipe.save_pretrained(tmp, shared_vae=shared_vae)
         cls.from_pretrained(tmp)  # it loads back
     return out
+
+
+def _check_same_vae(folder: Path, vae: torch.nn.Module) -> None:
+    """Raise a ValueError if ``folder`` holds a VAE whose weights differ from ``vae``'s."""
+    weights = folder / "model.safetensors"
+    if not folder.exists():
+        return
+    if not weights.is_file():
+        raise ValueError(f"--shared-vae {folder} exists but is not a model folder")
+    from safetensors.torch import load_file
+
+    there = load_file(str(weights))
+    here = vae.state_dict()
+    if there.keys() != here.keys() or any(not torch.equal(there[k], here[k].cpu()) for k in here):
+        raise ValueError(f"--shared-vae {folder} holds another VAE than this run's; the pipelines that share it "
+                         "would change. Export them all from generators of one VAE, or remove the folder first")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,9 +93,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--method", choices=["euler", "heun"], default="euler")
     parser.add_argument("--guidance", type=float, default=1.0, help="classifier-free guidance (label, image)")
     parser.add_argument("--vae", type=Path, help="the VAE folder, if it moved since training")
+    parser.add_argument("--shared-vae", type=Path, help="write the VAE to this folder (shared by several pipelines)")
     args = parser.parse_args(argv)
     try:
-        out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae)
+        out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae)
     except (ValueError, FileNotFoundError) as exc:
         print(f"export_pipeline: error: {exc}", file=sys.stderr)
         return 2

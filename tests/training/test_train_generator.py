@@ -247,3 +247,57 @@ def test_export_pipelines(runs, tmp_path, capsys):
     drape = DrapePipeline.from_pretrained(tmp_path / "drape")
     result = drape(templates.make("skirt"), seed=0)
     assert result.mesh.group_names == templates.make("skirt").panel_names and len(result.mesh.faces_f3) > 0
+
+
+def test_export_shares_one_vae_between_pipelines(runs, tmp_path, capsys):
+    """Two pipelines of one VAE ship it once (``--shared-vae``); another VAE there is refused."""
+    import numpy as np
+
+    from diffgi.pipeline import LabelPipeline
+    from training import export_pipeline
+
+    data, vae, cache_dir, out = runs
+    weights, shared = tmp_path / "weights", tmp_path / "weights" / "vae"
+    for name in ("a", "b"):
+        assert export_pipeline.main([str(out["label"]), str(weights / name), "--steps", "2",
+                                     "--shared-vae", str(shared)]) == 0
+        assert not (weights / name / "vae").exists()
+        assert json.loads((weights / name / "pipeline.json").read_text())["vae"] == "../vae"
+    a, b = LabelPipeline.from_pretrained(weights / "a"), LabelPipeline.from_pretrained(weights / "b")
+    label = a.config.labels[0]
+    assert np.array_equal(a(label, seed=3).mesh.verts_v3, b(label, seed=3).mesh.verts_v3)
+    # the same label run written with its own VAE samples the same garment
+    assert export_pipeline.main([str(out["label"]), str(tmp_path / "own"), "--steps", "2"]) == 0
+    own = LabelPipeline.from_pretrained(tmp_path / "own")
+    assert np.array_equal(own(label, seed=3).mesh.verts_v3, a(label, seed=3).mesh.verts_v3)
+    # a shared folder holding other weights is never overwritten
+    from safetensors.torch import load_file, save_file
+
+    state = load_file(str(shared / "model.safetensors"))
+    first = next(iter(state))
+    state[first] = state[first] + 1.0
+    save_file(state, str(shared / "model.safetensors"))
+    assert export_pipeline.main([str(out["label"]), str(weights / "c"), "--shared-vae", str(shared)]) == 2
+    assert "holds another VAE" in capsys.readouterr().err and not (weights / "c").exists()
+    # inside the pipeline folder is refused too
+    assert export_pipeline.main([str(out["label"]), str(weights / "d"), "--shared-vae", str(weights / "d" / "v")]) == 2
+
+
+def test_label_grid_picture(runs, tmp_path, capsys):
+    """The label grid: one row per class, one column per seed; not blank; bad input exits 2."""
+    import numpy as np
+    from PIL import Image
+
+    from training import export_pipeline, label_grid
+
+    pytest.importorskip("pyvista")
+    data, vae, cache_dir, out = runs
+    assert export_pipeline.main([str(out["label"]), str(tmp_path / "label"), "--steps", "1"]) == 0
+    labels = list(latents.load_cache(cache_dir).labels)[:2]
+    png = tmp_path / "grid.png"
+    assert label_grid.main([str(tmp_path / "label"), "--per-class", "2", "--labels", *labels, "--out", str(png)]) == 0
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape[:2] == (2 * label_grid.CELL_H, 2 * label_grid.CELL_W)
+    assert img.reshape(-1, 3).std(axis=0).max() > 20  # pictures, not a blank page
+    assert label_grid.main([str(tmp_path / "label"), "--labels", "no-such-class", "--out", str(png)]) == 2
+    assert "unknown labels" in capsys.readouterr().err
