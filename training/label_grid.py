@@ -15,8 +15,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 CELL_W, CELL_H, DPI = 240, 320, 100  # pixels of one cell
 
 
