@@ -57,7 +57,7 @@ def main() -> None:
     p50, p95 = np.percentile(total, [50, 95])
     print(f"  total  p50 {p50:7.1f} ms  p95 {p95:7.1f} ms  = {p50 / decode_ref:.2f}x the decode alone "
           f"({decode_ref:.1f} ms); target p50 <= 250 ms: {'met' if p50 <= 250 else 'missed'}")
-    for stage in ("condition", "sampling", "decode", "dms", "weld"):
+    for stage in ("condition", "sampling", "decode", "dms", "weld", "collide"):
         ms = np.median([r.timings.get(stage, 0.0) for r in results]) * 1e3
         print(f"  {stage:9s} median {ms:7.1f} ms  ({ms / np.median(total):5.1%})")
     c50, c95 = np.percentile(cold, [50, 95])

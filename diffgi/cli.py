@@ -53,6 +53,8 @@ def _build_parser() -> argparse.ArgumentParser:
     drp.add_argument("--steps", type=int, help="sampler steps (default: the pipeline's)")
     drp.add_argument("--seed", type=int, default=0)
     drp.add_argument("--no-weld", action="store_true", help="keep the panels apart (no seam welding)")
+    drp.add_argument("--no-collide", action="store_true",
+                     help="keep the generator's positions where they fall inside the mannequin")
     drp.add_argument("--decoded-boundary", action="store_true", help="use the decoded TSDF, not the pattern's")
     drp.add_argument("--gi", type=Path, help="also write the geometry image (EXR)")
     gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
@@ -88,7 +90,7 @@ def _drape(args: argparse.Namespace) -> int:
     pattern = load_any(args.pattern)
     pipe = DrapePipeline.from_pretrained(args.weights)
     result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
-                  weld=not args.no_weld)
+                  weld=not args.no_weld, collide=not args.no_collide)
     write_obj(args.out, result.mesh, comment=f"diffgi drape {args.pattern.name} seed {args.seed}")
     if args.gi is not None:
         result.gi.save(args.gi)

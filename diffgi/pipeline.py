@@ -83,8 +83,9 @@ class GarmentResult:
         gi: the decoded geometry image (positions in metres).
         latent: ``(1, 4, h, w)`` the normalised latent (for local edits).
         layout: the chart layout the garment was made in.
-        timings: seconds per stage (``sampling``, ``decode``, ``dms``, ``weld``, ``total``).
+        timings: seconds per stage (``sampling``, ``decode``, ``dms``, ``weld``, ``collide``, ``total``).
         seam_gap: per-seam maximum 3D gap in metres before welding (empty if none).
+        pushed_out: vertices moved out of the mannequin (drapes with ``collide``).
     """
 
     mesh: UVMesh
@@ -93,6 +94,7 @@ class GarmentResult:
     layout: Layout | None
     timings: dict[str, float] = field(default_factory=dict)
     seam_gap: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pushed_out: int = 0
 
 
 class _Pipeline:
@@ -371,7 +373,7 @@ class DrapePipeline(_Pipeline):
         return torch.from_numpy(sel.astype(np.float32))[None, None]
 
     def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
-                 weld: bool = True, edit: Edit | None = None) -> GarmentResult:
+                 weld: bool = True, edit: Edit | None = None, collide: bool = True) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -382,6 +384,8 @@ class DrapePipeline(_Pipeline):
             weld: weld the sewn edges into one connected mesh.
             edit: re-sample only the edited panels of a previous result (same
                 seed, same layout when the edit fits in it; else a full drape).
+            collide: push vertices that end up inside the mannequin (:attr:`body`)
+                out to :attr:`clearance` (``GarmentResult.pushed_out`` counts them).
 
         Raises:
             ValueError: an empty or degenerate pattern.
@@ -414,9 +418,39 @@ class DrapePipeline(_Pipeline):
         flat = gi.position.reshape(3, -1).T.astype(np.float64)  # (R R, 3)
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
-        _timed(timings, "weld", t)
+        t = _timed(timings, "weld", t)
+        pushed = 0
+        if collide:
+            verts, moved = self.collider.push_out(mesh.verts_v3, self.clearance)
+            mesh, pushed = replace(mesh, verts_v3=verts), int(moved.sum())
+            _timed(timings, "collide", t)
         timings["total"] = time.perf_counter() - t0
-        return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0))
+        return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed)
+
+    clearance: float = 0.003  # metres between the body and a pushed-out vertex
+
+    @property
+    def body(self) -> UVMesh:
+        """The mannequin drapes are kept outside of (default: ``mannequin(Body())``); assignable."""
+        if "_body" not in self.__dict__:
+            from diffgi.garment.body import mannequin
+
+            self.__dict__["_body"] = mannequin()
+        return self.__dict__["_body"]
+
+    @body.setter
+    def body(self, mesh: UVMesh) -> None:
+        self.__dict__["_body"] = mesh
+        self.__dict__.pop("_collider", None)
+
+    @property
+    def collider(self):
+        """The :class:`~diffgi.garment.collision.BodyCollider` of :attr:`body`, built on first use."""
+        if "_collider" not in self.__dict__:
+            from diffgi.garment.collision import BodyCollider
+
+            self.__dict__["_collider"] = BodyCollider(self.body)
+        return self.__dict__["_collider"]
 
     def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> _MeshPlan:
         """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""

@@ -126,42 +126,6 @@ def torso_circumference(mesh: UVMesh, y: float) -> float:
     raise ValueError(f"no section at y = {y} surrounds the body's axis")
 
 
-def inside_body(body: UVMesh, points_p3: np.ndarray, samples: int = 200_000, seed: int = 0) -> np.ndarray:
-    """Which points lie inside the closed ``body`` surface.
-
-    A point is inside when it is behind (against the outward face normal) the
-    nearest of ``samples`` points spread uniformly over the surface. That is
-    exact for a convex body and right for the mannequin everywhere except within
-    about one sample spacing of a crease (armpits, crotch); it needs no ray
-    tracing. The body's faces must wind outwards (as :func:`mannequin` makes them).
-
-    Args:
-        body: a closed mesh (metres).
-        points_p3: ``(P, 3)`` query points (metres).
-        samples: surface samples; their spacing is about ``sqrt(area / samples)``.
-        seed: seed of the sampling.
-
-    Returns:
-        ``(P,)`` bool.
-
-    Raises:
-        ValueError: points not of shape ``(P, 3)``, or a body without faces.
-    """
-    import trimesh
-    from scipy.spatial import cKDTree
-
-    points_p3 = np.asarray(points_p3, dtype=np.float64)
-    if points_p3.ndim != 2 or points_p3.shape[1] != 3:
-        raise ValueError(f"points must be (P, 3), got {points_p3.shape}")
-    if len(body.faces_f3) == 0:
-        raise ValueError("the body mesh has no faces")
-    tm = trimesh.Trimesh(body.verts_v3, body.faces_f3, process=False)
-    surface_s3, face_s = trimesh.sample.sample_surface(tm, samples, seed=seed)
-    _, nearest = cKDTree(surface_s3).query(points_p3)
-    offset_p3 = points_p3 - surface_s3[nearest]
-    return np.einsum("pi,pi->p", offset_p3, tm.face_normals[face_s[nearest]]) < 0.0
-
-
 def save_body(path: str | os.PathLike[str], body: Body = Body()) -> UVMesh:
     """Build the mannequin and write it as OBJ with its measurements in a comment line."""
     from diffgi.obj_io import write_obj

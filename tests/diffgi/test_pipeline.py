@@ -138,7 +138,7 @@ def test_welded_drape_is_one_manifold_piece(drape_pipe, tee):
     from scipy.sparse.csgraph import connected_components
 
     _, _, pattern = tee
-    r = drape_pipe(pattern, seed=2)
+    r = drape_pipe(pattern, seed=2, collide=False)
     f = r.mesh.faces_f3
     n = len(r.mesh.verts_v3)
     e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
@@ -157,6 +157,31 @@ def test_welded_drape_is_one_manifold_piece(drape_pipe, tee):
                                    torch.from_numpy(gi.chart)), pattern, r.layout, gi.resolution)
     # (float32 DMS against the plan's float64 blend: micrometres)
     assert np.abs(direct.verts_v3 - r.mesh.verts_v3).max() < 2e-5 and np.array_equal(direct.faces_f3, f)
+
+
+def test_collide_pushes_the_drape_out_of_the_mannequin(drape_pipe, tee):
+    from diffgi.garment.collision import inside_body
+
+    _, _, pattern = tee
+    free = drape_pipe(pattern, seed=2, collide=False)
+    kept = drape_pipe(pattern, seed=2)
+    inside = inside_body(drape_pipe.body, free.mesh.verts_v3)
+    assert inside.mean() > 0.01 and free.pushed_out == 0  # random weights: some of it in the body
+    assert kept.pushed_out >= inside.sum() and "collide" in kept.timings
+    assert inside_body(drape_pipe.body, kept.mesh.verts_v3).mean() < 0.01
+    moved = np.any(kept.mesh.verts_v3 != free.mesh.verts_v3, axis=1)
+    assert moved.sum() == kept.pushed_out and np.array_equal(kept.mesh.faces_f3, free.mesh.faces_f3)
+    # a body of another size replaces the collider
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.templates import Body
+
+    drape_pipe.body = mannequin(Body(bust=110, waist=100, hip=112))
+    try:
+        wider = drape_pipe(pattern, seed=2)
+        assert inside_body(drape_pipe.body, wider.mesh.verts_v3).mean() < 0.01
+        assert not np.array_equal(wider.mesh.verts_v3, kept.mesh.verts_v3)
+    finally:
+        drape_pipe.body = mannequin()
 
 
 def test_image_pipeline(tmp_path):

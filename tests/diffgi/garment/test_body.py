@@ -9,7 +9,6 @@ from helpers import REPO
 
 from diffgi.garment.body import mannequin, torso_circumference
 from diffgi.garment.templates import Body
-from diffgi.mesh import UVMesh
 from diffgi.obj_io import read_obj
 
 
@@ -40,27 +39,3 @@ def test_shipped_default_body_matches_its_generator():
     assert np.array_equal(shipped.faces_f3, made.faces_f3)
     assert np.abs(shipped.verts_v3 - made.verts_v3).max() < 1e-6
 
-
-def test_inside_body_on_a_sphere_and_the_mannequin():
-    import trimesh
-
-    from diffgi.garment.body import inside_body
-
-    sphere = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
-    ball = UVMesh(verts_v3=sphere.vertices, faces_f3=sphere.faces)
-    rng = np.random.default_rng(0)
-    dirs = rng.normal(size=(2000, 3))
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    radii = rng.uniform(0.0, 2.0, size=2000)
-    radii = radii[np.abs(radii - 1.0) > 0.02]  # leave out the faceting band
-    points = dirs[: len(radii)] * radii[:, None]
-    assert np.array_equal(inside_body(ball, points, samples=50_000), radii < 1.0)
-    # the mannequin: points along the spine are inside, a ring of points 10 cm out from the waist is not
-    body = mannequin(Body())
-    spine = np.stack([np.zeros(20), np.linspace(0.85, 1.65, 20), np.zeros(20)], axis=1)
-    assert inside_body(body, spine).all()
-    angle = np.linspace(0, 2 * np.pi, 36, endpoint=False)
-    ring = np.stack([0.25 * np.cos(angle), np.full(36, 1.0), 0.25 * np.sin(angle)], axis=1)
-    assert not inside_body(body, ring).any()
-    with pytest.raises(ValueError, match=r"\(P, 3\)"):
-        inside_body(body, np.zeros((4, 2)))

@@ -1,0 +1,71 @@
+"""BodyCollider: signed distance to the mannequin, inside test and push-out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from diffgi.garment.body import mannequin
+from diffgi.garment.collision import BodyCollider, inside_body
+from diffgi.garment.templates import Body
+from diffgi.mesh import UVMesh
+
+
+def _ball():
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    return UVMesh(verts_v3=sphere.vertices, faces_f3=sphere.faces)
+
+
+def test_inside_body_on_a_sphere_and_the_mannequin():
+    ball = _ball()
+    rng = np.random.default_rng(0)
+    dirs = rng.normal(size=(2000, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    radii = rng.uniform(0.0, 2.0, size=2000)
+    radii = radii[np.abs(radii - 1.0) > 0.02]  # leave out the faceting band
+    points = dirs[: len(radii)] * radii[:, None]
+    assert np.array_equal(inside_body(ball, points, samples=50_000), radii < 1.0)
+    # the mannequin: points along the spine are inside, a ring of points 10 cm out from the waist is not
+    body = mannequin(Body())
+    spine = np.stack([np.zeros(20), np.linspace(0.85, 1.65, 20), np.zeros(20)], axis=1)
+    assert inside_body(body, spine).all()
+    angle = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    ring = np.stack([0.25 * np.cos(angle), np.full(36, 1.0), 0.25 * np.sin(angle)], axis=1)
+    assert not inside_body(body, ring).any()
+    with pytest.raises(ValueError, match=r"\(P, 3\)"):
+        inside_body(body, np.zeros((4, 2)))
+
+
+def test_push_out_moves_only_points_inside_or_too_close():
+    collider = BodyCollider(_ball(), samples=50_000)
+    rng = np.random.default_rng(1)
+    dirs = rng.normal(size=(500, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    radii = rng.uniform(0.5, 1.5, size=500)
+    points = dirs * radii[:, None]
+    out, moved = collider.push_out(points, clearance=0.01)
+    assert moved[radii < 1.0].all() and not moved[radii > 1.02].any()  # inside or too close; far ones stay
+    assert np.array_equal(out[~moved], points[~moved])  # the rest stay bitwise
+    r_out = np.linalg.norm(out[moved], axis=1)
+    assert r_out.min() > 1.0 and np.abs(r_out - 1.01).max() < 0.01  # on the offset surface, up to the faceting
+    assert not collider.inside(out).any()
+    with pytest.raises(ValueError, match="clearance"):
+        collider.push_out(points, clearance=-1.0)
+    with pytest.raises(ValueError, match="no faces"):
+        BodyCollider(UVMesh(verts_v3=np.zeros((3, 3)), faces_f3=np.zeros((0, 3))))
+
+
+def test_a_second_pass_frees_points_deep_in_the_mannequin():
+    """Points 3 to 10 cm deep in the torso and legs: one pass leaves about a tenth inside, three free them."""
+    body = mannequin(Body())
+    collider = BodyCollider(body)
+    rng = np.random.default_rng(2)
+    points = rng.uniform([-0.2, 0.2, -0.1], [0.2, 1.5, 0.1], size=(4000, 3))
+    depth = collider.signed_distance(points)
+    points = points[(depth < -0.03) & (depth > -0.10)]
+    once, _ = collider.push_out(points, passes=1)
+    thrice, moved = collider.push_out(points, passes=3)
+    assert moved.all()
+    check = BodyCollider(body, samples=200_000, seed=1)  # judged by another sampling
+    assert check.inside(once).mean() > 0.03 and check.inside(thrice).mean() < 0.005
