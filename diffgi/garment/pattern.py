@@ -76,6 +76,27 @@ class Panel:
         """Length of edge ``k`` in cm."""
         return curves.polyline_length(self.edge_points(k, 0.1))
 
+    def problem(self) -> str | None:
+        """Why this panel cannot be cut (too few vertices, bad curves, a self-intersecting or empty
+        outline), or ``None`` when it is fine."""
+        from shapely.geometry import Polygon
+        from shapely.validation import explain_validity
+
+        if len(self.vertices) < 3:
+            return f"an outline needs at least three vertices, got {len(self.vertices)}"
+        if len(self.edges) != len(self.vertices):
+            return f"{len(self.edges)} edges for {len(self.vertices)} vertices"
+        try:
+            outline = self.outline()
+        except ValueError as exc:
+            return str(exc)
+        poly = Polygon(outline)
+        if not poly.is_valid:
+            return f"the outline is not simple ({explain_validity(poly)})"
+        if poly.area <= 0:
+            return "the outline has no area"
+        return None
+
 
 @dataclass(frozen=True)
 class Seam:
@@ -129,9 +150,6 @@ class Pattern:
         with :mod:`warnings`): sewn lengths that differ by more than
         ``seam_tolerance_cm``.
         """
-        from shapely.geometry import Polygon
-        from shapely.validation import explain_validity
-
         if not self.panels:
             raise ValueError(f"pattern '{self.name}' has no panels")
         names = self.panel_names
@@ -139,20 +157,9 @@ class Pattern:
         if dup:
             raise ValueError(f"pattern '{self.name}': duplicate panel name(s) {', '.join(sorted(dup))}")
         for p in self.panels:
-            where = f"panel '{p.name}'"
-            if len(p.vertices) < 3:
-                raise ValueError(f"{where}: an outline needs at least three vertices, got {len(p.vertices)}")
-            if len(p.edges) != len(p.vertices):
-                raise ValueError(f"{where}: {len(p.edges)} edges for {len(p.vertices)} vertices")
-            try:
-                outline = p.outline()
-            except ValueError as exc:
-                raise ValueError(f"{where}: {exc}") from exc
-            poly = Polygon(outline)
-            if not poly.is_valid:
-                raise ValueError(f"{where}: the outline is not simple ({explain_validity(poly)})")
-            if poly.area <= 0:
-                raise ValueError(f"{where}: the outline has no area")
+            problem = p.problem()
+            if problem is not None:
+                raise ValueError(f"panel '{p.name}': {problem}")
         found = []
         for s in self.seams:
             for pname, k in ((s.panel_a, s.edge_a), (s.panel_b, s.edge_b)):
@@ -169,6 +176,18 @@ class Pattern:
         for w in found:
             warnings.warn(w, stacklevel=2)
         return found
+
+    def without_problems(self) -> tuple[Pattern, dict[str, str]]:
+        """The pattern less every panel with a :meth:`Panel.problem` (and the seams that name one,
+        or an edge it lacks); and ``{panel name: problem}`` of what was left out."""
+        from dataclasses import replace
+
+        skipped = {p.name: q for p in self.panels if (q := p.problem()) is not None}
+        panels = tuple(p for p in self.panels if p.name not in skipped)
+        kept = {p.name: len(p.edges) for p in panels}
+        seams = tuple(s for s in self.seams if s.panel_a in kept and s.panel_b in kept
+                      and 0 <= s.edge_a < kept[s.panel_a] and 0 <= s.edge_b < kept[s.panel_b])
+        return replace(self, panels=panels, seams=seams), skipped
 
     def counter_clockwise(self) -> Pattern:
         """The same pattern with every outline counter-clockwise (edge indices renumbered, seams kept)."""

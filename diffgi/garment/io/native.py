@@ -76,8 +76,9 @@ def _panel(d: dict) -> Panel:
     )
 
 
-def pattern_from_dict(d: dict, source: str = "pattern") -> Pattern:
-    """Inverse of :func:`pattern_to_dict`, validated.
+def pattern_from_dict(d: dict, source: str = "pattern", validate: bool = True) -> Pattern:
+    """Inverse of :func:`pattern_to_dict`, validated unless ``validate`` is false (a design being
+    drawn may hold a panel that is not yet cuttable; structure is always checked).
 
     Raises:
         ValueError: wrong format or version, or a malformed element (named).
@@ -103,6 +104,8 @@ def pattern_from_dict(d: dict, source: str = "pattern") -> Pattern:
             raise ValueError(f"{source}: seam {k}: malformed ({exc!r})") from exc
     pattern = Pattern(str(d.get("name", "pattern")), tuple(panels), tuple(seams),
                       tuple(str(x) for x in d.get("labels", ())))
+    if not validate:
+        return pattern
     try:
         pattern.validate()
     except ValueError as exc:

@@ -80,3 +80,25 @@ def test_sampler_is_seeded_and_valid():
     assert T.sample("dress", seed=1)[0] == "dress"
     with pytest.raises(ValueError, match="unknown template"):
         T.make("cape")
+
+
+def test_without_problems_leaves_out_a_self_intersecting_panel_and_its_seams():
+    from dataclasses import replace
+
+    from diffgi.garment import templates
+
+    tee = templates.make("tee")
+    front = tee.panel("front")
+    verts = list(front.vertices)
+    verts[0], verts[1] = verts[1], verts[0]  # hem corners swapped: a bow tie
+    broken = replace(tee, panels=tuple(replace(p, vertices=tuple(verts)) if p.name == "front" else p
+                                       for p in tee.panels))
+    assert "not simple" in broken.panel("front").problem()
+    assert all(broken.panel(n).problem() is None for n in broken.panel_names if n != "front")
+    with pytest.raises(ValueError, match="panel 'front'"):
+        broken.validate()
+    kept, skipped = broken.without_problems()
+    assert list(skipped) == ["front"] and "front" not in kept.panel_names
+    assert all("front" not in (s.panel_a, s.panel_b) for s in kept.seams)
+    assert len(kept.seams) == len(tee.seams) - sum("front" in (s.panel_a, s.panel_b) for s in tee.seams)
+    kept.validate()

@@ -1,0 +1,191 @@
+"""The DiffGI Studio project: a pattern plus what the app keeps around it, and its file.
+
+A :class:`Project` is immutable; every edit makes a new one (that is what the
+undo stack stores). Beside the :class:`~diffgi.garment.pattern.Pattern` it
+holds where each panel sits on the canvas (cm, ``y`` up; moving a panel there
+does not change the garment), which panels are edited symmetrically, the
+template it came from (so the sleeve tool can re-make sleeves) and the drape
+seed.
+
+The project file (``.dgs``) is JSON: ``{"format": "diffgi-studio-project",
+"version": 1, "pattern": <native pattern>, ...}``, written atomically.
+:func:`open_any` also opens native patterns, GarmentCode specifications and
+DXF-AAMA files, told apart by content.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+from diffgi.garment.pattern import Pattern
+from diffgi.garment.templates import Body, Design
+
+FORMAT, VERSION, SUFFIX = "diffgi-studio-project", 1, ".dgs"
+GAP_CM = 8.0  # between panels laid out side by side
+
+
+@dataclass(frozen=True)
+class Template:
+    """The template a project started from: family, body measurements and design parameters."""
+
+    family: str
+    body: Body = Body()
+    design: Design = Design()
+
+
+@dataclass(frozen=True)
+class Project:
+    """Everything the app saves.
+
+    Attributes:
+        pattern: the panels and seams (cm).
+        offsets: canvas position (cm) of each panel's own origin, by name.
+        symmetric: names of panels edited as mirror halves about their centre line.
+        template: where the pattern came from, or ``None`` (drawn or imported).
+        seed: the drape's noise seed.
+    """
+
+    pattern: Pattern
+    offsets: dict[str, tuple[float, float]] = field(default_factory=dict)
+    symmetric: frozenset[str] = frozenset()
+    template: Template | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        missing = [n for n in self.pattern.panel_names if n not in self.offsets]
+        if missing or set(self.offsets) - set(self.pattern.panel_names):
+            object.__setattr__(self, "offsets", arrange(self.pattern, self.offsets))
+
+    def __hash__(self) -> int:  # offsets is a dict: hash by identity of the parts that matter
+        return hash((self.pattern, tuple(sorted(self.offsets.items())), self.symmetric, self.template, self.seed))
+
+    def with_pattern(self, pattern: Pattern, **changes) -> Project:
+        """This project with another pattern (offsets of renamed or removed panels dropped, new ones placed)."""
+        return replace(self, pattern=pattern, **changes)
+
+
+def arrange(pattern: Pattern, keep: dict[str, tuple[float, float]] | None = None) -> dict[str, tuple[float, float]]:
+    """Canvas offsets: the ones in ``keep`` for panels that still exist, and new panels placed in a row
+    to the right of everything, ``GAP_CM`` apart."""
+    import numpy as np
+
+    keep = keep or {}
+    out = {n: tuple(map(float, keep[n])) for n in pattern.panel_names if n in keep}
+    right = max((out[p.name][0] + np.asarray(p.vertices)[:, 0].max() for p in pattern.panels if p.name in out),
+                default=0.0)
+    for p in pattern.panels:
+        if p.name in out:
+            continue
+        xy = p.outline()
+        x0 = right + (GAP_CM if out else 0.0) - xy[:, 0].min()
+        out[p.name] = (float(x0), float(-xy[:, 1].min()))
+        right = x0 + xy[:, 0].max()
+    return out
+
+
+def project_to_dict(project: Project) -> dict:
+    """A JSON-ready dict of the project."""
+    from diffgi.garment.io.native import pattern_to_dict
+
+    t = project.template
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "pattern": pattern_to_dict(project.pattern),
+        "offsets": {n: list(xy) for n, xy in project.offsets.items()},
+        "symmetric": sorted(project.symmetric),
+        "template": None if t is None else {"family": t.family, "body": asdict(t.body), "design": asdict(t.design)},
+        "seed": project.seed,
+    }
+
+
+def _dataclass(cls, d: dict, what: str):
+    known = {f.name for f in fields(cls)}
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"{what}: unknown entries {sorted(unknown)}")
+    return cls(**{k: float(v) for k, v in d.items()})
+
+
+def project_from_dict(d: dict, source: str = "project") -> Project:
+    """Inverse of :func:`project_to_dict`.
+
+    Raises:
+        ValueError: not a project, a newer version, or a malformed entry (named).
+    """
+    from diffgi.garment.io.native import pattern_from_dict
+
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise ValueError(f"{source}: not a DiffGI Studio project (no \"format\": \"{FORMAT}\")")
+    if int(d.get("version", 0)) > VERSION:
+        raise ValueError(f"{source}: project version {d['version']} is newer than this DiffGI Studio reads")
+    pattern = pattern_from_dict(d.get("pattern"), source, validate=False)
+    try:
+        offsets = {str(n): (float(xy[0]), float(xy[1])) for n, xy in dict(d.get("offsets", {})).items()}
+        t = d.get("template")
+        template = None if t is None else Template(str(t["family"]), _dataclass(Body, t.get("body", {}), "body"),
+                                                   _dataclass(Design, t.get("design", {}), "design"))
+        return Project(pattern, offsets, frozenset(map(str, d.get("symmetric", ()))), template, int(d.get("seed", 0)))
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ValueError(f"{source}: malformed project ({exc})") from exc
+
+
+def save_project(path: str | os.PathLike[str], project: Project) -> None:
+    """Write the project file atomically: a crash mid-write leaves the previous file as it was."""
+    from diffgi.atomic import write_text_atomic
+
+    write_text_atomic(path, json.dumps(project_to_dict(project), indent=1) + "\n")
+
+
+def load_project(path: str | os.PathLike[str]) -> Project:
+    """Read a project file.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not JSON, or not a valid project.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such project file")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a project file (not valid JSON: {exc})") from exc
+    return project_from_dict(d, str(path))
+
+
+def sniff_project(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a project file (by content)."""
+    head = Path(path).read_bytes()[:512].decode("utf-8", errors="replace")
+    return f'"{FORMAT}"' in head
+
+
+def open_any(path: str | os.PathLike[str]) -> tuple[Project, str]:
+    """A project from a project file, a native pattern, a GarmentCode specification or a DXF-AAMA file.
+
+    Returns:
+        ``(project, kind)`` with kind ``project``, ``native``, ``garmentcode`` or ``dxf``.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: none of these formats, or a malformed file (the message says what is wrong).
+    """
+    from diffgi.garment.io import load_any, sniff
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    if sniff_project(path):
+        return load_project(path), "project"
+    kind = sniff(path)
+    return Project(load_any(path)), kind
+
+
+def from_template(family: str, body: Body = Body(), design: Design = Design(), seed: int = 0) -> Project:
+    """A new project from a template family (see :mod:`diffgi.garment.templates`)."""
+    from diffgi.garment import templates
+
+    return Project(templates.make(family, body, design), template=Template(family, body, design), seed=seed)

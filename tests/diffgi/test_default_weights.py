@@ -1,0 +1,80 @@
+"""The shipped default weights (``resources/weights``): they load with no argument, drape a shipped
+example pattern onto the mannequin with the drawn panel edges, and generate every template family."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import REPO
+
+from diffgi.garment import templates
+from diffgi.garment.io.native import load_pattern
+from diffgi.pipeline import DrapePipeline, LabelPipeline, default_weights
+
+WEIGHTS = default_weights()
+
+
+def _uv_boundary(mesh, group: int) -> np.ndarray:
+    """``(B, 2)`` UVs (pattern cm) of the boundary of one group's UV chart."""
+    fu = mesh.face_uvs_f3[mesh.face_groups_f == group]
+    e = np.sort(np.concatenate([fu[:, [0, 1]], fu[:, [1, 2]], fu[:, [2, 0]]]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    return mesh.uvs_t2[np.unique(edges[counts == 1])]
+
+
+def test_the_shipped_models_are_model_folders_within_60_mb():
+    folders = [WEIGHTS / "vae", WEIGHTS / "drape" / "generator", WEIGHTS / "label" / "generator"]
+    for folder in folders:
+        assert (folder / "config.json").is_file() and (folder / "model.safetensors").is_file(), folder
+    total = sum(f.stat().st_size for f in WEIGHTS.rglob("*") if f.is_file())
+    assert total <= 60e6, f"{total / 1e6:.1f} MB"
+    assert (WEIGHTS / "MODEL_CARD.md").is_file()
+
+
+@pytest.fixture(scope="module")
+def drape() -> DrapePipeline:
+    return DrapePipeline.from_pretrained()
+
+
+@pytest.mark.parametrize("family", ["tee", "skirt"])
+def test_a_shipped_drape_stays_outside_the_mannequin_and_keeps_the_drawn_panels(drape, family):
+    import shapely
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.collision import BodyCollider
+
+    pattern = load_pattern(REPO / "resources" / "examples" / "patterns" / f"{family}.json")
+    result = drape(pattern, seed=0)
+    mesh = result.mesh
+    assert mesh.group_names == pattern.panel_names and len(mesh.faces_f3) > 1000
+    # outside the mannequin, judged by a sampling of the body other than the pipeline's own
+    inside = BodyCollider(mannequin(), samples=200_000, seed=1).inside(mesh.verts_v3)
+    assert inside.mean() < 0.01, f"{inside.mean():.2%} of the vertices are inside the mannequin"
+    # on the mannequin: the garment's box lies within the body's, widened by 30 cm
+    body = mannequin()
+    lo, hi = body.verts_v3.min(axis=0) - 0.3, body.verts_v3.max(axis=0) + 0.3
+    assert (mesh.verts_v3.min(axis=0) > lo).all() and (mesh.verts_v3.max(axis=0) < hi).all()
+    # sewn into one piece
+    f = mesh.faces_f3
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = len(mesh.verts_v3)
+    pieces, _ = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    assert pieces == 1
+    # each panel's UV boundary is its drawn outline (pattern cm), both ways
+    for k, panel in enumerate(pattern.panels):
+        uv = _uv_boundary(mesh, k)
+        ring = shapely.LinearRing(panel.outline())
+        to_outline = shapely.distance(ring, shapely.points(uv))
+        outline_pts = shapely.get_coordinates(shapely.segmentize(ring, 0.5))
+        to_boundary = shapely.distance(shapely.MultiPoint(uv), shapely.points(outline_pts))
+        assert to_outline.max() < 0.3 and to_boundary.max() < 0.6, (panel.name, to_outline.max(), to_boundary.max())
+
+
+def test_the_shipped_label_generator_makes_every_template_family():
+    pipe = LabelPipeline.from_pretrained()
+    assert set(pipe.config.labels) == set(templates.FAMILIES)
+    for label in templates.FAMILIES:
+        result = pipe(label, seed=0, steps=4)
+        assert len(result.mesh.faces_f3) > 100 and np.isfinite(result.mesh.verts_v3).all(), label
