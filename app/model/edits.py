@@ -89,7 +89,7 @@ def _moved(panel: Panel, moves: dict[int, Point]) -> Panel:
         if e.controls and (a in moves or b in moves):
             t = np.linspace(0, 1, len(e.controls) + 2)[1:-1]
             ctrl = tuple(_pt(np.asarray(c) + (1 - s) * (new[a] - old[a]) + s * (new[b] - old[b]))
-                         for c, s in zip(e.controls, t))
+                         for c, s in zip(e.controls, t, strict=True))
             e = replace(e, controls=ctrl)
         edges.append(e)
     return replace(panel, vertices=tuple(_pt(p) for p in new), edges=tuple(edges))
@@ -149,12 +149,14 @@ def _split_edge(panel: Panel, k: int, t: float) -> tuple[Point, Edge, Edge]:
         pts = [a, *map(np.asarray, e.controls), b]
         left, right = [pts[0]], [pts[-1]]
         while len(pts) > 1:
-            pts = [(1 - t) * p + t * q for p, q in zip(pts[:-1], pts[1:])]
+            pts = [(1 - t) * p + t * q for p, q in zip(pts[:-1], pts[1:], strict=True)]
             left.append(pts[0])
             right.append(pts[-1])
         right = right[::-1]
         mid = left[-1]
-        return _pt(mid), Edge(e.kind, tuple(_pt(p) for p in left[1:-1])), Edge(e.kind, tuple(_pt(p) for p in right[1:-1]))
+        first = Edge(e.kind, tuple(_pt(p) for p in left[1:-1]))
+        second = Edge(e.kind, tuple(_pt(p) for p in right[1:-1]))
+        return _pt(mid), first, second
     if e.kind == "line":
         return _pt(a + t * (b - a)), Edge(), Edge()
     pts = panel.edge_points(k, 0.25)  # arcs and polylines become polylines split at the nearest sample
@@ -221,7 +223,8 @@ def _split_seam_side(s: Seam, side: str, k: int, frac: float):
     if r1 <= frac:
         return replace(s, **{f"range_{side}": (r0 / frac, r1 / frac)})
     if r0 >= frac:
-        return replace(s, **{f"edge_{side}": k + 1, f"range_{side}": ((r0 - frac) / (1 - frac), (r1 - frac) / (1 - frac))})
+        rest = ((r0 - frac) / (1 - frac), (r1 - frac) / (1 - frac))
+        return replace(s, **{f"edge_{side}": k + 1, f"range_{side}": rest})
     # the seam spans the new vertex: two seams; the partner's range divides at the same share
     share = (frac - r0) / (r1 - r0)
     o0, o1 = getattr(s, f"range_{other}")
@@ -463,7 +466,8 @@ def edit_sleeves(project: Project, sleeve_length: float | None = None, sleeve_wi
     t = project.template
     if t is None:
         raise ValueError("the sleeve tool needs a project made from a template (File > New from template)")
-    changes = {k: float(v) for k, v in zip(SLEEVE_FIELDS, (sleeve_length, sleeve_width, cap_height)) if v is not None}
+    values = (sleeve_length, sleeve_width, cap_height)
+    changes = {k: float(v) for k, v in zip(SLEEVE_FIELDS, values, strict=True) if v is not None}
     for k, v in changes.items():
         if not 2.0 <= v <= 90.0:
             raise ValueError(f"{k.replace('_', ' ')} {v} cm is out of range (2..90 cm)")
