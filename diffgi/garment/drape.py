@@ -211,6 +211,7 @@ def drape(
     body: UVMesh,
     settings: DrapeSettings = DrapeSettings(),
     progress: Callable[[float], bool | None] | None = None,
+    start_v3: np.ndarray | None = None,
 ) -> DrapeResult:
     """Drape ``pattern`` on ``body`` (a watertight mesh in metres, standing on ``y = 0``).
 
@@ -219,6 +220,9 @@ def drape(
         body: the mannequin.
         settings: cloth and schedule parameters.
         progress: called with the fraction done each frame; returning ``False`` cancels.
+        start_v3: ``(V, 3)`` start positions (metres) of the cloth mesh's vertices
+            (:func:`cloth_mesh` order) instead of the pattern's placement, e.g. a
+            learned drape (see :mod:`diffgi.garment.refine`).
 
     Returns:
         The :class:`DrapeResult`.
@@ -232,6 +236,12 @@ def drape(
     _kernel_cache()
     t_start = time.perf_counter()
     cm = cloth_mesh(pattern, settings)
+    if start_v3 is not None:
+        start_v3 = np.asarray(start_v3, dtype=np.float64)
+        if start_v3.shape != cm.xyz_v3.shape or not np.isfinite(start_v3).all():
+            raise ValueError(f"start positions must be finite and {cm.xyz_v3.shape} (the cloth mesh), "
+                             f"got {start_v3.shape}")
+        cm = ClothMesh(cm.uv_v2, start_v3, cm.faces_f3, cm.panel_v, cm.seam_pairs)
     device = settings.device or wp.get_preferred_device()
     builder = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
     builder.add_cloth_mesh(
