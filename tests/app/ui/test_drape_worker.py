@@ -1,0 +1,270 @@
+"""The live-drape service: one worker thread, latest request wins, results by queued signal."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+pytest.importorskip("PySide6")
+
+import torch  # noqa: E402
+from helpers import perturbed  # noqa: E402
+from PySide6.QtCore import QThread  # noqa: E402
+
+from app.ui.drape_worker import DrapeRequest, DrapeService  # noqa: E402
+from diffgi.garment import templates  # noqa: E402
+from diffgi.garment.pattern import Edge, Panel, Pattern  # noqa: E402
+from diffgi.models.unet import unet_from_preset  # noqa: E402
+from diffgi.models.vae import DiffGIVAE  # noqa: E402
+from diffgi.pipeline import DrapePipeline, PipelineConfig  # noqa: E402
+
+TIMEOUT = 20_000  # ms; a tiny drape takes a fraction of a second
+
+
+@pytest.fixture(scope="module")
+def tiny_pipe():
+    """The tiny random drape pipeline of tests/diffgi/test_pipeline.py (UNet-Test needs 256 px)."""
+    torch.manual_seed(0)
+    return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
+                         PipelineConfig(task="occupancy", steps=2))
+
+
+@pytest.fixture(scope="module")
+def skirt_pattern():
+    return templates.make("skirt")
+
+
+class Recorder:
+    """A pipeline stand-in that forwards to ``inner`` (or returns a token) and records each call."""
+
+    def __init__(self, inner=None, gate: threading.Event | None = None, error: Exception | None = None) -> None:
+        self.inner, self.gate, self.error = inner, gate, error
+        self.calls: list[dict] = []
+        self.entered = threading.Event()
+
+    def __call__(self, pattern, **kwargs):
+        self.calls.append({"pattern": pattern, "threads": torch.get_num_threads(),
+                           "gui": QThread.currentThread() is _gui_thread(), **kwargs})
+        self.entered.set()
+        if self.gate is not None:
+            self.gate.wait(30)
+        if self.error is not None:
+            raise self.error
+        return self.inner(pattern, **kwargs) if self.inner is not None else ("result", pattern.name)
+
+    def __getattr__(self, name: str):  # config, generator... of the wrapped pipeline
+        inner = self.__dict__.get("inner")
+        if inner is None:
+            raise AttributeError(name)
+        return getattr(inner, name)
+
+
+def _gui_thread():
+    from PySide6.QtWidgets import QApplication
+
+    return QApplication.instance().thread()
+
+
+@pytest.fixture
+def make_service(qapp):
+    threads = torch.get_num_threads()
+    made = []
+
+    def make(factory) -> DrapeService:
+        s = DrapeService(factory)
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        assert s.shutdown()
+    torch.set_num_threads(threads)  # the worker set the process-wide pool to one thread
+
+
+def _collect(service: DrapeService) -> dict[str, list]:
+    got = {"started": [], "finished": [], "failed": [], "ready": [], "threads": []}
+    service.started.connect(lambda r: got["started"].append(r.id))
+    service.finished.connect(lambda r, res: (got["finished"].append((r, res)),
+                                             got["threads"].append(QThread.currentThread() is _gui_thread())))
+    service.failed.connect(lambda r, msg: got["failed"].append((r.id if r is not None else None, msg)))
+    service.pipeline_ready.connect(got["ready"].append)
+    return got
+
+
+def test_a_drape_arrives_on_the_gui_thread(qtbot, make_service, tiny_pipe, skirt_pattern):
+    made_on = []
+
+    def factory():
+        made_on.append(QThread.currentThread() is _gui_thread())
+        return Recorder(tiny_pipe)
+
+    service = make_service(factory)
+    got = _collect(service)
+    assert made_on == [] and not service.busy  # nothing loads before the first request
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as blocker:
+        rid = service.submit(skirt_pattern, seed=3, collide=False)
+    request, result = blocker.args
+    assert isinstance(request, DrapeRequest) and request.id == rid == 1 and request.seed == 3
+    assert result.mesh.group_names == skirt_pattern.panel_names and len(result.mesh.faces_f3) > 0
+    assert made_on == [False] and got["threads"] == [True]  # loaded on the worker, delivered on the GUI thread
+    assert got["started"] == [1] and len(got["ready"]) == 1 and "UNetTiny, 256 px" in got["ready"][0]
+    pipe = service._pipeline
+    assert pipe.calls[0]["threads"] == 1 and not pipe.calls[0]["gui"]  # torch.set_num_threads(1) on the worker
+    assert (service.submitted, service.completed, service.superseded, service.failed_count) == (1, 1, 0, 0)
+    assert not service.busy
+    # the welded drape in the viewport: its two seams are drawn
+    from app.ui.viewport import GarmentViewport
+
+    view = GarmentViewport()
+    qtbot.addWidget(view)
+    view.set_seam_overlay(True)
+    view.show_garment(result.mesh, skirt_pattern.panel_names)
+    assert view.garment_faces == len(result.mesh.faces_f3) and view.seam_segments > 10
+    view.close_plotter()
+
+
+def test_latest_request_wins(qtbot, make_service, tiny_pipe, skirt_pattern):
+    service = make_service(lambda: tiny_pipe)
+    got = _collect(service)
+    service.warm_up()
+    qtbot.waitUntil(lambda: len(got["ready"]) == 1, timeout=TIMEOUT)
+    ids = [service.submit(skirt_pattern, seed=k, collide=False) for k in range(50)]
+    qtbot.waitUntil(lambda: bool(got["finished"]) and got["finished"][-1][0].id == ids[-1], timeout=TIMEOUT)
+    qtbot.waitUntil(lambda: not service.busy, timeout=TIMEOUT)
+    done = [r.id for r, _ in got["finished"]]
+    assert ids == list(range(1, 51)) and done == sorted(done) and done[-1] == 50
+    assert service.submitted == 50 and service.completed == len(done) < 10
+    assert service.superseded + service.completed == service.submitted and service.failed_count == 0
+    assert got["started"] == done and len(got["ready"]) == 1
+    last_request, last_result = got["finished"][-1]
+    assert last_request.seed == 49 and len(last_result.mesh.faces_f3) > 0
+
+
+def test_submit_never_waits_for_a_drape_in_progress(qtbot, make_service, skirt_pattern):
+    gate = threading.Event()
+    slow = Recorder(gate=gate)
+    service = make_service(lambda: slow)
+    got = _collect(service)
+    with qtbot.waitSignal(service.started, timeout=TIMEOUT):
+        service.submit(skirt_pattern)
+    assert slow.entered.wait(5)
+    second = service.submit(skirt_pattern, seed=1)  # returns while the first drape is blocked
+    third = service.submit(skirt_pattern, seed=2)
+    assert (second, third) == (2, 3) and not gate.is_set() and service.busy and len(slow.calls) == 1
+    assert service.superseded == 1 and service.completed == 0  # 2 was dropped for 3; 1 was not interrupted
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT, check_params_cb=lambda r, _: r.id == 3):
+        gate.set()
+    assert [r.id for r, _ in got["finished"]] == [1, 3] and [c["seed"] for c in slow.calls] == [0, 2]
+    assert got["finished"][0][1] == ("result", skirt_pattern.name)
+
+
+def test_a_pattern_with_nothing_to_drape_fails_and_the_worker_lives_on(qtbot, make_service, skirt_pattern):
+    bow_tie = Panel("front", ((0, 0), (20, 20), (20, 0), (0, 20)), (Edge(),) * 4)
+    service = make_service(lambda: Recorder())
+    with qtbot.waitSignal(service.failed, timeout=TIMEOUT) as blocker:
+        service.submit(Pattern("bad", (bow_tie,)))
+    request, message = blocker.args
+    assert request.id == 1 and message.startswith("nothing to drape: panel 'front': the outline is not simple")
+    with qtbot.waitSignal(service.failed, timeout=TIMEOUT) as blocker:
+        service.submit(Pattern("empty", ()))
+    assert blocker.args[1] == "nothing to drape: pattern 'empty' has no panels"
+    # a bad panel beside good ones is left out of the drape
+    mixed = Pattern("mixed", (*skirt_pattern.panels, Panel("yoke", bow_tie.vertices, bow_tie.edges)),
+                    skirt_pattern.seams)
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as blocker:
+        service.submit(mixed)
+    assert service._pipeline.calls[-1]["pattern"].panel_names == skirt_pattern.panel_names
+    assert (service.submitted, service.completed, service.failed_count) == (3, 1, 2)
+
+
+def test_pipeline_errors_become_failed(qtbot, make_service, skirt_pattern):
+    broken = Recorder(error=ValueError("the drape has no surface"))
+    service = make_service(lambda: broken)
+    with qtbot.waitSignal(service.failed, timeout=TIMEOUT) as blocker:
+        service.submit(skirt_pattern)
+    assert blocker.args[1] == "the drape has no surface"
+    broken.error = ZeroDivisionError("division by zero")
+    with qtbot.waitSignal(service.failed, timeout=TIMEOUT) as blocker:
+        service.submit(skirt_pattern)
+    assert blocker.args[1] == "ZeroDivisionError: division by zero"
+    broken.error = None
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+        service.submit(skirt_pattern)
+    assert service.failed_count == 2 and service.completed == 1
+
+
+def test_a_factory_that_fails_is_reported_and_retried(qtbot, make_service, skirt_pattern):
+    tries = []
+
+    def factory():
+        tries.append(1)
+        if len(tries) == 1:
+            raise FileNotFoundError("resources/weights/drape: no pipeline.json; not a pipeline folder")
+        return Recorder()
+
+    service = make_service(factory)
+    with qtbot.waitSignal(service.failed, timeout=TIMEOUT) as blocker:
+        service.warm_up()
+    assert blocker.args == [None, "cannot load the drape model: resources/weights/drape: no pipeline.json; "
+                                  "not a pipeline folder"]
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+        service.submit(skirt_pattern)
+    assert len(tries) == 2 and service.failed_count == 0 and service.completed == 1
+
+
+def test_edit_panels_redrape_only_those(qtbot, make_service, tiny_pipe, skirt_pattern):
+    service = make_service(lambda: Recorder(tiny_pipe))
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as first:
+        service.submit(skirt_pattern, seed=5, edit_panels=["front"], collide=False)  # no result yet: full
+    calls = service._pipeline.calls
+    assert calls[0]["edit"] is None
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as second:
+        service.submit(skirt_pattern, seed=5, edit_panels=["front"], collide=False)
+    previous, edited = first.args[1], second.args[1]
+    edit = calls[1]["edit"]
+    assert edit is not None and edit.previous is previous and edit.panels == ("front",)
+    assert second.args[0].edit_panels == ("front",)
+    mask = tiny_pipe.edit_mask([edited.gi.chart, previous.gi.chart], [0])
+    keep = mask[0, 0] == 0
+    assert keep.any() and (~keep).any()
+    assert torch.equal(edited.latent[0][:, keep], previous.latent[0][:, keep])  # held outside the front panel
+    assert not torch.equal(edited.latent, previous.latent)
+
+
+def test_shutdown_is_clean_and_idempotent(qtbot, make_service, skirt_pattern):
+    gate = threading.Event()
+    slow = Recorder(gate=gate)
+    service = make_service(lambda: slow)
+    assert service.shutdown() and service.shutdown()  # never started
+    service = make_service(lambda: slow)
+    with qtbot.waitSignal(service.started, timeout=TIMEOUT):
+        service.submit(skirt_pattern)
+    service.submit(skirt_pattern, seed=1)  # pending: dropped by shutdown
+    assert not service.shutdown(timeout_ms=50)  # the drape in progress is not interrupted
+    gate.set()
+    assert service.shutdown() and service.shutdown()
+    assert len(slow.calls) == 1 and service.superseded == 1 and service.completed == 1
+    assert service.superseded + service.completed == service.submitted
+    with pytest.raises(RuntimeError, match="shut down"):
+        service.submit(skirt_pattern)
+
+
+def test_local_requests_work_out_the_changed_panels_on_the_worker(qtbot, make_service, skirt_pattern):
+    """``local``: the first drape is full; a changed panel re-drapes alone; a new seed or seam set is full again;
+    an unchanged pattern costs no drape."""
+    from dataclasses import replace
+
+    service = make_service(lambda: Recorder())
+    calls = lambda: service._pipeline.calls if service._pipeline is not None else []  # noqa: E731
+    front = skirt_pattern.panel("front")
+    wider = replace(skirt_pattern, panels=tuple(
+        replace(p, vertices=tuple((x * 1.05, y) for x, y in p.vertices)) if p.name == "front" else p
+        for p in skirt_pattern.panels))
+    assert wider.panel("front") != front
+    for pattern, seed in ((skirt_pattern, 0), (wider, 0), (wider, 0), (wider, 1), (replace(wider, seams=()), 1)):
+        with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+            service.submit(pattern, seed=seed, local=True)
+    edits = [c["edit"] for c in calls()]
+    assert len(edits) == 4  # the unchanged third request was answered with the last result
+    assert edits[0] is None and edits[1].panels == ("front",) and edits[2] is None and edits[3] is None
