@@ -61,3 +61,16 @@ def perturbed(model, seed: int = 0, std: float = 0.1):
         for p in model.parameters():
             p.add_(std * torch.randn(p.shape, generator=g))
     return model
+
+
+def tiny_drape_pipeline(steps: int = 2):
+    """A small random-weight DrapePipeline (tiny VAE, UNet-Test at 256 px) whose drapes vary with the pattern."""
+    import torch
+
+    from diffgi.models.unet import unet_from_preset
+    from diffgi.models.vae import DiffGIVAE
+    from diffgi.pipeline import DrapePipeline, PipelineConfig
+
+    torch.manual_seed(0)
+    return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
+                         PipelineConfig(task="occupancy", steps=steps))

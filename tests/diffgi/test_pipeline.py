@@ -8,21 +8,18 @@ import json
 import numpy as np
 import pytest
 import torch
-from helpers import perturbed
+from helpers import perturbed, tiny_drape_pipeline
 
 from diffgi.garment import templates
 from diffgi.garment.layout import keep_layout, pattern_layout
 from diffgi.models.dit import LabelDiT
-from diffgi.models.unet import unet_from_preset
 from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline import DrapePipeline, Edit, LabelPipeline, PipelineConfig
 
 
 @pytest.fixture(scope="module")
 def drape_pipe():
-    torch.manual_seed(0)
-    return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
-                         PipelineConfig(task="occupancy", steps=2))
+    return tiny_drape_pipeline()
 
 
 @pytest.fixture(scope="module")

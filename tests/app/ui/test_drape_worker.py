@@ -9,25 +9,20 @@ import pytest
 pytest.importorskip("PySide6")
 
 import torch  # noqa: E402
-from helpers import perturbed  # noqa: E402
+from helpers import tiny_drape_pipeline  # noqa: E402
 from PySide6.QtCore import QThread  # noqa: E402
 
 from app.ui.drape_worker import DrapeRequest, DrapeService  # noqa: E402
 from diffgi.garment import templates  # noqa: E402
 from diffgi.garment.pattern import Edge, Panel, Pattern  # noqa: E402
-from diffgi.models.unet import unet_from_preset  # noqa: E402
-from diffgi.models.vae import DiffGIVAE  # noqa: E402
-from diffgi.pipeline import DrapePipeline, PipelineConfig  # noqa: E402
 
 TIMEOUT = 20_000  # ms; a tiny drape takes a fraction of a second
 
 
 @pytest.fixture(scope="module")
 def tiny_pipe():
-    """The tiny random drape pipeline of tests/diffgi/test_pipeline.py (UNet-Test needs 256 px)."""
-    torch.manual_seed(0)
-    return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
-                         PipelineConfig(task="occupancy", steps=2))
+    """The tiny random drape pipeline (UNet-Test needs 256 px)."""
+    return tiny_drape_pipeline()
 
 
 @pytest.fixture(scope="module")
