@@ -1,7 +1,11 @@
 """``diffgi-studio [FILE] [--screenshot PNG] [--quit]``: start DiffGI Studio.
 
-FILE may be a mesh (converted on open) or a geometry image EXR.
-``--screenshot`` saves the window once it has shown FILE; ``--quit`` exits then.
+FILE may be a DiffGI Studio project (``.dgs``), a native pattern, a
+GarmentCode specification or a DXF-AAMA file (told apart by content); with
+no FILE the window starts on the tee template. ``--screenshot`` saves a
+picture of the window once the first drape is shown; ``--quit`` exits then.
+A crashed session's autosave is offered for recovery at start (not with
+``--quit``).
 """
 
 from __future__ import annotations
@@ -10,44 +14,84 @@ import argparse
 import sys
 from pathlib import Path
 
+FIRST_DRAPE_TIMEOUT_MS = 180_000
+
 
 def main(argv: list[str] | None = None) -> int:
     """Run the app; returns the exit code."""
-    parser = argparse.ArgumentParser(prog="diffgi-studio", description="DiffGI Studio")
-    parser.add_argument("file", nargs="?", type=Path, help="mesh or geometry image to open")
-    parser.add_argument("--screenshot", type=Path, help="save a PNG of the window after loading")
-    parser.add_argument("--quit", action="store_true", help="exit after loading (and the screenshot)")
+    parser = argparse.ArgumentParser(prog="diffgi-studio", description="DiffGI Studio: garment patterns with "
+                                     "learned 3D drapes")
+    parser.add_argument("file", nargs="?", type=Path, help="project, pattern (native/GarmentCode JSON) or DXF-AAMA")
+    parser.add_argument("--screenshot", type=Path, help="save a PNG of the window once the first drape is shown")
+    parser.add_argument("--quit", action="store_true", help="exit after the first drape (and the screenshot)")
+    parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
     args = parser.parse_args(argv)
+    if args.file is not None and not args.file.is_file():
+        print(f"diffgi-studio: error: {args.file}: no such file", file=sys.stderr)
+        return 2
 
     from PySide6.QtCore import QTimer
-    from PySide6.QtWidgets import QApplication
+    from PySide6.QtWidgets import QApplication, QMessageBox
 
-    from app.ui.gi_view import GIWindow, load_any
+    from app.model import files
+    from app.model.project import open_any
+    from app.ui.main_window import StudioWindow
 
     qapp = QApplication.instance() or QApplication(sys.argv[:1])
-    window = GIWindow()
+    qapp.setApplicationName("DiffGI Studio")
+    factory = None
+    if args.weights is not None:
+        from diffgi.pipeline import DrapePipeline
+
+        def factory():
+            return DrapePipeline.from_pretrained(args.weights)
+    window = StudioWindow(factory)
+    batch = args.quit or args.screenshot is not None
     if args.file is not None:
         try:
-            gi = load_any(args.file)
+            project, kind = open_any(args.file)
         except (ValueError, FileNotFoundError, OSError) as exc:
             print(f"diffgi-studio: error: {exc}", file=sys.stderr)
             return 2
-        window.show_gi(gi, args.file.name)
+        window.set_project(project, args.file if kind == "project" else None)
+    else:
+        window.new_from_template("tee")
+        window.undo.clear()
+        window.undo.setClean()
     window.show()
+    if not batch:
+        found = files.recoverable()
+        if found and QMessageBox.question(window, "Recover", "DiffGI Studio did not close properly last time. "
+                                          "Recover the unsaved work?") == QMessageBox.StandardButton.Yes:
+            window.recover(found[0])
+    status = {"code": 0, "done": False}
 
-    def finish() -> None:
+    def finish(message: str | None = None) -> None:
+        if status["done"]:
+            return
+        status["done"] = True
+        if message is not None:
+            print(f"diffgi-studio: drape failed: {message}", file=sys.stderr)
+            status["code"] = 1
         if args.screenshot is not None:
             from diffgi.atomic import atomic_path
 
+            qapp.processEvents()
+            args.screenshot.parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(args.screenshot) as tmp:
                 if not window.grab().save(str(tmp), "PNG"):
                     print(f"diffgi-studio: error: cannot write {args.screenshot}", file=sys.stderr)
+                    status["code"] = 2
         if args.quit:
+            window.close()
             qapp.quit()
 
-    if args.screenshot is not None or args.quit:
-        QTimer.singleShot(300, finish)
-    return int(qapp.exec())
+    if batch:
+        window.drape_done.connect(lambda _: QTimer.singleShot(200, finish))
+        window.drape_failed.connect(finish)
+        QTimer.singleShot(FIRST_DRAPE_TIMEOUT_MS, lambda: finish("no drape within the time limit"))
+    code = int(qapp.exec())
+    return status["code"] or code
 
 
 if __name__ == "__main__":

@@ -115,6 +115,9 @@ def _safe_edge_points(panel: Panel, k: int, step: float) -> np.ndarray:
         return np.asarray([panel.vertices[k], panel.vertices[(k + 1) % n]], float)
 
 
+EDGE_STEP_CM = 0.6  # curve sampling of the drawn outlines: smooth at any usual zoom, cheap to stroke
+
+
 # -- items -----------------------------------------------------------------------------------------------------
 class Label(QGraphicsItem):
     """Text of constant pixel size centred on its position; on a round badge when ``badge`` is given."""
@@ -123,6 +126,7 @@ class Label(QGraphicsItem):
                  point_size: float = 9.0, bold: bool = False) -> None:
         super().__init__(parent)
         self.setFlag(QGraphicsItem.GraphicsItemFlag.ItemIgnoresTransformations)
+        self.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)  # text is costly: draw it once
         self.text, self._colour, self._badge = text, QColor(*colour), None if badge is None else QColor(*badge)
         self._font = QFont()
         self._font.setPointSizeF(point_size)
@@ -193,7 +197,7 @@ class PanelItem(QGraphicsPathItem):
         self.panel, self.offset, self.problem, self.rgb = panel, (float(offset[0]), float(offset[1])), problem, rgb
         off = np.asarray(self.offset)
         self.vertices_cm = np.asarray(panel.vertices, float).reshape(-1, 2) + off
-        self.edges_cm = [_safe_edge_points(panel, k, 0.25) + off for k in range(len(panel.edges))]
+        self.edges_cm = [_safe_edge_points(panel, k, EDGE_STEP_CM) + off for k in range(len(panel.edges))]
         n = len(panel.vertices)
         self.controls_cm = {(k, j): tuple(np.asarray(c, float) + off) for k, e in enumerate(panel.edges)
                             if e.kind in ("quadratic", "cubic") for j, c in enumerate(e.controls)}

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from PySide6.QtCore import QCoreApplication, QObject, Qt, QThread, Signal
 
@@ -262,7 +262,7 @@ class DrapeService(QObject):
                 continue
             self._began.emit(request)
             try:
-                result = self._drape(request)
+                request, result = self._drape(request)
             except Exception as exc:  # noqa: BLE001 (any failure is reported; the thread lives on)
                 with self._cond:
                     self._failed += 1
@@ -296,12 +296,13 @@ class DrapeService(QObject):
         if request.local:
             panels = self._changed_panels(pattern, request.seed)
             if panels == ():  # nothing that the garment depends on changed
-                return self._last_result
+                return replace(request, edit_panels=()), self._last_result
         if panels is not None and self._last_result is not None:
             edit = Edit(self._last_result, tuple(panels))
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide)
         self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
-        return result
+        # the request as it ran: the panels a local request re-draped (None: a full drape)
+        return replace(request, edit_panels=None if edit is None else tuple(panels)), result
 
     def _changed_panels(self, pattern: Pattern, seed: int) -> tuple[str, ...] | None:
         """The panels that differ from the last drape's (``None``: a full drape is needed)."""

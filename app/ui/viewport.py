@@ -91,7 +91,10 @@ class GarmentViewport(QWidget):
 
     def __init__(self, parent: QWidget | None = None, body: UVMesh | None = None) -> None:
         super().__init__(parent)
-        self.plotter = QtInteractor(self, auto_update=False)
+        # no multisampling: on a software OpenGL (Mesa llvmpipe, what Xvfb and many VMs have) 4x MSAA makes
+        # each frame of a 46K-vertex drape 3-6x slower; FXAA smooths the edges for a fraction of that
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
+        self.plotter.enable_anti_aliasing("fxaa")
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.plotter)

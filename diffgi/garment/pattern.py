@@ -10,6 +10,7 @@ that are both counter-clockwise usually do.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass, field
 
@@ -78,24 +79,29 @@ class Panel:
 
     def problem(self) -> str | None:
         """Why this panel cannot be cut (too few vertices, bad curves, a self-intersecting or empty
-        outline), or ``None`` when it is fine."""
-        from shapely.geometry import Polygon
-        from shapely.validation import explain_validity
+        outline), or ``None`` when it is fine (remembered per panel: panels are immutable)."""
+        return _panel_problem(self)
 
-        if len(self.vertices) < 3:
-            return f"an outline needs at least three vertices, got {len(self.vertices)}"
-        if len(self.edges) != len(self.vertices):
-            return f"{len(self.edges)} edges for {len(self.vertices)} vertices"
-        try:
-            outline = self.outline()
-        except ValueError as exc:
-            return str(exc)
-        poly = Polygon(outline)
-        if not poly.is_valid:
-            return f"the outline is not simple ({explain_validity(poly)})"
-        if poly.area <= 0:
-            return "the outline has no area"
-        return None
+
+@functools.lru_cache(maxsize=4096)
+def _panel_problem(panel: Panel) -> str | None:
+    from shapely.geometry import Polygon
+    from shapely.validation import explain_validity
+
+    if len(panel.vertices) < 3:
+        return f"an outline needs at least three vertices, got {len(panel.vertices)}"
+    if len(panel.edges) != len(panel.vertices):
+        return f"{len(panel.edges)} edges for {len(panel.vertices)} vertices"
+    try:
+        outline = panel.outline()
+    except ValueError as exc:
+        return str(exc)
+    poly = Polygon(outline)
+    if not poly.is_valid:
+        return f"the outline is not simple ({explain_validity(poly)})"
+    if poly.area <= 0:
+        return "the outline has no area"
+    return None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,471 @@
+"""The DiffGI Studio window: the pattern canvas and the 3D viewport side by side, docks, menus, live drape.
+
+Every edit goes through :meth:`StudioWindow.commit`, which pushes a
+:class:`~app.ui.commands.ProjectCommand`; applying a project (on redo or
+undo) redraws the canvas and docks and schedules a drape (debounced). Drapes
+run on the :class:`~app.ui.drape_worker.DrapeService` thread; the result comes
+back by signal and only this (GUI) thread touches the 3D view.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Hashable
+from pathlib import Path
+
+from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QUndoStack
+from PySide6.QtWidgets import (
+    QDockWidget,
+    QFileDialog,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QSplitter,
+    QWidget,
+)
+
+from app.model import edits, files
+from app.model.project import SUFFIX, Project, from_template, open_any, save_project
+from app.ui.commands import ProjectCommand
+from app.ui.docks import PanelList, PanelProperties, SeamList, grain_line
+from diffgi.garment.pattern import Pattern
+
+DRAPE_DEBOUNCE_MS = 120
+AUTOSAVE_MS = 30_000
+RECENT_MAX = 8
+OPEN_FILTER = "Patterns (*.dgs *.json *.dxf);;DiffGI Studio project (*.dgs);;GarmentCode or native JSON (*.json);;" \
+              "DXF-AAMA (*.dxf);;All files (*)"
+
+
+def empty_project() -> Project:
+    """A project with no panels."""
+    return Project(Pattern("untitled", ()))
+
+
+class StudioWindow(QMainWindow):
+    """The main window; ``pipeline_factory`` builds the drape pipeline on the worker (default: shipped weights)."""
+
+    drape_done = Signal(object)  # the GarmentResult now shown
+    drape_failed = Signal(str)
+    project_applied = Signal()
+
+    def __init__(self, pipeline_factory: Callable | None = None, autosave_ms: int = AUTOSAVE_MS,
+                 parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        from app.ui.canvas import PatternCanvas
+        from app.ui.drape_worker import DrapeService
+        from app.ui.viewport import GarmentViewport
+
+        self.project = empty_project()
+        self.path: Path | None = None
+        self.last_result = None
+        self.errors: list[str] = []  # every error shown in a dialog (tests read it)
+        self.display_log: list[tuple[float, float]] = []  # perf_counter spans of showing each drape
+        self.undo = QUndoStack(self)
+        self.undo.cleanChanged.connect(self._title)
+        self.canvas = PatternCanvas()
+        self.viewport = GarmentViewport()
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(self.canvas)
+        split.addWidget(self.viewport)
+        split.setSizes([700, 600])
+        self.setCentralWidget(split)
+        self.panels, self.properties, self.seams = PanelList(), PanelProperties(), SeamList()
+        for title, widget, area in (("Panels", self.panels, Qt.DockWidgetArea.LeftDockWidgetArea),
+                                    ("Properties", self.properties, Qt.DockWidgetArea.LeftDockWidgetArea),
+                                    ("Seams", self.seams, Qt.DockWidgetArea.RightDockWidgetArea)):
+            dock = QDockWidget(title, self)
+            dock.setObjectName(title)
+            dock.setWidget(widget)
+            self.addDockWidget(area, dock)
+        self.latency = QLabel("no drape yet")
+        self.statusBar().addPermanentWidget(self.latency)
+        self.drapes = DrapeService(pipeline_factory, parent=self)
+        self.drapes.finished.connect(self._on_drape)
+        self.drapes.failed.connect(self._on_drape_failed)
+        self.drapes.pipeline_ready.connect(lambda text: self.statusBar().showMessage(f"Drape model: {text}", 5000))
+        self._drape_timer = QTimer(self, singleShot=True, interval=DRAPE_DEBOUNCE_MS, timeout=self.request_drape)
+        self._autosave_timer = QTimer(self, interval=autosave_ms, timeout=self.autosave)
+        self._autosave_timer.start()
+        self._dirty_since_autosave = False
+        self._sleeve_dialog = None
+        self._sleeve_session = 0
+        self._shown = False
+        self._connect()
+        self._menus()
+        self._title()
+        self.resize(1500, 860)
+
+    # -- wiring ------------------------------------------------------------------------------------------------
+    def _connect(self) -> None:
+        self.canvas.edited.connect(self.commit)
+        self.canvas.selection_changed.connect(self._select)
+        self.canvas.status.connect(lambda text: self.statusBar().showMessage(text, 4000))
+        self.panels.selected.connect(lambda name: name and self.canvas.select_panel(name))
+        p = self.properties
+        p.renamed.connect(lambda old, new: self._edit(lambda: edits.rename_panel(self.project, old, new),
+                                                      f"Rename {old} to {new}"))
+        p.grain_changed.connect(lambda name, deg: self._edit(
+            lambda: edits.set_panel_properties(self.project, name, grain_line=grain_line(
+                self.project.pattern.panel(name), deg)), f"Grain line of {name}", ("grain", name)))
+        p.label_changed.connect(lambda name, text: self._edit(
+            lambda: edits.set_panel_properties(self.project, name, label=text), f"Label of {name}"))
+        p.symmetric_changed.connect(lambda name, on: self._edit(
+            lambda: edits.set_panel_properties(self.project, name, symmetric=on),
+            f"{'Symmetric' if on else 'Free'} editing of {name}"))
+        self.seams.remove.connect(lambda k: self._edit(lambda: edits.remove_seam(self.project, k),
+                                                       f"Remove seam {k + 1}"))
+        self.seams.flip.connect(lambda k: self._edit(lambda: edits.flip_seam(self.project, k), f"Flip seam {k + 1}"))
+
+    def _menus(self) -> None:
+        bar = self.menuBar()
+        file = bar.addMenu("&File")
+        file.addAction("&New", QKeySequence.StandardKey.New, self.new_blank)
+        file.addAction("New from &template...", "Ctrl+Shift+N", self.new_from_template_dialog)
+        file.addAction("&Open...", QKeySequence.StandardKey.Open, self.open_dialog)
+        self.recent_menu = file.addMenu("Open &recent")
+        self._fill_recent()
+        file.addAction("&Save", QKeySequence.StandardKey.Save, self.save)
+        file.addAction("Save &as...", QKeySequence.StandardKey.SaveAs, self.save_as_dialog)
+        file.addSeparator()
+        file.addAction("&Import GarmentCode or DXF...", "Ctrl+I", self.open_dialog)
+        file.addAction("Export garment &OBJ...", "Ctrl+E", self.export_obj_dialog)
+        file.addAction("Export &geometry image (EXR)...", self.export_gi_dialog)
+        file.addAction("Export &pattern (SVG or DXF)...", self.export_pattern_dialog)
+        file.addSeparator()
+        file.addAction("&Quit", QKeySequence.StandardKey.Quit, self.close)
+        edit = bar.addMenu("&Edit")
+        undo, redo = self.undo.createUndoAction(self, "&Undo"), self.undo.createRedoAction(self, "&Redo")
+        undo.setShortcut(QKeySequence.StandardKey.Undo)
+        redo.setShortcut(QKeySequence.StandardKey.Redo)
+        edit.addAction(undo)
+        edit.addAction(redo)
+        edit.addSeparator()
+        edit.addAction("Rotate panel 90 degrees", "R", lambda: self._on_selected(
+            lambda n: (edits.rotate_panel(self.project, n, 90.0), f"Rotate {n}")))
+        edit.addAction("Mirror panel", "M", lambda: self._on_selected(
+            lambda n: (edits.mirror_panel(self.project, n), f"Mirror {n}")))
+        edit.addAction("Delete panel", "Ctrl+Del", lambda: self._on_selected(
+            lambda n: (edits.remove_panel(self.project, n), f"Delete {n}")))
+        edit.addAction("&Sleeve...", "Ctrl+L", self.sleeve_dialog)
+        edit.addAction("New drape &seed", "Ctrl+D", lambda: self.commit(
+            Project(self.project.pattern, self.project.offsets, self.project.symmetric, self.project.template,
+                    self.project.seed + 1), f"Drape seed {self.project.seed + 1}"))
+        tools = self.addToolBar("Tools")
+        tools.setObjectName("Tools")
+        group = QActionGroup(self)
+        self.tool_actions: dict[str, QAction] = {}
+        for name, key, tip in (("select", "S", "Select, move points, curves and panels"),
+                               ("draw", "D", "Draw a panel point by point (drag for a curve)"),
+                               ("sew", "W", "Sew an edge to another edge")):
+            act = QAction(name.capitalize(), self, checkable=True, shortcut=key, toolTip=tip)
+            act.triggered.connect(lambda _=False, n=name: self.canvas.set_tool(n))
+            group.addAction(act)
+            tools.addAction(act)
+            self.tool_actions[name] = act
+        self.tool_actions["select"].setChecked(True)
+        tools.addSeparator()
+        tools.addAction("Sleeve...", self.sleeve_dialog)
+        view = bar.addMenu("&View")
+        self.wireframe = QAction("&Wireframe", self, checkable=True, toggled=self.viewport.set_wireframe)
+        self.seam_overlay = QAction("S&eams in 3D", self, checkable=True, toggled=self.viewport.set_seam_overlay)
+        view.addAction(self.wireframe)
+        view.addAction(self.seam_overlay)
+        tools.addAction(self.wireframe)
+        tools.addAction(self.seam_overlay)
+        for preset, key in (("front", "1"), ("back", "2"), ("left", "3"), ("right", "4")):
+            act = view.addAction(f"{preset.capitalize()} view", key, lambda p=preset: self.viewport.camera(p))
+            tools.addAction(act)
+        view.addAction("Fit pattern", "F", self.canvas.fit)
+
+    # -- the document ------------------------------------------------------------------------------------------
+    def commit(self, project: Project, text: str, merge_key: Hashable | None = None) -> None:
+        """Make ``project`` current as one undoable step (merged with the previous one of the same key)."""
+        if project == self.project:
+            return
+        self.undo.push(ProjectCommand(self._apply, self.project, project, text, merge_key))
+
+    def _edit(self, make: Callable[[], Project], text: str, merge_key: Hashable | None = None) -> None:
+        try:
+            self.commit(make(), text, merge_key)
+        except ValueError as exc:
+            self.statusBar().showMessage(str(exc), 6000)
+
+    def _on_selected(self, make: Callable[[str], tuple[Project, str]]) -> None:
+        name = self.canvas.selected_panel()
+        if not name:
+            self.statusBar().showMessage("Select a panel first", 4000)
+            return
+        self._edit(lambda: make(name)[0], make(name)[1])
+
+    def _apply(self, project: Project) -> None:
+        self.project = project
+        flagged = {p.name: q for p in project.pattern.panels if (q := p.problem()) is not None}
+        self.canvas.set_project(project, flagged)
+        current = self.canvas.selected_panel()
+        self.panels.show_project(project, current)
+        self.properties.show_panel(project, current)
+        self.seams.show_project(project)
+        if self._sleeve_dialog is not None and project.template is not None:
+            self._sleeve_dialog.set_design(project.template.design)
+        if flagged:
+            left_out = "; ".join(f"{n} ({q})" for n, q in flagged.items())
+            self.statusBar().showMessage(f"Left out of the drape: {left_out}", 8000)
+        self._dirty_since_autosave = True
+        self._title()
+        self.project_applied.emit()
+        self._drape_timer.start()
+
+    def _select(self, name: str) -> None:
+        self.panels.show_project(self.project, name or None)
+        self.properties.show_panel(self.project, name or None)
+
+    def set_project(self, project: Project, path: Path | None = None) -> None:
+        """Start afresh on ``project`` (a new or opened file): the undo history is cleared."""
+        self.undo.clear()
+        self.path = path
+        self.last_result = None
+        self._apply(project)
+        self.undo.setClean()
+        self._title()
+        self.canvas.fit()
+
+    def _title(self, *_) -> None:
+        name = self.path.name if self.path else "untitled"
+        try:
+            clean = self.undo.isClean()
+        except RuntimeError:  # the stack goes first while the window is being destroyed
+            return
+        self.setWindowTitle(f"{name}{'' if clean else ' *'} - DiffGI Studio")
+
+    # -- drapes ------------------------------------------------------------------------------------------------
+    def request_drape(self) -> int | None:
+        """Send the current pattern to the drape worker (at once); returns the request id, or None if empty."""
+        pattern, skipped = self.project.pattern.without_problems()
+        if not pattern.panels:
+            if self.project.pattern.panels:
+                self._on_drape_failed(None, "nothing to drape: " + "; ".join(f"panel '{n}' {q}"
+                                                                              for n, q in skipped.items()))
+            return None
+        return self.drapes.submit(self.project.pattern, seed=self.project.seed, local=True)
+
+    def _on_drape(self, request, result) -> None:
+        import time
+
+        self.last_result = result
+        t0 = time.perf_counter()
+        self.viewport.show_garment(result.mesh, result.mesh.group_names)
+        t1 = time.perf_counter()
+        self.display_log.append((t0, t1))
+        ms = result.timings.get("total", 0.0) * 1e3
+        panels = getattr(request, "edit_panels", None)
+        mode = f"local re-drape of {', '.join(panels)}" if panels else "drape"
+        self.latency.setText(f"{mode}: {ms:.0f} ms (shown in {(t1 - t0) * 1e3:.0f} ms), "
+                             f"{len(result.mesh.verts_v3)} vertices")
+        self.drape_done.emit(result)
+
+    def _on_drape_failed(self, request, message: str) -> None:
+        self.latency.setText("drape failed")
+        self.statusBar().showMessage(message, 8000)
+        self.drape_failed.emit(message)
+
+    # -- files -------------------------------------------------------------------------------------------------
+    def _error(self, title: str, message: str) -> None:
+        self.errors.append(message)
+        QMessageBox.critical(self, title, message)
+
+    def new_blank(self) -> None:
+        if self._may_discard():
+            self.set_project(empty_project())
+
+    def new_from_template(self, family: str, body=None, design=None) -> None:
+        """Replace the pattern by a template (undoable)."""
+        from diffgi.garment.templates import Body, Design
+
+        project = from_template(family, body or Body(), design or Design(), seed=self.project.seed)
+        self.commit(project, f"New {family} from template")
+        self.canvas.fit()
+
+    def new_from_template_dialog(self) -> None:
+        from app.ui.dialogs import TemplateDialog
+
+        t = self.project.template
+        dialog = TemplateDialog(self, *((t.family, t.body, t.design) if t else ()))
+        if dialog.exec():
+            self.new_from_template(*dialog.values())
+
+    def open_path(self, path: str | os.PathLike[str]) -> bool:
+        """Open a project, native pattern, GarmentCode or DXF-AAMA file; on error show it and change nothing."""
+        path = Path(path)
+        try:
+            project, kind = open_any(path)
+        except (ValueError, FileNotFoundError, OSError) as exc:
+            self._error("Cannot open", str(exc))
+            return False
+        if not self._may_discard():
+            return False
+        self.set_project(project, path if kind == "project" else None)
+        self._add_recent(path)
+        if kind != "project":
+            self.statusBar().showMessage(f"Imported {path.name} ({kind}); Save as to keep it as a project", 6000)
+        return True
+
+    def open_dialog(self) -> None:
+        name, _ = QFileDialog.getOpenFileName(self, "Open", str(self.path.parent if self.path else Path.cwd()),
+                                              OPEN_FILTER)
+        if name:
+            self.open_path(name)
+
+    def save(self) -> bool:
+        return self.save_as(self.path) if self.path else self.save_as_dialog()
+
+    def save_as(self, path: str | os.PathLike[str]) -> bool:
+        """Write the project (atomically); the file becomes the window's."""
+        path = Path(path)
+        if path.suffix.lower() != SUFFIX:
+            path = path.with_name(path.name + SUFFIX)
+        try:
+            save_project(path, self.project)
+        except OSError as exc:
+            self._error("Cannot save", f"{path}: {exc}")
+            return False
+        self.path = path
+        self.undo.setClean()
+        self._add_recent(path)
+        self._title()
+        self.statusBar().showMessage(f"Saved {path}", 4000)
+        return True
+
+    def save_as_dialog(self) -> bool:
+        name, _ = QFileDialog.getSaveFileName(self, "Save as", str(self.path or Path.cwd() / f"untitled{SUFFIX}"),
+                                              f"DiffGI Studio project (*{SUFFIX})")
+        return self.save_as(name) if name else False
+
+    def export_obj(self, path: str | os.PathLike[str], with_body: bool = False) -> bool:
+        """Write the last drape as OBJ (UVs in pattern cm, one group per panel, optionally the mannequin)."""
+        if self.last_result is None:
+            self._error("Nothing to export", "There is no drape yet; draw or open a pattern first")
+            return False
+        try:
+            files.export_obj(path, self.last_result.mesh, self.viewport.body if with_body else None,
+                             comment=f"DiffGI Studio: {self.project.pattern.name}, seed {self.project.seed}")
+        except (ValueError, OSError) as exc:
+            self._error("Cannot export", str(exc))
+            return False
+        return True
+
+    def export_obj_dialog(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Export garment", "garment.obj", "OBJ (*.obj)")
+        if name:
+            body = QMessageBox.question(self, "Export garment", "Include the mannequin?") == \
+                QMessageBox.StandardButton.Yes
+            self.export_obj(name, body)
+
+    def export_gi_dialog(self) -> None:
+        if self.last_result is None:
+            self._error("Nothing to export", "There is no drape yet")
+            return
+        name, _ = QFileDialog.getSaveFileName(self, "Export geometry image", "garment.exr", "EXR (*.exr)")
+        if name:
+            try:
+                self.last_result.gi.save(name)
+            except (ValueError, OSError) as exc:
+                self._error("Cannot export", str(exc))
+
+    def export_pattern_dialog(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Export pattern", "pattern.svg", "SVG (*.svg);;DXF-AAMA (*.dxf)")
+        if name:
+            try:
+                files.export_pattern(name, self.project)
+            except (ValueError, OSError) as exc:
+                self._error("Cannot export", str(exc))
+
+    def _may_discard(self) -> bool:
+        if self.undo.isClean() or os.environ.get("DIFFGI_STUDIO_NO_PROMPTS"):
+            return True
+        answer = QMessageBox.question(self, "Unsaved changes", "Discard the unsaved changes?",
+                                      QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel)
+        return answer == QMessageBox.StandardButton.Discard
+
+    # recent files live in the app's data folder (so tests can point it elsewhere)
+    def recent(self) -> list[str]:
+        path = files.studio_home() / "recent.json"
+        try:
+            return [str(p) for p in json.loads(path.read_text())][:RECENT_MAX]
+        except (OSError, ValueError, TypeError):
+            return []
+
+    def _add_recent(self, path: Path) -> None:
+        from diffgi.atomic import write_text_atomic
+
+        items = [str(path.resolve())] + [p for p in self.recent() if p != str(path.resolve())]
+        target = files.studio_home() / "recent.json"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(target, json.dumps(items[:RECENT_MAX]))
+        self._fill_recent()
+
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        for p in self.recent():
+            self.recent_menu.addAction(Path(p).name, lambda p=p: self.open_path(p)).setToolTip(p)
+        self.recent_menu.setEnabled(bool(self.recent()))
+
+    # -- autosave ----------------------------------------------------------------------------------------------
+    def autosave(self) -> Path | None:
+        """Write the autosave if anything changed since the last one; returns its path."""
+        if not self._dirty_since_autosave or self.undo.isClean():
+            return None
+        self._dirty_since_autosave = False
+        return files.write_autosave(self.project, self.path)
+
+    def recover(self, path: str | os.PathLike[str]) -> bool:
+        """Open a crashed session's autosave (as unsaved changes to the file it came from)."""
+        try:
+            project, source, _ = files.recover(path)
+        except (ValueError, FileNotFoundError) as exc:
+            self._error("Cannot recover", str(exc))
+            return False
+        self.set_project(project, Path(source) if source else None)
+        self.undo.resetClean()
+        self._title()
+        Path(path).unlink(missing_ok=True)
+        return True
+
+    # -- tools -------------------------------------------------------------------------------------------------
+    def sleeve_dialog(self) -> None:
+        from app.ui.dialogs import SleeveDialog
+
+        t = self.project.template
+        if t is None or not any("sleeve" in n for n in self.project.pattern.panel_names):
+            self.statusBar().showMessage("The sleeve tool works on a template garment with sleeves", 5000)
+            return
+        if self._sleeve_dialog is None:
+            self._sleeve_dialog = SleeveDialog(t.design, self)
+            self._sleeve_dialog.changed.connect(self.edit_sleeves)
+        self._sleeve_dialog.set_design(t.design)
+        self._sleeve_session += 1  # one undo step per opening of the dialog
+        self._sleeve_dialog.show()
+
+    def edit_sleeves(self, length: float, width: float, cap: float) -> None:
+        """Change the sleeves (one undo step per dialog session); the re-drape keeps the rest in place."""
+        self._edit(lambda: edits.edit_sleeves(self.project, length, width, cap)[0], "Sleeve",
+                   ("sleeve-tool", self._sleeve_session))
+
+    def showEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        super().showEvent(event)
+        if not self._shown:
+            self._shown = True
+            QTimer.singleShot(0, self.canvas.fit)  # once the canvas has its real size
+
+    def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 - Qt's name
+        if not self._may_discard():
+            event.ignore()
+            return
+        self._autosave_timer.stop()
+        self._drape_timer.stop()
+        self.drapes.shutdown()
+        files.remove_autosave()
+        self.viewport.close()
+        super().closeEvent(event)

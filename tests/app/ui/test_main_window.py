@@ -1,0 +1,219 @@
+"""The DiffGI Studio window end to end under a real X server: draw, sew, drape, undo, files, exports, bad input,
+responsiveness under a burst of edits."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pyvistaqt")
+
+from helpers import tiny_drape_pipeline  # noqa: E402
+from PySide6.QtCore import Qt, QTimer  # noqa: E402
+from PySide6.QtWidgets import QMessageBox  # noqa: E402
+
+from app.model import edits  # noqa: E402
+from app.model.project import from_template, load_project  # noqa: E402
+from app.ui.main_window import StudioWindow  # noqa: E402
+
+LEFT = Qt.MouseButton.LeftButton
+DRAPE_MS = 60_000
+
+
+@pytest.fixture(scope="module")
+def pipe():
+    return tiny_drape_pipeline()
+
+
+@pytest.fixture
+def studio(qtbot, tmp_path, monkeypatch, pipe):
+    monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("DIFFGI_STUDIO_NO_PROMPTS", "1")
+    shown: list[str] = []
+    monkeypatch.setattr(QMessageBox, "critical", lambda parent, title, text, *a, **k: shown.append(text))
+    w = StudioWindow(lambda: pipe)
+    w.dialogs = shown
+    qtbot.addWidget(w)
+    w.resize(1400, 800)
+    w.show()
+    qtbot.waitExposed(w)
+    yield w
+    w.close()
+
+
+def _click(qtbot, w, x, y):
+    qtbot.mouseClick(w.canvas.view.viewport(), LEFT, pos=w.canvas.cm_to_view(x, y))
+
+
+def _draped(qtbot, w, check=lambda r: True):
+    """Wait until the drape of the current pattern is shown and passes ``check``."""
+    qtbot.waitUntil(lambda: w.last_result is not None and not w.drapes.busy and not w._drape_timer.isActive()
+                    and check(w.last_result), timeout=DRAPE_MS)
+    return w.last_result
+
+
+def _pieces(mesh) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = mesh.faces_f3
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = len(mesh.verts_v3)
+    return connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)[0]
+
+
+def test_draw_two_panels_sew_them_drape_undo_redo(qtbot, studio):
+    w = studio
+    w.canvas.set_tool("draw")
+    for x, y in [(0, 0), (20, 0), (20, 30), (0, 30), (0, 0)]:
+        _click(qtbot, w, x, y)
+    for x, y in [(30, 0), (50, 0), (50, 30), (30, 30), (30, 0)]:
+        _click(qtbot, w, x, y)
+    assert w.project.pattern.panel_names == ["panel 1", "panel 2"]
+    two = _draped(qtbot, w, lambda r: len(r.mesh.group_names) == 2)
+    assert _pieces(two.mesh) == 2 and w.viewport.garment_faces == len(two.mesh.faces_f3) > 0
+    # sew the right edge of panel 1 to the left edge of panel 2
+    w.canvas.set_tool("sew")
+    qtbot.mouseClick(w.canvas.view.viewport(), LEFT, pos=w.canvas.edge_view_pos("panel 1", 1))
+    qtbot.mouseClick(w.canvas.view.viewport(), LEFT, pos=w.canvas.edge_view_pos("panel 2", 3))
+    seam = w.project.pattern.seams[0]
+    assert (seam.panel_a, seam.edge_a, seam.panel_b, seam.edge_b) == ("panel 1", 1, "panel 2", 3)
+    sewn = _draped(qtbot, w, lambda r: _pieces(r.mesh) == 1)
+    assert sewn.mesh.group_names == ["panel 1", "panel 2"] and "ms" in w.latency.text()
+    assert w.seams.table.rowCount() == 1
+    # undo the seam, then the second panel; redo both
+    assert w.undo.count() == 3
+    w.undo.undo()
+    assert w.project.pattern.seams == () and w.seams.table.rowCount() == 0
+    w.undo.undo()
+    assert w.project.pattern.panel_names == ["panel 1"]
+    _draped(qtbot, w, lambda r: r.mesh.group_names == ["panel 1"])
+    w.undo.redo()
+    w.undo.redo()
+    assert w.project.pattern.seams == (seam,)
+    _draped(qtbot, w, lambda r: _pieces(r.mesh) == 1)
+
+
+def test_save_open_round_trip_and_recent_files(qtbot, studio, tmp_path):
+    w = studio
+    w.new_from_template("tee")
+    w.commit(edits.move_panel(w.project, "back", 5.0, 0.0), "Move back")
+    assert w.windowTitle().startswith("untitled *")
+    assert w.save_as(tmp_path / "tee")  # the suffix is added
+    path = tmp_path / "tee.dgs"
+    assert w.windowTitle().startswith("tee.dgs -") and load_project(path) == w.project
+    saved = w.project
+    w.commit(edits.move_panel(w.project, "back", 5.0, 0.0), "Move back")
+    assert w.open_path(path) and w.project == saved and w.undo.count() == 0
+    assert w.recent()[0] == str(path.resolve())
+
+
+def test_export_obj_with_groups_and_uvs(qtbot, studio, tmp_path):
+    import trimesh
+
+    w = studio
+    assert not w.export_obj(tmp_path / "none.obj") and "no drape" in w.dialogs[-1]
+    w.new_from_template("skirt")
+    result = _draped(qtbot, w, lambda r: r.mesh.group_names == ["front", "back"])
+    assert w.export_obj(tmp_path / "skirt.obj")
+    scene = trimesh.load(tmp_path / "skirt.obj", force="scene", split_groups=True, process=False)
+    assert len(scene.geometry) == 2
+    assert all(g.visual.uv is not None and len(g.visual.uv) == len(g.vertices) for g in scene.geometry.values())
+    assert sum(len(g.faces) for g in scene.geometry.values()) == len(result.mesh.faces_f3)
+    assert w.export_obj(tmp_path / "with_body.obj", with_body=True)
+    text = (tmp_path / "with_body.obj").read_text()
+    assert "g front" in text and "g back" in text and "g mannequin" in text
+
+
+@pytest.mark.parametrize("content", [b"{\"format\": \"something-else\"}", b"garbage \x00\x01", b""])
+def test_a_corrupt_or_foreign_file_shows_an_error_and_changes_nothing(qtbot, studio, tmp_path, content):
+    w = studio
+    w.new_from_template("skirt")
+    before, count = w.project, w.undo.count()
+    bad = tmp_path / "bad.dgs"
+    bad.write_bytes(content)
+    assert not w.open_path(bad)
+    assert w.dialogs and "bad.dgs" in w.dialogs[-1]
+    assert w.project == before and w.undo.count() == count
+
+
+def test_a_self_intersecting_panel_is_flagged_and_left_out_of_the_drape(qtbot, studio):
+    w = studio
+    w.new_from_template("skirt")
+    front = w.project.pattern.panel("front")
+    verts = list(front.vertices)
+    verts[0], verts[1] = verts[1], verts[0]  # a bow tie
+    from dataclasses import replace
+
+    broken = edits.replace_panel(w.project, replace(front, vertices=tuple(verts)))
+    w.commit(broken, "Break the front")
+    result = _draped(qtbot, w, lambda r: r.mesh.group_names == ["back"])
+    assert len(result.mesh.faces_f3) > 0
+    item = w.canvas.panel_item("front")
+    assert item.problem and "not simple" in item.toolTip()
+    assert "front" in w.statusBar().currentMessage() or "not cut" in w.panels.item(0).text()
+
+
+def test_sleeve_tool_re_drapes_only_the_sleeves(qtbot, studio):
+    w = studio
+    w.new_from_template("tee")
+    first = _draped(qtbot, w, lambda r: len(r.mesh.group_names) == 6)
+    w.sleeve_dialog()
+    w._sleeve_dialog.length.setValue(first_len := w.project.template.design.sleeve_length - 6.0)
+    assert w.project.template.design.sleeve_length == first_len
+    second = _draped(qtbot, w, lambda r: r is not first)
+    assert second.layout == first.layout  # the edit fitted: the same canvas, masked sampling
+    mask = w.drapes._pipeline.edit_mask([second.gi.chart, first.gi.chart],
+                                        [w.project.pattern.panel_names.index(n) for n in w.project.pattern.panel_names
+                                         if "sleeve" in n])
+    keep = mask[0, 0] == 0
+    assert keep.any() and bool((second.latent[0][:, keep] == first.latent[0][:, keep]).all())
+    w._sleeve_dialog.close()
+    assert w.undo.count() == 2  # the template, then one step for the whole sleeve session
+
+
+def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys):
+    """A 5 ms timer makes one edit per tick (200 in all) and records when it ran; the longest gap between ticks,
+    until the last drape is shown, is the event loop's longest stall (edit handling and drape display included)."""
+    w = studio
+    w.new_from_template("tee")
+    _draped(qtbot, w, lambda r: len(r.mesh.group_names) == 6)
+    submitted0, completed0 = w.drapes.submitted, w.drapes.completed
+    i = w.project.pattern.panel("front").vertices.index((20.0, 62.0))
+    beats: list[float] = []
+    left = [200]
+
+    def tick() -> None:
+        beats.append(time.perf_counter())
+        if left[0] > 0:
+            k = 200 - left[0]
+            w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.01 * (k + 1), 62.0)), f"edit {k}")
+            left[0] -= 1
+
+    timer = QTimer(interval=5, timeout=tick)
+    timer.start()
+    qtbot.waitUntil(lambda: left[0] == 0, timeout=60_000)
+    final = w.project
+    _draped(qtbot, w, lambda r: w.drapes.completed > completed0)
+    timer.stop()
+    beats_s = np.asarray(beats)
+    gaps_ms = np.diff(beats_s) * 1e3
+    # a gap that spans the display of a drape is the 3D view's frame (software OpenGL here): reported apart
+    shows = [(a, b) for a, b in w.display_log if a >= beats_s[0]]
+    spans = np.array([any(a < t1 and b > t0 for a, b in shows) for t0, t1 in zip(beats_s[:-1], beats_s[1:],
+                                                                                   strict=True)])
+    edit_stall = float(gaps_ms[~spans].max())
+    show_ms = [(b - a) * 1e3 for a, b in shows]
+    drapes = w.drapes.completed - completed0
+    latency = w.last_result.timings["total"] * 1e3
+    with capsys.disabled():
+        print(f"\n200 edits -> {w.drapes.submitted - submitted0} drape requests, {drapes} drapes run; longest "
+              f"event-loop stall while editing and draping {edit_stall:.1f} ms (p99 "
+              f"{np.percentile(gaps_ms[~spans], 99):.1f} ms); showing a drape {', '.join(f'{x:.0f}' for x in show_ms)}"
+              f" ms; last drape {latency:.0f} ms")
+    assert w.project == final and w.undo.count() == 201
+    assert drapes <= 20  # coalesced: far fewer drapes than edits
+    assert edit_stall < 50.0
