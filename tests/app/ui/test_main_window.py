@@ -16,7 +16,7 @@ from PySide6.QtCore import Qt, QTimer  # noqa: E402
 from PySide6.QtWidgets import QMessageBox  # noqa: E402
 
 from app.model import edits  # noqa: E402
-from app.model.project import from_template, load_project  # noqa: E402
+from app.model.project import load_project  # noqa: E402
 from app.ui.main_window import StudioWindow  # noqa: E402
 
 LEFT = Qt.MouseButton.LeftButton
