@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Hashable
+from dataclasses import replace
 from pathlib import Path
 
 from PySide6.QtCore import Qt, QTimer, Signal
@@ -179,6 +180,15 @@ class StudioWindow(QMainWindow):
             act = view.addAction(f"{preset.capitalize()} view", key, lambda p=preset: self.viewport.camera(p))
             tools.addAction(act)
         view.addAction("Fit pattern", "F", self.canvas.fit)
+        from app.ui.physics import physics_available
+
+        self.refine_action = QAction("Refine with &physics", self, shortcut="Ctrl+P", triggered=lambda: self.refine(),
+                                     toolTip="Run the cloth engine from the learned drape (the physics extra)")
+        self.refine_action.setEnabled(physics_available())
+        if not physics_available():
+            self.refine_action.setToolTip("Install the physics extra (pip install diffgi[physics]) to refine drapes")
+        edit.addAction(self.refine_action)
+        tools.addAction(self.refine_action)
 
     # -- the document ------------------------------------------------------------------------------------------
     def commit(self, project: Project, text: str, merge_key: Hashable | None = None) -> None:
@@ -459,12 +469,56 @@ class StudioWindow(QMainWindow):
             self._shown = True
             QTimer.singleShot(0, self.canvas.fit)  # once the canvas has its real size
 
+    refined = Signal(object)  # the physics-refined garment (UVMesh), now shown
+
+    def refine(self, settings=None) -> object | None:
+        """Refine the last drape with the cloth engine (progress dialog with Cancel); returns the job.
+
+        ``settings``: :class:`~diffgi.garment.drape.DrapeSettings` (default: the refinement schedule).
+        """
+        from PySide6.QtWidgets import QProgressDialog
+
+        from app.ui.physics import RefineJob
+
+        if self.last_result is None:
+            self.statusBar().showMessage("Drape first: there is nothing to refine yet", 5000)
+            return None
+        pattern, _ = self.project.pattern.without_problems()
+        job = RefineJob(pattern, self.viewport.body, self.last_result.mesh, settings)
+        dialog = QProgressDialog("Refining with physics (the first run compiles the engine)...", "Cancel", 0, 100,
+                                 self)
+        dialog.setWindowTitle("Refine with physics")
+        dialog.setMinimumDuration(0)
+        dialog.canceled.connect(job.cancel)
+        job.progress.connect(lambda f: dialog.setValue(int(100 * f)))
+
+        def done(mesh) -> None:
+            dialog.reset()
+            self.last_result = replace(self.last_result, mesh=mesh)
+            self.viewport.show_garment(mesh, mesh.group_names)
+            self.latency.setText(f"refined with physics, {len(mesh.verts_v3)} vertices")
+            self.refined.emit(mesh)
+
+        def failed(message: str) -> None:
+            dialog.reset()
+            self.statusBar().showMessage(f"Physics refinement stopped: {message}", 8000)
+            self.drape_failed.emit(message)
+
+        job.finished.connect(done)
+        job.failed.connect(failed)
+        self._jobs = [j for j in getattr(self, "_jobs", []) if j.thread.isRunning()] + [job]
+        job.start()
+        return job
+
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 - Qt's name
         if not self._may_discard():
             event.ignore()
             return
         self._autosave_timer.stop()
         self._drape_timer.stop()
+        for job in getattr(self, "_jobs", []):
+            job.cancel()
+            job.wait(30_000)
         self.drapes.shutdown()
         files.remove_autosave()
         self.viewport.close()

@@ -217,3 +217,30 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys
     assert w.project == final and w.undo.count() == 201
     assert drapes <= 20  # coalesced: far fewer drapes than edits
     assert edit_stall < 50.0
+
+
+def test_refine_with_physics_shows_the_cloth_result_and_can_be_cancelled(qtbot, studio):
+    """The cloth engine from the shown drape (here a smooth cloth drape stands in for a trained model's)."""
+    pytest.importorskip("newton")
+    import os
+    from dataclasses import replace
+    from pathlib import Path
+
+    os.environ.setdefault("DIFFGI_WARP_CACHE", str(Path.home() / ".cache" / "diffgi" / "warp"))
+    from diffgi.garment.drape import DrapeSettings, drape
+
+    coarse = DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, sew_frames=10, ramp_frames=10, settle_frames=40)
+    w = studio
+    w.new_from_template("skirt")
+    learned = _draped(qtbot, w, lambda r: r.mesh.group_names == ["front", "back"])
+    smooth = drape(w.project.pattern, w.viewport.body, replace(coarse, max_area_cm2=8.0, spacing_cm=3.0))
+    w.last_result = replace(learned, mesh=smooth.to_uvmesh())
+    with qtbot.waitSignal(w.drape_failed, timeout=120_000) as stopped:
+        job = w.refine(coarse)
+        job.cancel()
+    assert "cancelled" in stopped.args[0]
+    with qtbot.waitSignal(w.refined, timeout=120_000) as done:
+        w.refine(coarse)
+    mesh = done.args[0]
+    assert mesh.group_names == ["front", "back"] and w.last_result.mesh is mesh and w.viewport.garment_faces > 0
+    assert len(mesh.verts_v3) != len(smooth.verts_v3)  # the refinement's own (coarser) cloth mesh
