@@ -244,3 +244,15 @@ def test_refine_with_physics_shows_the_cloth_result_and_can_be_cancelled(qtbot, 
     mesh = done.args[0]
     assert mesh.group_names == ["front", "back"] and w.last_result.mesh is mesh and w.viewport.garment_faces > 0
     assert len(mesh.verts_v3) != len(smooth.verts_v3)  # the refinement's own (coarser) cloth mesh
+
+
+def test_a_template_change_is_undoable_and_the_seed_stays(qtbot, studio):
+    w = studio
+    w.new_from_template("tee")
+    tee = w.project
+    w.new_from_template("skirt")
+    assert w.project.pattern.name == "skirt" and w.project.seed == tee.seed
+    w.undo.undo()
+    assert w.project == tee
+    w.undo.redo()
+    assert w.project.pattern.name == "skirt"
