@@ -351,7 +351,7 @@ def remove_panel(project: Project, name: str) -> Project:
     seams = tuple(s for s in pattern.seams if name not in (s.panel_a, s.panel_b))
     offsets = {k: v for k, v in project.offsets.items() if k != name}
     return project.with_pattern(replace(pattern, panels=panels, seams=seams), offsets=offsets,
-                                symmetric=project.symmetric - {name})
+                                symmetric=project.symmetric - {name}, wrong_side=project.wrong_side - {name})
 
 
 def rename_panel(project: Project, old: str, new: str) -> Project:
@@ -371,12 +371,16 @@ def rename_panel(project: Project, old: str, new: str) -> Project:
                           panel_b=new if s.panel_b == old else s.panel_b) for s in pattern.seams)
     offsets = {(new if k == old else k): v for k, v in project.offsets.items()}
     symmetric = frozenset(new if k == old else k for k in project.symmetric)
-    return project.with_pattern(replace(pattern, panels=panels, seams=seams), offsets=offsets, symmetric=symmetric)
+    wrong = frozenset(new if k == old else k for k in project.wrong_side)
+    return project.with_pattern(replace(pattern, panels=panels, seams=seams), offsets=offsets, symmetric=symmetric,
+                                wrong_side=wrong)
 
 
 def set_panel_properties(project: Project, name: str, grain_line: tuple[Point, Point] | None = None,
-                         label: str | None = None, symmetric: bool | None = None) -> Project:
-    """Set a panel's grain line (panel cm), label (cut instructions, fabric side) or symmetric editing."""
+                         label: str | None = None, symmetric: bool | None = None,
+                         wrong_side: bool | None = None) -> Project:
+    """Set a panel's grain line (panel cm), label (cut instructions), symmetric editing or fabric side
+    (``wrong_side``: cut with the fabric's wrong side out)."""
     panel = project.pattern.panel(name)
     if grain_line is not None:
         panel = replace(panel, grain_line=(_pt(grain_line[0]), _pt(grain_line[1])))
@@ -385,6 +389,8 @@ def set_panel_properties(project: Project, name: str, grain_line: tuple[Point, P
     out = replace_panel(project, panel)
     if symmetric is not None:
         out = replace(out, symmetric=(out.symmetric | {name}) if symmetric else (out.symmetric - {name}))
+    if wrong_side is not None:
+        out = replace(out, wrong_side=(out.wrong_side | {name}) if wrong_side else (out.wrong_side - {name}))
     return out
 
 

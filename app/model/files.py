@@ -25,6 +25,7 @@ from app.model.project import Project, project_from_dict, project_to_dict
 from diffgi.mesh import UVMesh
 
 AUTOSAVE_SUFFIX = ".dgs"
+WRONG_SIDE_NOTE = "(cut wrong side out)"
 
 
 def export_obj(path: str | os.PathLike[str], mesh: UVMesh, body: UVMesh | None = None, comment: str = "") -> None:
@@ -58,15 +59,18 @@ def export_pattern(path: str | os.PathLike[str], project: Project) -> str:
         ValueError: another suffix.
     """
     suffix = Path(path).suffix.lower()
+    panels = tuple(replace(p, label=" ".join(x for x in (p.label, WRONG_SIDE_NOTE) if x))
+                   if p.name in project.wrong_side else p for p in project.pattern.panels)
+    pattern = replace(project.pattern, panels=panels)
     if suffix == ".svg":
         from diffgi.garment.io.svg import save_svg
 
-        save_svg(path, project.pattern)
+        save_svg(path, pattern)
         return "svg"
     if suffix == ".dxf":
         from diffgi.garment.io.dxf import save_dxf
 
-        save_dxf(path, project.pattern)
+        save_dxf(path, pattern)
         return "dxf"
     raise ValueError(f"{path}: export the pattern as .svg or .dxf (DXF-AAMA)")
 

@@ -46,6 +46,9 @@ class Project:
         symmetric: names of panels edited as mirror halves about their centre line.
         template: where the pattern came from, or ``None`` (drawn or imported).
         seed: the drape's noise seed.
+        wrong_side: names of panels cut with the fabric's wrong side out (a cutting
+            instruction shown in the panel list and added to the labels of exported
+            patterns; the drape is the same).
     """
 
     pattern: Pattern
@@ -53,6 +56,7 @@ class Project:
     symmetric: frozenset[str] = frozenset()
     template: Template | None = None
     seed: int = 0
+    wrong_side: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         missing = [n for n in self.pattern.panel_names if n not in self.offsets]
@@ -60,7 +64,8 @@ class Project:
             object.__setattr__(self, "offsets", arrange(self.pattern, self.offsets))
 
     def __hash__(self) -> int:  # offsets is a dict: hash by identity of the parts that matter
-        return hash((self.pattern, tuple(sorted(self.offsets.items())), self.symmetric, self.template, self.seed))
+        return hash((self.pattern, tuple(sorted(self.offsets.items())), self.symmetric, self.template, self.seed,
+                     self.wrong_side))
 
     def with_pattern(self, pattern: Pattern, **changes) -> Project:
         """This project with another pattern (offsets of renamed or removed panels dropped, new ones placed)."""
@@ -99,6 +104,7 @@ def project_to_dict(project: Project) -> dict:
         "symmetric": sorted(project.symmetric),
         "template": None if t is None else {"family": t.family, "body": asdict(t.body), "design": asdict(t.design)},
         "seed": project.seed,
+        "wrong_side": sorted(project.wrong_side),
     }
 
 
@@ -128,7 +134,8 @@ def project_from_dict(d: dict, source: str = "project") -> Project:
         t = d.get("template")
         template = None if t is None else Template(str(t["family"]), _dataclass(Body, t.get("body", {}), "body"),
                                                    _dataclass(Design, t.get("design", {}), "design"))
-        return Project(pattern, offsets, frozenset(map(str, d.get("symmetric", ()))), template, int(d.get("seed", 0)))
+        return Project(pattern, offsets, frozenset(map(str, d.get("symmetric", ()))), template, int(d.get("seed", 0)),
+                       frozenset(map(str, d.get("wrong_side", ()))))
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ValueError(f"{source}: malformed project ({exc})") from exc
 

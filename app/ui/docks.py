@@ -11,6 +11,7 @@ from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QColor, QIcon, QPixmap
 from PySide6.QtWidgets import (
     QCheckBox,
+    QComboBox,
     QDoubleSpinBox,
     QFormLayout,
     QHBoxLayout,
@@ -49,8 +50,10 @@ class PanelList(QListWidget):
         self.clear()
         for k, panel in enumerate(project.pattern.panels):
             problem = panel.problem()
+            notes = ([f"not cut: {problem}"] if problem else []) + (["wrong side out"] if panel.name in
+                                                                       project.wrong_side else [])
             item = QListWidgetItem(swatch(PROBLEM_RGB if problem else panel_rgb(k)),
-                                   panel.name + (f"  (not cut: {problem})" if problem else ""))
+                                   panel.name + (f"  ({'; '.join(notes)})" if notes else ""))
             item.setData(Qt.ItemDataRole.UserRole, panel.name)
             self.addItem(item)
             if panel.name == current:
@@ -69,6 +72,7 @@ class PanelProperties(QWidget):
     grain_changed = Signal(str, float)  # panel, degrees from the panel's y axis
     label_changed = Signal(str, str)
     symmetric_changed = Signal(str, bool)
+    side_changed = Signal(str, bool)  # panel, wrong side out
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -81,9 +85,12 @@ class PanelProperties(QWidget):
         self.label = QLineEdit()
         self.label.setPlaceholderText("e.g. cut 2, fabric right side up")
         self.symmetric = QCheckBox("Edit both halves (mirror about the centre line)")
+        self.side = QComboBox()
+        self.side.addItems(["Right side out", "Wrong side out"])
         form = QFormLayout(self)
         form.addRow("Name", self.name)
         form.addRow("Grain line", self.grain)
+        form.addRow("Fabric side", self.side)
         form.addRow("Label", self.label)
         form.addRow(self.symmetric)
         self.name.editingFinished.connect(self._rename)
@@ -91,6 +98,7 @@ class PanelProperties(QWidget):
         self.label.editingFinished.connect(lambda: self.panel and self.label_changed.emit(self.panel,
                                                                                            self.label.text()))
         self.symmetric.toggled.connect(lambda on: self.panel and self.symmetric_changed.emit(self.panel, bool(on)))
+        self.side.currentIndexChanged.connect(lambda i: self.panel and self.side_changed.emit(self.panel, i == 1))
         self.setEnabled(False)
 
     def _rename(self) -> None:
@@ -98,7 +106,7 @@ class PanelProperties(QWidget):
             self.renamed.emit(self.panel, self.name.text().strip())
 
     def show_panel(self, project: Project, name: str | None) -> None:
-        widgets = (self.name, self.grain, self.label, self.symmetric)
+        widgets = (self.name, self.grain, self.label, self.symmetric, self.side)
         for w in widgets:
             w.blockSignals(True)
         try:
@@ -115,6 +123,7 @@ class PanelProperties(QWidget):
             self.label.setText(panel.label)
             self.grain.setValue(grain_angle(panel.grain_line))
             self.symmetric.setChecked(name in project.symmetric)
+            self.side.setCurrentIndex(1 if name in project.wrong_side else 0)
         finally:
             for w in widgets:
                 w.blockSignals(False)

@@ -116,6 +116,9 @@ class StudioWindow(QMainWindow):
         p.symmetric_changed.connect(lambda name, on: self._edit(
             lambda: edits.set_panel_properties(self.project, name, symmetric=on),
             f"{'Symmetric' if on else 'Free'} editing of {name}"))
+        p.side_changed.connect(lambda name, wrong: self._edit(
+            lambda: edits.set_panel_properties(self.project, name, wrong_side=wrong),
+            f"{name}: {'wrong' if wrong else 'right'} side out"))
         self.seams.remove.connect(lambda k: self._edit(lambda: edits.remove_seam(self.project, k),
                                                        f"Remove seam {k + 1}"))
         self.seams.flip.connect(lambda k: self._edit(lambda: edits.flip_seam(self.project, k), f"Flip seam {k + 1}"))

@@ -24,6 +24,9 @@ EXPORT_STEP_CM = 0.1
 LAYER_BOUNDARY, LAYER_TURN, LAYER_NOTCH, LAYER_GRAIN, LAYER_INTERNAL = "1", "2", "4", "7", "8"
 
 
+ANNOTATION = "Annotation: "  # the AAMA text of a piece's label (cut instructions)
+
+
 def save_dxf(path: str | os.PathLike[str], pattern: Pattern) -> None:
     """Write the pattern as DXF-AAMA, atomically."""
     import ezdxf
@@ -47,6 +50,11 @@ def save_dxf(path: str | os.PathLike[str], pattern: Pattern) -> None:
             block.add_line(p.grain_line[0], p.grain_line[1], dxfattribs={"layer": LAYER_GRAIN})
         for line in p.internal_lines:
             block.add_lwpolyline(list(line), dxfattribs={"layer": LAYER_INTERNAL})
+        c = pts.mean(axis=0)
+        block.add_text(f"Piece Name: {p.name}", height=1.5, dxfattribs={"layer": LAYER_BOUNDARY, "insert": tuple(c)})
+        if p.label:
+            block.add_text(f"{ANNOTATION}{p.label}", height=1.0,
+                           dxfattribs={"layer": LAYER_BOUNDARY, "insert": (float(c[0]), float(c[1]) - 2.5)})
         msp.add_blockref(p.name, (0, 0))
     with atomic_path(path) as tmp:
         doc.saveas(tmp)
@@ -137,8 +145,10 @@ def load_dxf(path: str | os.PathLike[str]) -> Pattern:
                       if e.dxf.layer == LAYER_GRAIN and e.dxftype() == "LINE"), None)
         internal = tuple(tuple((float(x), float(y)) for x, y, *_ in e.get_points()) for e in block
                          if e.dxf.layer == LAYER_INTERNAL and e.dxftype() == "LWPOLYLINE")
+        label = next((e.dxf.text[len(ANNOTATION):] for e in block
+                      if e.dxftype() == "TEXT" and e.dxf.text.startswith(ANNOTATION)), "")
         panels.append(Panel(block.name, tuple(verts), tuple(edges), grain_line=grain, notches=notches,
-                            internal_lines=internal))
+                            internal_lines=internal, label=label))
     if not panels:
         raise ValueError(f"{path}: no pattern pieces (blocks with a boundary on layer 1)")
     pattern = Pattern(path.stem, tuple(panels))

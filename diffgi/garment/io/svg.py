@@ -73,6 +73,9 @@ def pattern_svg(pattern: Pattern) -> str:
         cx, cy = outlines[pattern.panels.index(p)].mean(axis=0)
         out.append(f'<text x="{cx + dx:.2f}" y="{-cy:.2f}" transform="scale(1,-1)" font-size="2" '
                    f'text-anchor="middle" fill="#333">{escape(p.name)}</text>')
+        if p.label:
+            out.append(f'<text class="label" x="{cx + dx:.2f}" y="{-cy + 2.5:.2f}" transform="scale(1,-1)" '
+                       f'font-size="1.2" text-anchor="middle" fill="#555">{escape(p.label)}</text>')
         out.append("</g>")
     out += ["</g>", "</svg>"]
     return "\n".join(out) + "\n"

@@ -117,3 +117,16 @@ def test_sleeve_tool_changes_only_the_sleeves_and_keeps_other_edits():
         edits.edit_sleeves(from_template("skirt"), sleeve_length=10)
     with pytest.raises(ValueError, match="out of range"):
         edits.edit_sleeves(tee, sleeve_length=500)
+
+
+def test_fabric_side_follows_renames_and_saves(tmp_path):
+    from app.model.project import load_project, save_project
+
+    p = edits.set_panel_properties(from_template("skirt"), "back", wrong_side=True)
+    assert p.wrong_side == {"back"}
+    r = edits.rename_panel(p, "back", "rear")
+    assert r.wrong_side == {"rear"}
+    save_project(tmp_path / "s.dgs", r)
+    assert load_project(tmp_path / "s.dgs").wrong_side == {"rear"}
+    assert edits.remove_panel(r, "rear").wrong_side == frozenset()
+    assert edits.set_panel_properties(r, "rear", wrong_side=False).wrong_side == frozenset()

@@ -110,3 +110,16 @@ def test_autosave_of_a_live_session_is_not_offered_a_dead_one_is(home):
     with pytest.raises(ValueError, match="damaged"):
         recover(found[0])
     json.loads(json.dumps(project_to_dict(project)))
+
+
+def test_exported_patterns_carry_labels_and_the_fabric_side(tmp_path):
+    from diffgi.garment.io import load_any
+
+    p = edits.set_panel_properties(from_template("skirt"), "front", label="cut 1 on fold")
+    p = edits.set_panel_properties(p, "back", wrong_side=True)
+    export_pattern(tmp_path / "s.dxf", p)
+    back = load_any(tmp_path / "s.dxf")
+    assert back.panel("front").label == "cut 1 on fold" and back.panel("back").label == "(cut wrong side out)"
+    export_pattern(tmp_path / "s.svg", p)
+    svg = (tmp_path / "s.svg").read_text()
+    assert "cut 1 on fold" in svg and "(cut wrong side out)" in svg
