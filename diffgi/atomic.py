@@ -82,3 +82,21 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
+
+
+def read_json(path: str | os.PathLike[str], what: str = "file"):
+    """The parsed JSON of ``path`` (UTF-8).
+
+    Raises:
+        FileNotFoundError: ``{path}: no such {what}``.
+        ValueError: ``{path}: not valid JSON (...)`` for a malformed or non-UTF-8 file.
+    """
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such {what}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc}); is it a {what}?") from exc

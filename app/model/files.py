@@ -143,12 +143,9 @@ def recover(path: str | os.PathLike[str]) -> tuple[Project, str | None, float]:
         FileNotFoundError: no such file.
         ValueError: not a readable autosave.
     """
+    from diffgi.atomic import read_json
+
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such autosave")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: the autosave is damaged ({exc})") from exc
+    d = read_json(path, "autosave")
     info = d.get("autosave", {}) if isinstance(d, dict) else {}
     return project_from_dict(d, str(path)), info.get("source"), float(info.get("time", path.stat().st_mtime))

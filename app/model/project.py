@@ -154,14 +154,9 @@ def load_project(path: str | os.PathLike[str]) -> Project:
         FileNotFoundError: no such file.
         ValueError: not JSON, or not a valid project.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such project file")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not a project file (not valid JSON: {exc})") from exc
-    return project_from_dict(d, str(path))
+    from diffgi.atomic import read_json
+
+    return project_from_dict(read_json(path, "project file"), str(path))
 
 
 def sniff_project(path: str | os.PathLike[str]) -> bool:

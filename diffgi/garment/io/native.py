@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 
 from diffgi.atomic import write_text_atomic
 from diffgi.garment.pattern import Edge, Panel, Pattern, Seam
@@ -125,11 +124,6 @@ def load_pattern(path: str | os.PathLike[str]) -> Pattern:
         FileNotFoundError: no such file.
         ValueError: malformed JSON or pattern (the message names the file and element).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such pattern file")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
-    return pattern_from_dict(d, str(path))
+    from diffgi.atomic import read_json
+
+    return pattern_from_dict(read_json(path, "pattern file"), str(path))

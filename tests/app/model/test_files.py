@@ -107,7 +107,7 @@ def test_autosave_of_a_live_session_is_not_offered_a_dead_one_is(home):
     remove_autosave()
     assert not path.exists()
     found[0].write_text("{damaged")
-    with pytest.raises(ValueError, match="damaged"):
+    with pytest.raises(ValueError, match="not valid JSON"):
         recover(found[0])
     json.loads(json.dumps(project_to_dict(project)))
 
