@@ -5,11 +5,11 @@ edit is computed with :mod:`app.model.edits` and emitted as ``edited(new project
 the owner (the main window, with its undo stack) makes it current and calls :meth:`PatternCanvas.set_project`
 back. A drag emits on every mouse move with one merge key, so the undo stack folds it into one step.
 
-Scene coordinates are ``(cm_x, -cm_y)`` (pattern ``y`` up is screen up). Tools: ``select`` (click a panel,
-drag vertices, curve controls and panels, double-click an edge to add a point, Delete removes the selected
-point, context menu), ``draw`` (click points, drag for a curve, close on the first point, a double-click or
-Enter; Escape cancels) and ``sew`` (click two edges). The wheel zooms about the cursor; middle-drag or
-space+drag pans.
+Scene coordinates are ``(cm_x, -cm_y)`` (pattern ``y`` up is screen up). Tools: ``select``, here (click a
+panel, drag vertices, curve controls and panels, double-click an edge to add a point, Delete removes the
+selected point, context menu), and ``draw`` and ``sew``, in :mod:`app.ui.canvas_tools`, which the canvas hands
+its mouse and key events while they are current. The wheel zooms about the cursor; middle-drag or space+drag
+pans (:mod:`app.ui.rulers`).
 """
 
 from __future__ import annotations
@@ -24,36 +24,24 @@ from PySide6.QtWidgets import QGraphicsScene, QGridLayout, QMenu, QWidget
 
 from app.model import edits
 from app.model.project import Project
-from app.ui.canvas_items import (
-    PanelItem,
-    draw_preview,
-    edge_at,
-    edge_highlight,
-    edge_parameter,
-    edge_point,
-    hit_test,
-    seam_items,
-    snap_point,
-)
+from app.ui.canvas_items import PanelItem, edge_at, edge_parameter, edge_point, hit_test, seam_items, snap_point
+from app.ui.canvas_tools import DRAG_PX, DrawTool, SewTool
 from app.ui.colours import panel_rgb, seam_rgb
 from app.ui.rulers import RULER_PX, ZOOM_RANGE, CanvasView, Ruler
-from diffgi.garment.pattern import Pattern
 
 TOOLS = ("select", "draw", "sew")
 PICK_PX = 6.0  # a handle or an edge is under the cursor within this many pixels
-CLOSE_PX = 8.0  # a draw click this near the first point closes the panel
-DRAG_PX = 3.0  # a press becomes a drag past this many pixels
 SNAP_VERTEX_CM = 0.6
 HINTS = {
     "select": "Select: drag points, curve handles or panels; double-click an edge to add a point",
-    "draw": "Draw: click to add points (drag to curve the edge), click the first point or press Enter to close",
-    "sew": "Sew: pick an edge",
+    "draw": DrawTool.HINT,
+    "sew": SewTool.HINT,
 }
 
 
 @dataclass
 class _Drag:
-    kind: str  # vertex | control | panel | draw-point | draw-close
+    kind: str  # vertex | control | panel
     press_px: QPointF
     press_cm: np.ndarray
     panel: str = ""
@@ -101,12 +89,8 @@ class PatternCanvas(QWidget):
         self._pending: tuple[str, int | None] | None = None  # select this (panel, vertex) once it exists
         self._drag: _Drag | None = None
         self._drag_ids = itertools.count(1)
-        self._points: list[tuple[float, float]] = []  # the panel being drawn (canvas cm)
-        self._draw_controls: dict[int, tuple[float, float]] = {}  # edge -> quadratic control (canvas cm)
-        self._cursor_cm: tuple[float, float] | None = None
-        self._preview: list = []
-        self._sew_first: tuple[str, int] | None = None
-        self._pick_items: list = []
+        self._draw = DrawTool(self)
+        self._sew = SewTool(self)
         self._fit_pending = False
         self.update_cursor()
 
@@ -142,8 +126,7 @@ class PatternCanvas(QWidget):
         if vertex is not None and vertex >= len(project.pattern.panel(selected).vertices):
             vertex = None
         self._select(selected, vertex, force=True)
-        if self._sew_first is not None and self._sew_first[0] not in names:
-            self._cancel_sew()
+        self._sew.panels_changed(names)
         if first and self.project.pattern.panels:
             if self.isVisible():
                 self.fit()
@@ -181,8 +164,8 @@ class PatternCanvas(QWidget):
         """Switch tool (an unfinished drawing or sewing pick is dropped)."""
         if name not in TOOLS:
             raise ValueError(f"unknown tool {name!r}; choose one of {', '.join(TOOLS)}")
-        self._cancel_draw()
-        self._cancel_sew()
+        self._draw.cancel()
+        self._sew.cancel()
         self._drag = None
         self._tool = name
         self.update_cursor()
@@ -261,6 +244,12 @@ class PatternCanvas(QWidget):
         self.edited.emit(project, text, key)
         return True
 
+    def _emit_and_select(self, make: Callable[[], Project], text: str, name: str, vertex: int | None) -> None:
+        """:meth:`_emit` an edit that adds panel ``name`` or its ``vertex``, which gets selected once shown."""
+        self._pending = (name, vertex)
+        if not self._emit(make, text):
+            self._pending = None
+
     def _select(self, name: str | None, vertex: int | None, force: bool = False) -> None:
         changed = name != self._selected
         self._selected, self._vertex = name, vertex if name else None
@@ -299,9 +288,9 @@ class PatternCanvas(QWidget):
         self.view.setFocus()
         cm = np.asarray(self.view_to_cm(pos))
         if self._tool == "draw":
-            self._draw_press(pos, cm)
+            self._draw.on_press(pos, cm)
         elif self._tool == "sew":
-            self._sew_press(pos)
+            self._sew.on_press(pos)
         else:
             self._select_press(pos, cm)
 
@@ -329,23 +318,19 @@ class PatternCanvas(QWidget):
 
     def on_move(self, pos: QPointF) -> None:
         cm = np.asarray(self.view_to_cm(pos))
-        self._cursor_cm = (float(cm[0]), float(cm[1]))
+        self._draw.cursor_cm = (float(cm[0]), float(cm[1]))
         self.hruler.set_marker(cm[0])
         self.vruler.set_marker(cm[1])
+        if self._tool == "draw":
+            self._draw.on_move(pos, cm)
+            return
+        if self._tool == "sew":
+            self._sew.on_move(pos)
+            return
         drag = self._drag
         if drag is not None and not drag.moved:
             d = pos - drag.press_px
             drag.moved = np.hypot(d.x(), d.y()) >= DRAG_PX
-        if self._tool == "draw":
-            if drag is not None and drag.moved:
-                edge = drag.index - 1 if drag.kind == "draw-point" else len(self._points) - 1
-                if edge >= 0:
-                    self._draw_controls[edge] = tuple(self._snap(cm))
-            self._update_preview()
-            return
-        if self._tool == "sew":
-            self._show_picks(self._edge_at(pos))
-            return
         if drag is None or not drag.moved or self.project is None or drag.panel not in self.project.offsets:
             return
         offset = np.asarray(self.project.offsets[drag.panel], float)
@@ -371,22 +356,18 @@ class PatternCanvas(QWidget):
                        f"Move curve handle of edge {drag.index} of {drag.panel}", drag.key)
 
     def on_release(self, pos: QPointF) -> None:
-        drag, self._drag = self._drag, None
-        if drag is None:
+        if self._tool == "draw":
+            self._draw.on_release()
             return
-        if drag.kind == "vertex" and not drag.moved:
+        drag, self._drag = self._drag, None
+        if drag is not None and drag.kind == "vertex" and not drag.moved:
             self._select(drag.panel, drag.index)
             self.status.emit(f"Point {drag.index} of {drag.panel} selected: Delete removes it")
-        elif drag.kind == "draw-close":
-            self._close_draw()
 
     def on_double_click(self, pos: QPointF) -> None:
         self._drag = None
-        if self._tool == "draw":  # a real double-click pressed (and added the point) first; a synthetic one did not
-            p = tuple(float(v) for v in self._snap(self.view_to_cm(pos)))
-            if self._points and np.hypot(*np.subtract(p, self._points[-1])) > 1e-9 and not self._near_first(pos):
-                self._points.append(p)
-            self._close_draw()
+        if self._tool == "draw":
+            self._draw.on_double_click(pos)
             return
         if self._tool != "select" or self.project is None:
             return
@@ -397,9 +378,8 @@ class PatternCanvas(QWidget):
         item = self.panel_item(name)
         local = np.asarray(self.view_to_cm(pos)) - np.asarray(item.offset)
         t = float(np.clip(edge_parameter(item.panel, k, local), 0.01, 0.99))
-        self._pending = (name, k + 1)
-        if not self._emit(lambda: edits.insert_vertex(self.project, name, k, t), f"Add a point on edge {k} of {name}"):
-            self._pending = None
+        self._emit_and_select(lambda: edits.insert_vertex(self.project, name, k, t),
+                              f"Add a point on edge {k} of {name}", name, k + 1)
 
     def context_menu(self, pos: QPoint) -> QMenu | None:
         """The context menu for viewport pixel ``pos`` (a panel's: rotate, mirror, curve or straighten the edge
@@ -434,124 +414,19 @@ class PatternCanvas(QWidget):
 
     # -- keys ------------------------------------------------------------------------------------------------
     def wants_key(self, key: int) -> bool:
-        if key in (Qt.Key.Key_Delete, Qt.Key.Key_Backspace):
-            return self._tool == "select" and self._vertex is not None
-        if key in (Qt.Key.Key_Return, Qt.Key.Key_Enter, Qt.Key.Key_Escape):
-            return bool(self._points) or self._sew_first is not None
-        return False
+        if self._tool != "select":
+            return (self._draw if self._tool == "draw" else self._sew).wants_key(key)
+        return key in (Qt.Key.Key_Delete, Qt.Key.Key_Backspace) and self._vertex is not None
 
     def on_key(self, key: int) -> bool:
         """Handle a key press; returns whether it was used."""
+        if self._tool != "select":
+            return (self._draw if self._tool == "draw" else self._sew).on_key(key)
         if key in (Qt.Key.Key_Delete, Qt.Key.Key_Backspace):
-            if self._tool != "select" or self._vertex is None or self._selected is None or self.project is None:
+            if self._vertex is None or self._selected is None or self.project is None:
                 return False
             name, i = self._selected, self._vertex
             if self._emit(lambda: edits.delete_vertex(self.project, name, i), f"Delete point {i} of {name}"):
                 self._select(name, None)
             return True
-        if key in (Qt.Key.Key_Return, Qt.Key.Key_Enter) and self._tool == "draw":
-            self._close_draw()
-            return True
-        if key == Qt.Key.Key_Escape:
-            if self._tool == "draw" and self._points:
-                self._cancel_draw()
-                self.status.emit("Drawing cancelled")
-                return True
-            if self._tool == "sew" and self._sew_first is not None:
-                self._cancel_sew()
-                self.status.emit(HINTS["sew"])
-                return True
         return False
-
-    # -- draw tool -------------------------------------------------------------------------------------------
-    def _draw_press(self, pos: QPointF, cm: np.ndarray) -> None:
-        if len(self._points) >= 3 and self._near_first(pos):
-            self._drag = _Drag("draw-close", pos, cm)
-            return
-        p = tuple(float(v) for v in self._snap(cm))
-        if not self._points or np.hypot(*(np.subtract(p, self._points[-1]))) > 1e-9:
-            self._points.append(p)
-        self._drag = _Drag("draw-point", pos, cm, index=len(self._points) - 1)
-        if len(self._points) == 1:
-            self.status.emit("Draw: click the next point; drag while clicking to curve the edge into it")
-        self._update_preview()
-
-    def _near_first(self, pos: QPointF) -> bool:
-        """Whether viewport pixel ``pos`` lies within ``CLOSE_PX`` of the first point drawn."""
-        if not self._points:
-            return False
-        first = self.cm_to_view(*self._points[0])
-        return bool(np.hypot(pos.x() - first.x(), pos.y() - first.y()) <= CLOSE_PX)
-
-    def _close_draw(self) -> None:
-        if len(self._points) < 3:
-            self.status.emit("A panel needs at least three points")
-            return
-        project = self.project if self.project is not None else Project(Pattern("pattern", ()))
-        taken = set(project.pattern.panel_names)
-        name = next(f"panel {n}" for n in itertools.count(1) if f"panel {n}" not in taken)
-        points = list(self._points)
-        offset = tuple(float(v) for v in np.min(points, axis=0))
-        controls = {k: (c,) for k, c in self._draw_controls.items()}
-        self._cancel_draw()
-        self._pending = (name, None)
-        if not self._emit(lambda: edits.add_panel(project, name, points, offset=offset, controls=controls),
-                          f"Draw {name}"):
-            self._pending = None
-
-    def _cancel_draw(self) -> None:
-        self._points, self._draw_controls = [], {}
-        if self._drag is not None and self._drag.kind.startswith("draw"):
-            self._drag = None
-        self._update_preview()
-
-    def _update_preview(self) -> None:
-        for item in self._preview:
-            self.scene.removeItem(item)
-        closing = self._drag is not None and self._drag.kind == "draw-close"
-        dragging = self._drag is not None and self._drag.moved
-        cursor = None if dragging else self._cursor_cm
-        self._preview = draw_preview(self._points, self._draw_controls, cursor, closing)
-        for item in self._preview:
-            self.scene.addItem(item)
-
-    # -- sew tool --------------------------------------------------------------------------------------------
-    def _sew_press(self, pos: QPointF) -> None:
-        edge = self._edge_at(pos)
-        if edge is None or self.project is None:
-            if self._sew_first is not None:
-                self._cancel_sew()
-                self.status.emit(HINTS["sew"])
-            return
-        name, k = edge
-        if self._sew_first is None:
-            if edge in edits.sewn_edges(self.project.pattern):
-                self.status.emit(f"Edge {name}:{k} is sewn already; pick another edge (or remove its seam)")
-                return
-            self._sew_first = edge
-            self._show_picks(edge)
-            self.status.emit("Sew: pick an edge on another panel (or another edge of this one)")
-            return
-        first = self._sew_first
-        if edge == first:
-            self._cancel_sew()
-            self.status.emit(HINTS["sew"])
-            return
-        self._cancel_sew()
-        self._emit(lambda: edits.add_seam(self.project, first, edge), f"Sew {first[0]}:{first[1]} to {name}:{k}")
-
-    def _cancel_sew(self) -> None:
-        self._sew_first = None
-        self._show_picks(None)
-
-    def _show_picks(self, hover: tuple[str, int] | None) -> None:
-        """Highlight the first picked edge (and the edge under the cursor, lighter)."""
-        for item in self._pick_items:
-            self.scene.removeItem(item)
-        self._pick_items = []
-        for edge, alpha in ((self._sew_first, 200), (hover, 110)):
-            if edge is None or edge[0] not in self._items or (alpha < 200 and edge == self._sew_first):
-                continue
-            item = edge_highlight(self.panel_item(edge[0]).edges_cm[edge[1]], alpha)
-            self.scene.addItem(item)
-            self._pick_items.append(item)
