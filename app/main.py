@@ -25,7 +25,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--screenshot", type=Path, help="save a PNG of the window once the first drape is shown")
     parser.add_argument("--quit", action="store_true", help="exit after the first drape (and the screenshot)")
     parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
+    parser.add_argument("--self-test", action="store_true",
+                        help="load the weights, drape the example tee without a window, print a line, exit 0")
     args = parser.parse_args(argv)
+    if args.self_test:
+        return self_test(args.weights)
     if args.file is not None and not args.file.is_file():
         print(f"diffgi-studio: error: {args.file}: no such file", file=sys.stderr)
         return 2
@@ -92,6 +96,32 @@ def main(argv: list[str] | None = None) -> int:
         QTimer.singleShot(FIRST_DRAPE_TIMEOUT_MS, lambda: finish("no drape within the time limit"))
     code = int(qapp.exec())
     return status["code"] or code
+
+
+def self_test(weights: Path | None = None) -> int:
+    """Load the drape weights, drape the shipped tee, check the result; 0 when it works (no window needed)."""
+    import time
+
+    import numpy as np
+
+    from diffgi.garment.io.native import load_pattern
+    from diffgi.pipeline import DrapePipeline, default_weights
+
+    example = default_weights().parent / "examples" / "patterns" / "tee.json"
+    try:
+        t0 = time.perf_counter()
+        pipe = DrapePipeline.from_pretrained(weights)
+        pattern = load_pattern(example)
+        result = pipe(pattern, seed=0)
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        print(f"diffgi-studio: self-test failed: {exc}", file=sys.stderr)
+        return 1
+    mesh = result.mesh
+    ok = mesh.group_names == pattern.panel_names and len(mesh.faces_f3) > 0 and np.isfinite(mesh.verts_v3).all()
+    print(f"diffgi-studio self-test {'passed' if ok else 'FAILED'}: {example.name} -> {len(mesh.verts_v3)} vertices, "
+          f"{len(mesh.group_names)} panels in {(time.perf_counter() - t0) * 1e3:.0f} ms (weights "
+          f"{weights or default_weights() / 'drape'})")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -47,3 +47,12 @@ def test_bad_files_exit_2_with_one_line(tmp_path):
     bad.write_text('{"something": 1}')
     r = _run(bad, "--quit", tmp_path=tmp_path)
     assert r.returncode == 2 and "bad.json" in r.stderr
+
+
+def test_self_test_drapes_the_example_without_a_window(tmp_path):
+    weights = tmp_path / "pipe"
+    tiny_drape_pipeline().save_pretrained(weights)
+    r = _run("--self-test", "--weights", weights, tmp_path=tmp_path)
+    assert r.returncode == 0 and "self-test passed" in r.stdout, r.stderr
+    r = _run("--self-test", "--weights", tmp_path / "nothing", tmp_path=tmp_path)
+    assert r.returncode == 1 and "self-test failed" in r.stderr
