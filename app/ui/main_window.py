@@ -155,8 +155,7 @@ class StudioWindow(QMainWindow):
             lambda n: (edits.remove_panel(self.project, n), f"Delete {n}")))
         edit.addAction("&Sleeve...", "Ctrl+L", self.sleeve_dialog)
         edit.addAction("New drape &seed", "Ctrl+D", lambda: self.commit(
-            Project(self.project.pattern, self.project.offsets, self.project.symmetric, self.project.template,
-                    self.project.seed + 1), f"Drape seed {self.project.seed + 1}"))
+            replace(self.project, seed=self.project.seed + 1), f"Drape seed {self.project.seed + 1}"))
         tools = self.addToolBar("Tools")
         tools.setObjectName("Tools")
         group = QActionGroup(self)
