@@ -43,6 +43,11 @@ def main(argv: list[str] | None = None) -> int:
 
     qapp = QApplication.instance() or QApplication(sys.argv[:1])
     qapp.setApplicationName("DiffGI Studio")
+    from PySide6.QtGui import QIcon
+
+    from diffgi.paths import resources_dir
+
+    qapp.setWindowIcon(QIcon(str(resources_dir() / "icons" / "diffgi-studio.png")))
     factory = None
     if args.weights is not None:
         from diffgi.pipeline import DrapePipeline
@@ -107,7 +112,9 @@ def self_test(weights: Path | None = None) -> int:
     from diffgi.garment.io.native import load_pattern
     from diffgi.pipeline import DrapePipeline, default_weights
 
-    example = default_weights().parent / "examples" / "patterns" / "tee.json"
+    from diffgi.paths import example_pattern
+
+    example = example_pattern("tee")
     try:
         t0 = time.perf_counter()
         pipe = DrapePipeline.from_pretrained(weights)

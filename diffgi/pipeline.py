@@ -189,8 +189,10 @@ class _Pipeline:
 
 
 def default_weights() -> Path:
-    """The folder of the shipped weights (``resources/weights``)."""
-    return Path(__file__).resolve().parents[1] / "resources" / "weights"
+    """The folder of the shipped weights (``resources/weights``, see :mod:`diffgi.paths`)."""
+    from diffgi.paths import resources_dir
+
+    return resources_dir() / "weights"
 
 
 def _timed(timings: dict[str, float], stage: str, t0: float) -> float:
