@@ -110,9 +110,8 @@ def self_test(weights: Path | None = None) -> int:
     import numpy as np
 
     from diffgi.garment.io.native import load_pattern
-    from diffgi.pipeline import DrapePipeline, default_weights
-
     from diffgi.paths import example_pattern
+    from diffgi.pipeline import DrapePipeline, default_weights
 
     example = example_pattern("tee")
     try:
