@@ -1,0 +1,93 @@
+"""DiffGI Studio under a burst of edits: event-loop stalls, drapes run per edit, drape latency in the app.
+
+    xvfb-run -a python benchmarks/bench_app.py [--edits 200] [--weights DIR]
+
+Opens the window on the tee (the shipped weights unless ``--weights``), waits
+for its first drape, then makes one edit (a shoulder point moves 0.1 mm) per
+5 ms timer tick. The longest gap between ticks is the longest time the event
+loop stalled. Gaps that span showing a drape in the 3D view are counted
+apart: that frame is the OpenGL driver's (software Mesa under Xvfb). It
+prints the edits, the drapes the worker ran for them (coalesced, latest wins),
+the longest stalls and the drape latency. Reference: the same pipeline
+draping the final pattern directly, outside the app, in the same run.
+Target: no stall over 50 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--edits", type=int, default=200)
+    parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
+    args = parser.parse_args()
+    os.environ.setdefault("DIFFGI_STUDIO_HOME", "/tmp/diffgi-studio-bench")
+    os.environ["DIFFGI_STUDIO_NO_PROMPTS"] = "1"
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from app.model import edits
+    from app.ui.main_window import StudioWindow
+    from diffgi.pipeline import DrapePipeline
+
+    pipe = DrapePipeline.from_pretrained(args.weights)
+    qapp = QApplication.instance() or QApplication(sys.argv[:1])
+    w = StudioWindow(lambda: pipe)
+    w.resize(1400, 800)
+    w.show()
+    w.new_from_template("tee")
+
+    def wait(cond, timeout=120.0):
+        end = time.perf_counter() + timeout
+        while not cond():
+            qapp.processEvents()
+            if time.perf_counter() > end:
+                raise SystemExit("timed out")
+            time.sleep(0.002)
+
+    wait(lambda: w.last_result is not None and not w.drapes.busy)
+    first_ms = w.last_result.timings["total"] * 1e3
+    i = w.project.pattern.panel("front").vertices.index((20.0, 62.0))
+    done0, beats, left = w.drapes.completed, [], [args.edits]
+
+    def tick() -> None:
+        beats.append(time.perf_counter())
+        if left[0] > 0:
+            k = args.edits - left[0]
+            w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.01 * (k + 1), 62.0)), f"edit {k}")
+            left[0] -= 1
+
+    timer = QTimer(interval=5, timeout=tick)
+    timer.start()
+    wait(lambda: left[0] == 0)
+    wait(lambda: w.drapes.completed > done0 and not w.drapes.busy and not w._drape_timer.isActive())
+    timer.stop()
+    b = np.asarray(beats)
+    gaps = np.diff(b) * 1e3
+    shows = [(s, e) for s, e in w.display_log if s >= b[0]]
+    spans = np.array([any(s < t1 and e > t0 for s, e in shows) for t0, t1 in zip(b[:-1], b[1:], strict=True)])
+    in_app = w.last_result.timings["total"] * 1e3
+    t0 = time.perf_counter()
+    pipe(w.project.pattern, seed=w.project.seed)
+    direct = (time.perf_counter() - t0) * 1e3  # the plan of this pattern is cached now: like an unchanged re-drape
+    print(f"DiffGI Studio, tee, {args.edits} edits at 5 ms: {w.drapes.completed - done0} drapes run "
+          f"({w.drapes.superseded} superseded requests in all)")
+    print(f"  longest event-loop stall while editing and draping: {gaps[~spans].max():.1f} ms "
+          f"(p99 {np.percentile(gaps[~spans], 99):.1f} ms); target <= 50 ms: "
+          f"{'met' if gaps[~spans].max() <= 50 else 'missed'}")
+    print(f"  showing a drape in the 3D view: {', '.join(f'{(e - s) * 1e3:.0f}' for s, e in shows)} ms")
+    print(f"  drape latency in the app: first {first_ms:.0f} ms, after the burst {in_app:.0f} ms "
+          f"({in_app / direct:.2f}x the same pipeline called directly, {direct:.0f} ms, plan cached)")
+    w.close()
+
+
+if __name__ == "__main__":
+    main()
