@@ -25,6 +25,7 @@ from diffgi.garment.templates import Body, Design
 
 FORMAT, VERSION, SUFFIX = "diffgi-studio-project", 1, ".dgs"
 GAP_CM = 8.0  # between panels laid out side by side
+ROW_CM = 150.0  # new panels are laid out in rows about this wide
 
 
 @dataclass(frozen=True)
@@ -72,22 +73,28 @@ class Project:
         return replace(self, pattern=pattern, **changes)
 
 
-def arrange(pattern: Pattern, keep: dict[str, tuple[float, float]] | None = None) -> dict[str, tuple[float, float]]:
-    """Canvas offsets: the ones in ``keep`` for panels that still exist, and new panels placed in a row
-    to the right of everything, ``GAP_CM`` apart."""
+def arrange(pattern: Pattern, keep: dict[str, tuple[float, float]] | None = None,
+            row_cm: float = ROW_CM) -> dict[str, tuple[float, float]]:
+    """Canvas offsets: the ones in ``keep`` for panels that still exist; new panels go in rows,
+    ``GAP_CM`` apart, a row at most about ``row_cm`` wide, the rows below what is already placed."""
     import numpy as np
 
     keep = keep or {}
     out = {n: tuple(map(float, keep[n])) for n in pattern.panel_names if n in keep}
-    right = max((out[p.name][0] + np.asarray(p.vertices)[:, 0].max() for p in pattern.panels if p.name in out),
-                default=0.0)
+    placed = [(out[p.name], p.outline()) for p in pattern.panels if p.name in out]
+    top = min((xy[1] + o[:, 1].min() for xy, o in placed), default=0.0)  # new rows go under the kept panels
+    x, row_top, row_h = 0.0, top - (GAP_CM if placed else 0.0), 0.0
     for p in pattern.panels:
         if p.name in out:
             continue
-        xy = p.outline()
-        x0 = right + (GAP_CM if out else 0.0) - xy[:, 0].min()
-        out[p.name] = (float(x0), float(-xy[:, 1].min()))
-        right = x0 + xy[:, 0].max()
+        o = p.outline()
+        w, h = np.ptp(o[:, 0]), np.ptp(o[:, 1])
+        if x > 0 and x + w > row_cm:  # start a new row
+            row_top -= row_h + GAP_CM
+            x, row_h = 0.0, 0.0
+        out[p.name] = (float(x - o[:, 0].min()), float(row_top - h - o[:, 1].min()))
+        x += w + GAP_CM
+        row_h = max(row_h, h)
     return out
 
 

@@ -74,13 +74,15 @@ class StudioWindow(QMainWindow):
         split.setSizes([700, 600])
         self.setCentralWidget(split)
         self.panels, self.properties, self.seams = PanelList(), PanelProperties(), SeamList()
-        for title, widget, area in (("Panels", self.panels, Qt.DockWidgetArea.LeftDockWidgetArea),
-                                    ("Properties", self.properties, Qt.DockWidgetArea.LeftDockWidgetArea),
-                                    ("Seams", self.seams, Qt.DockWidgetArea.RightDockWidgetArea)):
+        docks = {}
+        for title, widget in (("Panels", self.panels), ("Seams", self.seams), ("Properties", self.properties)):
             dock = QDockWidget(title, self)
             dock.setObjectName(title)
             dock.setWidget(widget)
-            self.addDockWidget(area, dock)
+            self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, dock)
+            docks[title] = dock
+        self.tabifyDockWidget(docks["Panels"], docks["Seams"])  # the canvas and the 3D view get the width
+        docks["Panels"].raise_()
         self.latency = QLabel("no drape yet")
         self.statusBar().addPermanentWidget(self.latency)
         self.drapes = DrapeService(pipeline_factory, parent=self)
