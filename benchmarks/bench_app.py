@@ -56,7 +56,7 @@ def main() -> None:
     wait(lambda: w.last_result is not None and not w.drapes.busy)
     first_ms = w.last_result.timings["total"] * 1e3
     i = w.project.pattern.panel("front").vertices.index((20.0, 62.0))
-    done0, beats, left = w.drapes.completed, [], [args.edits]
+    done0, shown0, beats, left = w.drapes.completed, len(w.display_log), [], [args.edits]
 
     def tick() -> None:
         beats.append(time.perf_counter())
@@ -68,7 +68,8 @@ def main() -> None:
     timer = QTimer(interval=5, timeout=tick)
     timer.start()
     wait(lambda: left[0] == 0)
-    wait(lambda: w.drapes.completed > done0 and not w.drapes.busy and not w._drape_timer.isActive())
+    wait(lambda: w.drapes.completed > done0 and len(w.display_log) > shown0 and not w.drapes.busy
+         and not w._drape_timer.isActive())
     timer.stop()
     b = np.asarray(beats)
     gaps = np.diff(b) * 1e3

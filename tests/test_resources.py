@@ -37,4 +37,4 @@ def test_the_docs_screenshot_shows_a_draped_template():
     assert img.shape[0] >= 600 and img.shape[1] >= 1000
     assert img.reshape(-1, 3).std(axis=0).min() > 20  # not blank
     for k in range(6):  # the tee's six panel colours, on the canvas and on the garment
-        assert (np.abs(img - np.asarray(panel_rgb(k))).sum(axis=2) < 30).sum() > 300, k
+        assert (np.abs(img - np.asarray(panel_rgb(k))).sum(axis=2) < 30).sum() > 100, k

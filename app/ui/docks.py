@@ -47,6 +47,11 @@ class PanelList(QListWidget):
         self.currentTextChanged.connect(lambda text: self.selected.emit(text.split("  ")[0] if text else ""))
 
     def show_project(self, project: Project, current: str | None) -> None:
+        key = (tuple((p.name, p.problem()) for p in project.pattern.panels), project.wrong_side)
+        if key == getattr(self, "_shown", None):  # a shape edit: only the selection may have changed
+            self._select(current)
+            return
+        self._shown = key
         self.blockSignals(True)
         self.clear()
         for k, panel in enumerate(project.pattern.panels):
@@ -59,6 +64,16 @@ class PanelList(QListWidget):
             self.addItem(item)
             if panel.name == current:
                 self.setCurrentItem(item)
+        self.blockSignals(False)
+
+    def _select(self, name: str | None) -> None:
+        self.blockSignals(True)
+        for i in range(self.count()):
+            if self.item(i).data(Qt.ItemDataRole.UserRole) == name:
+                self.setCurrentRow(i)
+                break
+        else:
+            self.setCurrentRow(-1)
         self.blockSignals(False)
 
     def current_name(self) -> str | None:
@@ -176,6 +191,9 @@ class SeamList(QWidget):
         return rows[0].row() if rows else None
 
     def show_project(self, project: Project) -> None:
+        if project.pattern.seams == getattr(self, "_shown", None):
+            return
+        self._shown = project.pattern.seams
         self.table.setRowCount(len(project.pattern.seams))
         for k, s in enumerate(project.pattern.seams):
             a = QTableWidgetItem(swatch(seam_rgb(k)), f"{k + 1}: {s.panel_a} edge {s.edge_a + 1}")

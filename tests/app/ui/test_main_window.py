@@ -181,7 +181,7 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys
     w = studio
     w.new_from_template("tee")
     _draped(qtbot, w, lambda r: len(r.mesh.group_names) == 6)
-    submitted0, completed0 = w.drapes.submitted, w.drapes.completed
+    submitted0, completed0, shown0 = w.drapes.submitted, w.drapes.completed, len(w.display_log)
     i = w.project.pattern.panel("front").vertices.index((20.0, 62.0))
     beats: list[float] = []
     left = [200]
@@ -197,7 +197,7 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys
     timer.start()
     qtbot.waitUntil(lambda: left[0] == 0, timeout=60_000)
     final = w.project
-    _draped(qtbot, w, lambda r: w.drapes.completed > completed0)
+    _draped(qtbot, w, lambda r: w.drapes.completed > completed0 and len(w.display_log) > shown0)
     timer.stop()
     beats_s = np.asarray(beats)
     gaps_ms = np.diff(beats_s) * 1e3
