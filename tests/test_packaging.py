@@ -17,8 +17,8 @@ pytest.importorskip("build")
 @pytest.mark.slow
 def test_the_wheel_installs_and_drapes_with_the_shipped_weights(tmp_path):
     dist = tmp_path / "dist"
-    r = subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--skip-dependency-check", "--outdir", str(dist), str(REPO)],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--skip-dependency-check",
+                        "--outdir", str(dist), str(REPO)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     wheel = next(dist.glob("diffgi-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
