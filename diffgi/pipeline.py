@@ -29,6 +29,7 @@ from diffgi.charts import Layout
 from diffgi.dms import extract
 from diffgi.geometry_image import GeometryImage, GIMeta
 from diffgi.mesh import UVMesh
+from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.gi_tensor import BODY_FRAME
 from diffgi.models.vae import DiffGIVAE
 
@@ -412,10 +413,10 @@ class DrapePipeline(_Pipeline):
         pos = self._positions(x)
         if not exact_boundary:
             tsdf = (x[3].clamp(-1, 1) * self.config.truncation).numpy().astype(np.float32)
-            chart = _nearest_chart(chart, tsdf)
+            chart = nearest_chart(chart, tsdf)
         gi = GeometryImage(pos, tsdf.astype(np.float32), chart, self._meta(layout, seams_meta(pattern), pattern.name))
         t = _timed(timings, "decode", t)
-        plan = self._plan(pattern, layout, gi, weld) if exact_boundary else _mesh_plan(pattern, layout, gi, weld)
+        plan = self._plan(pattern, layout, gi, weld) if exact_boundary else mesh_plan(pattern, layout, gi, weld)
         t = _timed(timings, "dms", t)
         flat = gi.position.reshape(3, -1).T.astype(np.float64)  # (R R, 3)
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
@@ -454,72 +455,12 @@ class DrapePipeline(_Pipeline):
             self.__dict__["_collider"] = BodyCollider(self.body)
         return self.__dict__["_collider"]
 
-    def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> _MeshPlan:
+    def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPlan:
         """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""
         key = (pattern, layout, weld)
         plans = self.__dict__.setdefault("_plans", {})
         if key not in plans:
             if len(plans) >= 4:
                 plans.pop(next(iter(plans)))
-            plans[key] = _mesh_plan(pattern, layout, gi, weld)
+            plans[key] = mesh_plan(pattern, layout, gi, weld)
         return plans[key]
-
-
-@dataclass(frozen=True)
-class _MeshPlan:
-    """What turns a geometry image of a fixed TSDF into the garment mesh: sparse blends of its pixels.
-
-    ``blend`` ``(V, R R)`` gives the (welded) vertices from the flat position map,
-    ``mesh`` the faces, pattern-cm UVs and groups; ``dms_blend`` and ``weld``
-    give the seam gaps before welding.
-    """
-
-    blend: object
-    mesh: UVMesh
-    dms_blend: object
-    weld: object
-
-
-def _mesh_plan(pattern, layout: Layout, gi: GeometryImage, weld: bool) -> _MeshPlan:
-    dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
-    if len(dms.faces_f3) == 0:
-        raise ValueError("the drape has no surface; the pattern's panels are too small for the canvas")
-    resolution = gi.resolution
-    dms_blend = dms.position_blend()
-    if weld and pattern.seams:
-        from diffgi import seams
-
-        plan = seams.plan_weld(dms, pattern, layout, resolution)
-        mesh, blend = plan.mesh, (plan.weights @ dms_blend).tocsr()
-    else:
-        plan, mesh, blend = None, dms.to_uvmesh(pattern.panel_names), dms_blend
-    return _MeshPlan(blend, _pattern_uvs(mesh, layout, resolution, pattern.panel_names), dms_blend, plan)
-
-
-
-def _nearest_chart(chart_rr: np.ndarray, tsdf_rr: np.ndarray) -> np.ndarray:
-    """Chart ids for a decoded TSDF: the nearest panel of the pattern's own map."""
-    from scipy import ndimage
-
-    known = chart_rr >= 0
-    _, (qi, qj) = ndimage.distance_transform_edt(~known, return_indices=True)
-    return np.where(tsdf_rr > 0, chart_rr[qi, qj], -1).astype(np.int32)
-
-
-def _pattern_uvs(mesh: UVMesh, layout: Layout, resolution: int, panel_names: list[str]) -> UVMesh:
-    """The mesh with its canvas UVs turned into pattern centimetres (each panel's flat coordinates)."""
-    aff = layout.chart_affines()  # (C, 2, 3): pattern cm -> canvas base px
-    factor = layout.resolution / resolution
-    uv = np.asarray(mesh.uvs_t2, dtype=np.float64)
-    xy = np.stack([uv[:, 0] * resolution, (1.0 - uv[:, 1]) * resolution], 1) * factor  # base px
-    chart_of_group = np.array([panel_names.index(g) if g in panel_names else -1 for g in mesh.group_names])
-    corner_chart = np.repeat(chart_of_group[mesh.face_groups_f], 3)
-    uv_chart = np.full(len(uv), -1)
-    uv_chart[np.asarray(mesh.face_uvs_f3).reshape(-1)] = corner_chart
-    out = uv.copy()
-    for k in range(len(aff)):
-        sel = uv_chart == k
-        if sel.any():
-            a, b = aff[k, :, :2], aff[k, :, 2]
-            out[sel] = (xy[sel] - b) @ np.linalg.inv(a).T
-    return replace(mesh, uvs_t2=out)

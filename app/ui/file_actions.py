@@ -1,0 +1,194 @@
+"""The file side of the DiffGI Studio window: new, open, save, exports, recent files, autosave and recovery.
+
+:class:`FileActions` is mixed into :class:`~app.ui.main_window.StudioWindow`; it uses
+the window's ``project``, ``path``, ``undo``, ``last_result``, ``viewport``, ``canvas``
+and ``set_project``. Every write is atomic; an error is shown in a dialog and changes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from PySide6.QtWidgets import QFileDialog, QMessageBox
+
+from app.model import files
+from app.model.project import SUFFIX, Project, from_template, open_any, save_project
+from diffgi.garment.pattern import Pattern
+
+RECENT_MAX = 8
+OPEN_FILTER = "Patterns (*.dgs *.json *.dxf);;DiffGI Studio project (*.dgs);;GarmentCode or native JSON (*.json);;" \
+              "DXF-AAMA (*.dxf);;All files (*)"
+
+
+def empty_project() -> Project:
+    """A project with no panels."""
+    return Project(Pattern("untitled", ()))
+
+
+class FileActions:
+    """New, open, save, export, recent files and autosave (a mixin of the main window)."""
+
+    # -- files -------------------------------------------------------------------------------------------------
+    def _error(self, title: str, message: str) -> None:
+        self.errors.append(message)
+        QMessageBox.critical(self, title, message)
+
+    def new_blank(self) -> None:
+        if self._may_discard():
+            self.set_project(empty_project())
+
+    def new_from_template(self, family: str, body=None, design=None) -> None:
+        """Replace the pattern by a template (undoable)."""
+        from diffgi.garment.templates import Body, Design
+
+        project = from_template(family, body or Body(), design or Design(), seed=self.project.seed)
+        self.commit(project, f"New {family} from template")
+        self.canvas.fit()
+
+    def new_from_template_dialog(self) -> None:
+        from app.ui.dialogs import TemplateDialog
+
+        t = self.project.template
+        dialog = TemplateDialog(self, *((t.family, t.body, t.design) if t else ()))
+        if dialog.exec():
+            self.new_from_template(*dialog.values())
+
+    def open_path(self, path: str | os.PathLike[str]) -> bool:
+        """Open a project, native pattern, GarmentCode or DXF-AAMA file; on error show it and change nothing."""
+        path = Path(path)
+        try:
+            project, kind = open_any(path)
+        except (ValueError, FileNotFoundError, OSError) as exc:
+            self._error("Cannot open", str(exc))
+            return False
+        if not self._may_discard():
+            return False
+        self.set_project(project, path if kind == "project" else None)
+        self._add_recent(path)
+        if kind != "project":
+            self.statusBar().showMessage(f"Imported {path.name} ({kind}); Save as to keep it as a project", 6000)
+        return True
+
+    def open_dialog(self) -> None:
+        name, _ = QFileDialog.getOpenFileName(self, "Open", str(self.path.parent if self.path else Path.cwd()),
+                                              OPEN_FILTER)
+        if name:
+            self.open_path(name)
+
+    def save(self) -> bool:
+        return self.save_as(self.path) if self.path else self.save_as_dialog()
+
+    def save_as(self, path: str | os.PathLike[str]) -> bool:
+        """Write the project (atomically); the file becomes the window's."""
+        path = Path(path)
+        if path.suffix.lower() != SUFFIX:
+            path = path.with_name(path.name + SUFFIX)
+        try:
+            save_project(path, self.project)
+        except OSError as exc:
+            self._error("Cannot save", f"{path}: {exc}")
+            return False
+        self.path = path
+        self.undo.setClean()
+        self._add_recent(path)
+        self._title()
+        self.statusBar().showMessage(f"Saved {path}", 4000)
+        return True
+
+    def save_as_dialog(self) -> bool:
+        name, _ = QFileDialog.getSaveFileName(self, "Save as", str(self.path or Path.cwd() / f"untitled{SUFFIX}"),
+                                              f"DiffGI Studio project (*{SUFFIX})")
+        return self.save_as(name) if name else False
+
+    def export_obj(self, path: str | os.PathLike[str], with_body: bool = False) -> bool:
+        """Write the last drape as OBJ (UVs in pattern cm, one group per panel, optionally the mannequin)."""
+        if self.last_result is None:
+            self._error("Nothing to export", "There is no drape yet; draw or open a pattern first")
+            return False
+        try:
+            files.export_obj(path, self.last_result.mesh, self.viewport.body if with_body else None,
+                             comment=f"DiffGI Studio: {self.project.pattern.name}, seed {self.project.seed}")
+        except (ValueError, OSError) as exc:
+            self._error("Cannot export", str(exc))
+            return False
+        return True
+
+    def export_obj_dialog(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Export garment", "garment.obj", "OBJ (*.obj)")
+        if name:
+            body = QMessageBox.question(self, "Export garment", "Include the mannequin?") == \
+                QMessageBox.StandardButton.Yes
+            self.export_obj(name, body)
+
+    def export_gi_dialog(self) -> None:
+        if self.last_result is None:
+            self._error("Nothing to export", "There is no drape yet")
+            return
+        name, _ = QFileDialog.getSaveFileName(self, "Export geometry image", "garment.exr", "EXR (*.exr)")
+        if name:
+            try:
+                self.last_result.gi.save(name)
+            except (ValueError, OSError) as exc:
+                self._error("Cannot export", str(exc))
+
+    def export_pattern_dialog(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Export pattern", "pattern.svg", "SVG (*.svg);;DXF-AAMA (*.dxf)")
+        if name:
+            try:
+                files.export_pattern(name, self.project)
+            except (ValueError, OSError) as exc:
+                self._error("Cannot export", str(exc))
+
+    def _may_discard(self) -> bool:
+        if self.undo.isClean() or os.environ.get("DIFFGI_STUDIO_NO_PROMPTS"):
+            return True
+        answer = QMessageBox.question(self, "Unsaved changes", "Discard the unsaved changes?",
+                                      QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel)
+        return answer == QMessageBox.StandardButton.Discard
+
+    # recent files live in the app's data folder (so tests can point it elsewhere)
+    def recent(self) -> list[str]:
+        path = files.studio_home() / "recent.json"
+        try:
+            return [str(p) for p in json.loads(path.read_text())][:RECENT_MAX]
+        except (OSError, ValueError, TypeError):
+            return []
+
+    def _add_recent(self, path: Path) -> None:
+        from diffgi.atomic import write_text_atomic
+
+        items = [str(path.resolve())] + [p for p in self.recent() if p != str(path.resolve())]
+        target = files.studio_home() / "recent.json"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(target, json.dumps(items[:RECENT_MAX]))
+        self._fill_recent()
+
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        for p in self.recent():
+            self.recent_menu.addAction(Path(p).name, lambda p=p: self.open_path(p)).setToolTip(p)
+        self.recent_menu.setEnabled(bool(self.recent()))
+
+    # -- autosave ----------------------------------------------------------------------------------------------
+    def autosave(self) -> Path | None:
+        """Write the autosave if anything changed since the last one; returns its path."""
+        if not self._dirty_since_autosave or self.undo.isClean():
+            return None
+        self._dirty_since_autosave = False
+        return files.write_autosave(self.project, self.path)
+
+    def recover(self, path: str | os.PathLike[str]) -> bool:
+        """Open a crashed session's autosave (as unsaved changes to the file it came from)."""
+        try:
+            project, source, _ = files.recover(path)
+        except (ValueError, FileNotFoundError) as exc:
+            self._error("Cannot recover", str(exc))
+            return False
+        self.set_project(project, Path(source) if source else None)
+        self.undo.resetClean()
+        self._title()
+        Path(path).unlink(missing_ok=True)
+        return True
+
