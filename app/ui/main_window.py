@@ -9,6 +9,7 @@ back by signal and only this (GUI) thread touches the 3D view.
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Hashable
 from dataclasses import replace
 from pathlib import Path
@@ -86,6 +87,10 @@ class StudioWindow(FileActions, QMainWindow):
         self._menus()
         self._title()
         self.resize(1500, 860)
+        # everything loaded so far (torch, VTK, Qt wrappers) lives as long as the app: keep it out of the
+        # collector's scans, whose full passes over it otherwise pause the event loop for tens of milliseconds
+        gc.collect()
+        gc.freeze()
 
     # -- wiring ------------------------------------------------------------------------------------------------
     def _connect(self) -> None:
