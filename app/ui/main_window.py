@@ -141,11 +141,11 @@ class StudioWindow(FileActions, QMainWindow):
         edit.addAction(redo)
         edit.addSeparator()
         edit.addAction("Rotate panel 90 degrees", "R", lambda: self._on_selected(
-            lambda n: (edits.rotate_panel(self.project, n, 90.0), f"Rotate {n}")))
+            lambda n: edits.rotate_panel(self.project, n, 90.0), "Rotate"))
         edit.addAction("Mirror panel", "M", lambda: self._on_selected(
-            lambda n: (edits.mirror_panel(self.project, n), f"Mirror {n}")))
+            lambda n: edits.mirror_panel(self.project, n), "Mirror"))
         edit.addAction("Delete panel", "Ctrl+Del", lambda: self._on_selected(
-            lambda n: (edits.remove_panel(self.project, n), f"Delete {n}")))
+            lambda n: edits.remove_panel(self.project, n), "Delete"))
         edit.addAction("&Sleeve...", "Ctrl+L", self.sleeve_dialog)
         edit.addAction("New drape &seed", "Ctrl+D", lambda: self.commit(
             replace(self.project, seed=self.project.seed + 1), f"Drape seed {self.project.seed + 1}"))
@@ -198,12 +198,13 @@ class StudioWindow(FileActions, QMainWindow):
         except ValueError as exc:
             self.statusBar().showMessage(str(exc), 6000)
 
-    def _on_selected(self, make: Callable[[str], tuple[Project, str]]) -> None:
+    def _on_selected(self, make: Callable[[str], Project], verb: str) -> None:
+        """Apply ``make(selected panel)`` as the edit "``verb`` panel" (once, with errors shown in the status bar)."""
         name = self.canvas.selected_panel()
         if not name:
             self.statusBar().showMessage("Select a panel first", 4000)
             return
-        self._edit(lambda: make(name)[0], make(name)[1])
+        self._edit(lambda: make(name), f"{verb} {name}")
 
     def _apply(self, project: Project) -> None:
         self.project = project
