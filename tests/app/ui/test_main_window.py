@@ -259,3 +259,14 @@ def test_a_template_change_is_undoable_and_the_seed_stays(qtbot, studio):
     assert w.project == tee
     w.undo.redo()
     assert w.project.pattern.name == "skirt"
+
+
+def test_panel_actions_edit_the_selected_panel_once(qtbot, studio):
+    w = studio
+    w.new_from_template("skirt")
+    w.canvas.select_panel("back")
+    before = w.project
+    w._on_selected(lambda n: edits.mirror_panel(w.project, n), "Mirror")
+    assert w.undo.text(w.undo.index() - 1) == "Mirror back" and w.project != before
+    w._on_selected(lambda n: edits.delete_vertex(w.project, n, 0) and edits.remove_panel(w.project, "nope"), "Bad")
+    assert "no panel 'nope'" in w.statusBar().currentMessage() and w.undo.text(w.undo.index() - 1) == "Mirror back"
