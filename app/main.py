@@ -11,6 +11,8 @@ A crashed session's autosave is offered for recovery at start (not with
 from __future__ import annotations
 
 import argparse
+import functools
+import multiprocessing
 import sys
 from pathlib import Path
 
@@ -19,6 +21,7 @@ FIRST_DRAPE_TIMEOUT_MS = 180_000
 
 def main(argv: list[str] | None = None) -> int:
     """Run the app; returns the exit code."""
+    multiprocessing.freeze_support()  # a frozen bundle starts its drape process through this entry point
     parser = argparse.ArgumentParser(prog="diffgi-studio", description="DiffGI Studio: garment patterns with "
                                      "learned 3D drapes")
     parser.add_argument("file", nargs="?", type=Path, help="project, pattern (native/GarmentCode JSON) or DXF-AAMA")
@@ -49,11 +52,10 @@ def main(argv: list[str] | None = None) -> int:
 
     qapp.setWindowIcon(QIcon(str(resources_dir() / "icons" / "diffgi-studio.png")))
     factory = None
-    if args.weights is not None:
+    if args.weights is not None:  # picklable: the drape process makes the pipeline
         from diffgi.pipeline import DrapePipeline
 
-        def factory():
-            return DrapePipeline.from_pretrained(args.weights)
+        factory = functools.partial(DrapePipeline.from_pretrained, args.weights.resolve())
     window = StudioWindow(factory)
     batch = args.quit or args.screenshot is not None
     if args.file is not None:
@@ -85,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.screenshot is not None:
             from diffgi.atomic import atomic_path
 
+            window.viewport.set_smoothing(True)  # a picture for people: anti-aliased even on software OpenGL
+            window.viewport.plotter.render()
             qapp.processEvents()
             args.screenshot.parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(args.screenshot) as tmp:

@@ -74,3 +74,23 @@ def tiny_drape_pipeline(steps: int = 2):
     torch.manual_seed(0)
     return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
                          PipelineConfig(task="occupancy", steps=steps))
+
+
+class PidPipeline:
+    """A drape-pipeline stand-in for drape-process tests: answers ``("pid", process id, pattern name)``, takes a
+    second over a pattern named ``slow`` and ends its process with exit code 3 on one named ``crash``."""
+
+    def __call__(self, pattern, **kwargs):
+        import os
+        import time
+
+        if pattern.name == "crash":
+            os._exit(3)
+        if pattern.name == "slow":
+            time.sleep(1.0)
+        return ("pid", os.getpid(), pattern.name)
+
+
+def pid_pipeline() -> PidPipeline:
+    """A picklable factory of :class:`PidPipeline`."""
+    return PidPipeline()

@@ -1,4 +1,4 @@
-"""The live drape: every edit submits an immutable request; ONE worker thread drapes the latest one.
+"""The live drape: every edit submits an immutable request; ONE worker drapes the latest one.
 
 :class:`DrapeService` owns a :class:`~PySide6.QtCore.QThread` whose loop waits on
 a :class:`threading.Condition` for the single pending request. :meth:`DrapeService.submit`
@@ -6,7 +6,15 @@ only swaps that slot and notifies, so it never blocks the GUI: a request that wa
 still pending is dropped (*superseded*) and counted, a request in progress runs
 to its end. The worker drapes ``pattern.without_problems()[0]`` (panels that cannot
 be cut are left out) and keeps its last successful result to serve local edits
-(``edit_panels``, :class:`diffgi.pipeline.Edit`).
+(``edit_panels``, :class:`diffgi.pipeline.Edit`); :mod:`app.ui.drape_engine` holds that logic.
+
+Where the drape runs (``isolate``):
+    ``True`` (the app's default): in a drape process of its own, started with *spawn* at the
+        first request or :meth:`~DrapeService.warm_up`; the worker thread only sends the request
+        and waits on the pipe, so the GUI process shares no interpreter lock with the drape's
+        NumPy, SciPy and torch calls. A drape process that dies is reported as a failed request
+        and the next request starts a new one. The factory must be picklable.
+    ``False``: on the worker thread itself (any factory; torch is set to one thread process-wide).
 
 Results reach the GUI thread by queued signals only: the worker emits private
 signals that are connected, queued, to the public ones, so :attr:`~DrapeService.started`,
@@ -19,62 +27,144 @@ Once idle (nothing pending or running): ``submitted == completed + failed_count 
 
 from __future__ import annotations
 
+import multiprocessing
+import pickle
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, replace
 
 from PySide6.QtCore import QCoreApplication, QObject, Qt, QThread, Signal
 
+from app.ui.drape_engine import (
+    DrapeEngine,
+    DrapeRequest,
+    default_factory,
+    describe,
+    message,
+    nothing_left,
+    serve,
+    worker_threads,
+)
 from diffgi.garment.pattern import Pattern
 
-WORKER_TORCH_THREADS = 1
+__all__ = ["DrapeRequest", "DrapeService", "describe", "nothing_left"]
+
+POLL_S = 0.25  # how often the worker checks that the drape process is alive while it waits
+WORKER_TORCH_THREADS = 1  # torch threads when the drape runs on the worker thread (isolate=False)
 _LINGERING: list[QThread] = []  # threads that outlived shutdown's timeout: kept referenced until they end
 
 
-@dataclass(frozen=True)
-class DrapeRequest:
-    """One drape to make.
+class _ThreadEngine:
+    """Drapes on the calling (worker) thread."""
 
-    Attributes:
-        id: increasing from 1 in the order of :meth:`DrapeService.submit`.
-        pattern: the pattern as drawn (panels with problems are left out of the drape).
-        seed: the noise seed.
-        edit_panels: re-drape only these panels, holding the rest to the last result (a full
-            drape when there is none yet); ``None`` for a full drape.
-        collide: push the garment out of the mannequin.
-        local: work out ``edit_panels`` on the worker: the panels that differ from the last
-            drape's, when the panels, seams and seed are otherwise the same (else a full drape).
-    """
+    pid = None
 
-    id: int
-    pattern: Pattern
-    seed: int
-    edit_panels: tuple[str, ...] | None = None
-    collide: bool = True
-    local: bool = False
+    def __init__(self, factory: Callable[[], object]) -> None:
+        self.engine = DrapeEngine(factory)
+
+    def load(self, on_loaded: Callable[[str], None]) -> None:
+        pipeline, made = self.engine.load()
+        if made:
+            on_loaded(describe(pipeline))
+
+    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
+        self.load(on_loaded)
+        return self.engine.drape(request)
+
+    def close(self) -> None:
+        pass
 
 
-def _default_factory():
-    from diffgi.pipeline import DrapePipeline
+class _ProcessEngine:
+    """Drapes in a child process (:func:`app.ui.drape_engine.serve`), started on first use and after a crash."""
 
-    return DrapePipeline.from_pretrained()
+    def __init__(self, factory: Callable[[], object]) -> None:
+        try:
+            pickle.dumps(factory)
+        except Exception as exc:
+            raise ValueError(f"an isolated drape service needs a picklable pipeline factory (a module-level "
+                             f"function or functools.partial), not {factory!r}; or pass isolate=False") from exc
+        self._factory = factory
+        self._proc = None
+        self._conn = None
+        self._lock = threading.Lock()  # guards _proc for abort() from the GUI thread
+
+    @property
+    def pid(self) -> int | None:
+        with self._lock:
+            return self._proc.pid if self._proc is not None and self._proc.is_alive() else None
+
+    def _ensure(self) -> None:
+        with self._lock:
+            if self._proc is not None and self._proc.is_alive():
+                return
+            ctx = multiprocessing.get_context("spawn")
+            mine, theirs = ctx.Pipe()
+            proc = ctx.Process(target=serve, args=(theirs, self._factory, worker_threads()), name="diffgi-drape",
+                               daemon=True)
+            proc.start()
+            theirs.close()
+            self._proc, self._conn = proc, mine
+
+    def _exchange(self, msg: tuple, on_loaded: Callable[[str], None]) -> tuple:
+        """Send ``msg``; relay ``loaded``; return the answer that ends it."""
+        self._ensure()
+        conn, proc = self._conn, self._proc
+        try:
+            conn.send(msg)
+            while True:
+                while not conn.poll(POLL_S):  # a process that hangs up without closing its pipe still ends this
+                    if not proc.is_alive():
+                        raise EOFError("the drape process ended")
+                reply = conn.recv()
+                if reply[0] == "loaded":
+                    on_loaded(reply[1])
+                    if msg[0] == "load":
+                        return reply
+                elif reply[0] == "load_failed":
+                    if msg[0] == "load":
+                        return reply
+                else:
+                    return reply
+        except (EOFError, OSError) as exc:
+            proc.join(2.0)
+            code = proc.exitcode
+            with self._lock:
+                if self._proc is proc:
+                    self._proc = self._conn = None
+            conn.close()
+            raise RuntimeError(f"the drape process stopped (exit code {code}); the next drape starts a new "
+                               f"one") from exc
+
+    def load(self, on_loaded: Callable[[str], None]) -> None:
+        reply = self._exchange(("load",), on_loaded)
+        if reply[0] == "load_failed":
+            raise RuntimeError(reply[1])
+
+    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
+        reply = self._exchange(("drape", request), on_loaded)
+        if reply[0] == "failed":
+            raise _Reported(reply[2])
+        return reply[1], reply[2]
+
+    def close(self) -> None:
+        """Ask the process to stop and wait for it (terminated after 2 s)."""
+        with self._lock:
+            proc, conn, self._proc, self._conn = self._proc, self._conn, None, None
+        if proc is None:
+            return
+        try:
+            conn.send(("stop",))
+        except (OSError, ValueError):
+            pass
+        proc.join(2.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(2.0)
+        conn.close()
 
 
-def describe(pipeline) -> str:
-    """One line about a loaded pipeline (for the status bar)."""
-    config = getattr(pipeline, "config", None)
-    generator = getattr(pipeline, "generator", None)
-    if config is None or generator is None:
-        return f"drape model ready ({type(pipeline).__name__})"
-    return (f"drape model ready: {type(generator).__name__}, {config.resolution} px, "
-            f"{config.steps} {config.method} steps")
-
-
-def nothing_left(pattern: Pattern, skipped: dict[str, str]) -> str:
-    """The message for a pattern none of whose panels can be draped."""
-    if not skipped:
-        return f"nothing to drape: pattern '{pattern.name}' has no panels"
-    return "nothing to drape: " + "; ".join(f"panel '{name}': {why}" for name, why in skipped.items())
+class _Reported(RuntimeError):
+    """A failure the drape process already turned into a message."""
 
 
 class _DrapeThread(QThread):
@@ -90,7 +180,7 @@ class _DrapeThread(QThread):
 
 
 class DrapeService(QObject):
-    """Drapes patterns on one worker thread, latest request wins.
+    """Drapes patterns on one worker, latest request wins.
 
     Signals (all emitted on the service's thread, i.e. the GUI thread):
         started(request): the worker began a request.
@@ -101,13 +191,18 @@ class DrapeService(QObject):
 
     Args:
         pipeline_factory: makes the :class:`~diffgi.pipeline.DrapePipeline` (default: the shipped
-            weights, ``DrapePipeline.from_pretrained()``). It runs on the worker thread, at the first
+            weights, ``DrapePipeline.from_pretrained()``). It runs where the drape runs, at the first
             request or :meth:`warm_up`, so constructing the service costs nothing.
         parent: the Qt parent.
+        isolate: drape in a process of its own (the factory must be picklable) rather than on the
+            worker thread; see the module's docstring.
 
-    The worker sets ``torch.set_num_threads(1)`` before its first drape. torch's intra-op
-    pool is process-wide, so this holds for every torch call in the process: the GUI thread
-    keeps the other core(s) for rendering and interaction.
+    Raises:
+        ValueError: ``isolate`` with a factory that cannot be pickled.
+
+    On the worker thread (``isolate=False``) the worker sets ``torch.set_num_threads(1)``
+    before its first drape; torch's intra-op pool is process-wide, so the GUI thread keeps
+    the other core(s). A drape process uses every core but one.
     """
 
     started = Signal(object)
@@ -120,9 +215,12 @@ class DrapeService(QObject):
     _error = Signal(object, str)
     _loaded = Signal(str)
 
-    def __init__(self, pipeline_factory: Callable[[], object] | None = None, parent: QObject | None = None) -> None:
+    def __init__(self, pipeline_factory: Callable[[], object] | None = None, parent: QObject | None = None,
+                 isolate: bool = False) -> None:
         super().__init__(parent)
-        self._factory = pipeline_factory or _default_factory
+        factory = pipeline_factory or default_factory
+        self._engine = _ProcessEngine(factory) if isolate else _ThreadEngine(factory)
+        self.isolated = bool(isolate)
         queued = Qt.ConnectionType.QueuedConnection
         self._began.connect(self.started, queued)
         self._done.connect(self.finished, queued)
@@ -136,10 +234,6 @@ class DrapeService(QObject):
         self._stopping = False
         self._next_id = 1
         self._submitted = self._completed = self._superseded = self._failed = 0
-        # worker thread only
-        self._pipeline = None
-        self._last_result = None
-        self._last_key = None  # (pattern draped, seed, collide) of the last result
         self._thread: _DrapeThread | None = None
         app = QCoreApplication.instance()
         if app is not None:
@@ -233,6 +327,17 @@ class DrapeService(QObject):
             return self._failed
 
     @property
+    def worker_pid(self) -> int | None:
+        """The drape process's id while it runs (``None`` on the worker thread or before the first drape)."""
+        return self._engine.pid
+
+    @property
+    def _pipeline(self):
+        """The pipeline on the worker thread (``None`` before it loads, and always with ``isolate``)."""
+        engine = getattr(self._engine, "engine", None)
+        return engine.pipeline if engine is not None else None
+
+    @property
     def busy(self) -> bool:
         """Whether a request is pending or in progress."""
         with self._cond:
@@ -240,9 +345,16 @@ class DrapeService(QObject):
 
     # -- worker side -----------------------------------------------------------------------------------------
     def _loop(self) -> None:
-        import torch
+        if not self.isolated:
+            import torch
 
-        torch.set_num_threads(WORKER_TORCH_THREADS)
+            torch.set_num_threads(WORKER_TORCH_THREADS)
+        try:
+            self._serve()
+        finally:
+            self._engine.close()
+
+    def _serve(self) -> None:
         while True:
             with self._cond:
                 while self._pending is None and not self._warm and not self._stopping:
@@ -254,70 +366,22 @@ class DrapeService(QObject):
                 self._warm = False
             if request is None:  # warm_up
                 try:
-                    self._load()
+                    self._engine.load(self._loaded.emit)
                 except Exception as exc:  # noqa: BLE001 (reported; the next request tries again)
-                    self._error.emit(None, _message(exc))
+                    self._error.emit(None, message(exc))
                 with self._cond:
                     self._running = None
                 continue
             self._began.emit(request)
             try:
-                request, result = self._drape(request)
+                request, result = self._engine.drape(request, self._loaded.emit)
             except Exception as exc:  # noqa: BLE001 (any failure is reported; the thread lives on)
                 with self._cond:
                     self._failed += 1
                     self._running = None
-                self._error.emit(request, _message(exc))
+                self._error.emit(request, message(exc))
             else:
                 with self._cond:
                     self._completed += 1
                     self._running = None
                 self._done.emit(request, result)
-
-    def _load(self):
-        if self._pipeline is None:
-            try:
-                pipeline = self._factory()
-            except Exception as exc:
-                raise RuntimeError(f"cannot load the drape model: {_message(exc)}") from exc
-            self._pipeline = pipeline
-            self._loaded.emit(describe(pipeline))
-        return self._pipeline
-
-    def _drape(self, request: DrapeRequest):
-        from diffgi.pipeline import Edit
-
-        pipeline = self._load()
-        pattern, skipped = request.pattern.without_problems()
-        if not pattern.panels:
-            raise ValueError(nothing_left(request.pattern, skipped))
-        edit = None
-        panels = request.edit_panels
-        if request.local:
-            panels = self._changed_panels(pattern, request.seed)
-            if panels == ():  # nothing that the garment depends on changed
-                return replace(request, edit_panels=()), self._last_result
-        if panels is not None and self._last_result is not None:
-            edit = Edit(self._last_result, tuple(panels))
-        result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide)
-        self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
-        # the request as it ran: the panels a local request re-draped (None: a full drape)
-        return replace(request, edit_panels=None if edit is None else tuple(panels)), result
-
-    def _changed_panels(self, pattern: Pattern, seed: int) -> tuple[str, ...] | None:
-        """The panels that differ from the last drape's (``None``: a full drape is needed)."""
-        if self._last_result is None or self._last_key is None:
-            return None
-        last, last_seed, _ = self._last_key
-        if last_seed != seed or last.panel_names != pattern.panel_names or last.seams != pattern.seams:
-            return None
-        if pattern == last:
-            return ()
-        before = {p.name: p for p in last.panels}
-        return tuple(p.name for p in pattern.panels if before[p.name] != p)
-
-
-def _message(exc: BaseException) -> str:
-    if isinstance(exc, ValueError | FileNotFoundError | RuntimeError) and str(exc):
-        return str(exc)
-    return f"{type(exc).__name__}: {exc}"

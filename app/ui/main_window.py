@@ -32,15 +32,22 @@ from app.ui.file_actions import FileActions, empty_project
 
 DRAPE_DEBOUNCE_MS = 120
 AUTOSAVE_MS = 30_000
+
+
 class StudioWindow(FileActions, QMainWindow):
-    """The main window; ``pipeline_factory`` builds the drape pipeline on the worker (default: shipped weights)."""
+    """The main window; ``pipeline_factory`` builds the drape pipeline (default: shipped weights).
+
+    With ``isolate`` (the default) the drape runs in a process of its own and ``pipeline_factory``
+    must be picklable (a module-level function or :func:`functools.partial`); ``isolate=False``
+    drapes on a worker thread of this process (:class:`~app.ui.drape_worker.DrapeService`).
+    """
 
     drape_done = Signal(object)  # the GarmentResult now shown
     drape_failed = Signal(str)
     project_applied = Signal()
 
     def __init__(self, pipeline_factory: Callable | None = None, autosave_ms: int = AUTOSAVE_MS,
-                 parent: QWidget | None = None) -> None:
+                 parent: QWidget | None = None, isolate: bool = True) -> None:
         super().__init__(parent)
         from app.ui.canvas import PatternCanvas
         from app.ui.drape_worker import DrapeService
@@ -72,7 +79,7 @@ class StudioWindow(FileActions, QMainWindow):
         docks["Panels"].raise_()
         self.latency = QLabel("no drape yet")
         self.statusBar().addPermanentWidget(self.latency)
-        self.drapes = DrapeService(pipeline_factory, parent=self)
+        self.drapes = DrapeService(pipeline_factory, parent=self, isolate=isolate)
         self.drapes.finished.connect(self._on_drape)
         self.drapes.failed.connect(self._on_drape_failed)
         self.drapes.pipeline_ready.connect(lambda text: self.statusBar().showMessage(f"Drape model: {text}", 5000))

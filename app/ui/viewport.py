@@ -37,6 +37,13 @@ _VIEW_DIRS = {"front": (0.0, 0.0, 1.0), "back": (0.0, 0.0, -1.0), "left": (1.0, 
 
 
 @functools.lru_cache(maxsize=1)
+def software_opengl(render_window) -> bool:
+    """Whether a VTK render window draws with a software OpenGL (Mesa's llvmpipe, softpipe or swrast)."""
+    caps = render_window.ReportCapabilities() or ""
+    line = next((x for x in caps.splitlines() if "renderer string" in x.lower()), "")
+    return any(name in line.lower() for name in ("llvmpipe", "softpipe", "swrast", "software"))
+
+
 def _default_body() -> UVMesh:
     from diffgi.garment.body import mannequin
 
@@ -53,12 +60,12 @@ def _polydata(verts_v3: np.ndarray, faces_f3: np.ndarray) -> pv.PolyData:
 
 def vertex_normals(verts_v3: np.ndarray, faces_f3: np.ndarray) -> np.ndarray:
     """``(V, 3)`` float32 unit normals: the area-weighted sum of the normals of each vertex's faces."""
-    v = np.asarray(verts_v3, dtype=np.float64)
+    v = np.asarray(verts_v3, dtype=np.float32)
     f = np.asarray(faces_f3, dtype=np.int64)
-    n_f3 = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # (F, 3), length = 2 area
-    n_v3 = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n_v3, f[:, k], n_f3)
+    a = v[f[:, 0]]
+    n_f3 = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)  # (F, 3), length = 2 area
+    corner_w = np.repeat(n_f3, 3, axis=0)  # (3F, 3): each face's normal at its three corners
+    n_v3 = np.stack([np.bincount(f.reshape(-1), corner_w[:, k], minlength=len(v)) for k in range(3)], axis=1)
     length = np.linalg.norm(n_v3, axis=1, keepdims=True)
     return (n_v3 / np.maximum(length, 1e-20)).astype(np.float32)
 
@@ -73,8 +80,19 @@ def seam_edges(faces_f3: np.ndarray, face_groups_f: np.ndarray) -> np.ndarray:
     f = np.asarray(faces_f3, dtype=np.int64)
     if len(f) == 0:
         return np.zeros((0, 2), dtype=np.int64)
+    groups_f = np.asarray(face_groups_f, dtype=np.int64)
+    # only faces with two corners on vertices that several groups touch can hold a seam edge
+    corners, corner_g = f.reshape(-1), np.repeat(groups_f, 3)
+    lo = np.full(int(f.max()) + 1, np.iinfo(np.int64).max)
+    hi = np.full(len(lo), -1)
+    np.minimum.at(lo, corners, corner_g)
+    np.maximum.at(hi, corners, corner_g)
+    near = (lo != hi)[f].sum(axis=1) >= 2
+    f, groups_f = f[near], groups_f[near]
+    if len(f) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
     e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)  # (3F, 2)
-    g = np.tile(np.asarray(face_groups_f, dtype=np.int64), 3)  # the group of each edge's face
+    g = np.tile(groups_f, 3)  # the group of each edge's face
     order = np.lexsort((e[:, 1], e[:, 0]))
     e, g = e[order], g[order]
     start = np.flatnonzero(np.r_[True, np.any(e[1:] != e[:-1], axis=1)])  # first row of each unique edge
@@ -94,7 +112,10 @@ class GarmentViewport(QWidget):
         # no multisampling: on a software OpenGL (Mesa llvmpipe, what Xvfb and many VMs have) 4x MSAA makes
         # each frame of a 46K-vertex drape 3-6x slower; FXAA smooths the edges for a fraction of that
         self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
-        self.plotter.enable_anti_aliasing("fxaa")
+        # FXAA costs a software-OpenGL frame about 30 ms (92 -> 64 ms for a tee): there it is left for screenshots
+        self.software_gl = software_opengl(self.plotter.ren_win)
+        self._smooth = False
+        self.set_smoothing(not self.software_gl)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.plotter)
@@ -273,6 +294,21 @@ class GarmentViewport(QWidget):
         self.plotter.render()
 
     # -- pictures and closing --------------------------------------------------------------------------------
+    def set_smoothing(self, on: bool) -> None:
+        """Turn FXAA anti-aliasing on or off (off by default on software OpenGL, where it slows every frame)."""
+        if bool(on) == self._smooth:
+            return
+        if on:
+            self.plotter.enable_anti_aliasing("fxaa")
+        else:
+            self.plotter.disable_anti_aliasing()
+        self._smooth = bool(on)
+
+    @property
+    def smoothing(self) -> bool:
+        """Whether FXAA is on."""
+        return self._smooth
+
     def screenshot(self) -> np.ndarray:
         """``(H, W, 3)`` uint8 picture of the 3D view as it is now."""
         self._gui_only("screenshot")

@@ -24,7 +24,7 @@ CHILD = textwrap.dedent("""
     from app.ui.main_window import StudioWindow
 
     app = QApplication([])
-    w = StudioWindow(lambda: None)
+    w = StudioWindow(lambda: None, isolate=False)
     w._drape_timer.timeout.disconnect()  # no drapes in this process
     w.open_path(sys.argv[1])
     w.commit(edits.move_panel(w.project, "back", 12.0, 0.0), "Move back")

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import functools
+import os
 import threading
+from dataclasses import replace
 
+import numpy as np
 import pytest
 
 pytest.importorskip("PySide6")
 
 import torch  # noqa: E402
-from helpers import tiny_drape_pipeline  # noqa: E402
+from helpers import pid_pipeline, tiny_drape_pipeline  # noqa: E402
 from PySide6.QtCore import QThread  # noqa: E402
 
 from app.ui.drape_worker import DrapeRequest, DrapeService  # noqa: E402
@@ -66,8 +70,8 @@ def make_service(qapp):
     threads = torch.get_num_threads()
     made = []
 
-    def make(factory) -> DrapeService:
-        s = DrapeService(factory)
+    def make(factory, isolate: bool = False) -> DrapeService:
+        s = DrapeService(factory, isolate=isolate)
         made.append(s)
         return s
 
@@ -248,7 +252,6 @@ def test_shutdown_is_clean_and_idempotent(qtbot, make_service, skirt_pattern):
 def test_local_requests_work_out_the_changed_panels_on_the_worker(qtbot, make_service, skirt_pattern):
     """``local``: the first drape is full; a changed panel re-drapes alone; a new seed or seam set is full again;
     an unchanged pattern costs no drape."""
-    from dataclasses import replace
 
     service = make_service(lambda: Recorder())
     calls = lambda: service._pipeline.calls if service._pipeline is not None else []  # noqa: E731
@@ -263,3 +266,67 @@ def test_local_requests_work_out_the_changed_panels_on_the_worker(qtbot, make_se
     edits = [c["edit"] for c in calls()]
     assert len(edits) == 4  # the unchanged third request was answered with the last result
     assert edits[0] is None and edits[1].panels == ("front",) and edits[2] is None and edits[3] is None
+
+
+# -- the drape in a process of its own (isolate=True, the app's default) ----------------------------------------
+@pytest.fixture(scope="module")
+def tiny_folder(tmp_path_factory, tiny_pipe):
+    folder = tmp_path_factory.mktemp("tiny-weights")
+    tiny_pipe.save_pretrained(folder)
+    return folder
+
+
+def test_an_isolated_drape_runs_in_its_own_process_and_matches_the_same_weights_here(qtbot, make_service,
+                                                                                     tiny_folder, skirt_pattern):
+    from diffgi.pipeline import DrapePipeline
+
+    service = make_service(functools.partial(DrapePipeline.from_pretrained, tiny_folder), isolate=True)
+    got = _collect(service)
+    assert service.worker_pid is None  # nothing starts before the first request
+    with qtbot.waitSignal(service.finished, timeout=60_000) as blocker:
+        service.submit(skirt_pattern, seed=3, collide=False)
+    request, result = blocker.args
+    pid = service.worker_pid
+    assert pid is not None and pid != os.getpid() and service._pipeline is None  # no pipeline in this process
+    assert got["threads"] == [True] and len(got["ready"]) == 1 and "UNetTiny, 256 px" in got["ready"][0]
+    here = DrapePipeline.from_pretrained(tiny_folder)(skirt_pattern, seed=3, collide=False)
+    assert result.mesh.group_names == here.mesh.group_names
+    np.testing.assert_allclose(result.mesh.verts_v3, here.mesh.verts_v3, atol=1e-4)
+    # the drape process keeps the last result: an unchanged local request costs no drape
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as blocker:
+        service.submit(skirt_pattern, seed=3, collide=False, local=True)
+    assert blocker.args[0].edit_panels == () and service.worker_pid == pid
+
+
+def test_an_isolated_service_coalesces_a_burst_and_survives_a_crashed_process(qtbot, make_service, skirt_pattern):
+    service = make_service(pid_pipeline, isolate=True)
+    got = _collect(service)
+    with qtbot.waitSignal(service.started, timeout=TIMEOUT):
+        service.submit(replace(skirt_pattern, name="slow"), seed=0)
+    for seed in range(1, 5):  # while the first drapes, each replaces the one before it
+        service.submit(skirt_pattern, seed=seed)
+    qtbot.waitUntil(lambda: not service.busy and len(got["finished"]) + len(got["failed"]) == 2, timeout=60_000)
+    assert not got["failed"] and [r.seed for r, _ in got["finished"]] == [0, 4] and service.superseded == 3
+    first_pid = service.worker_pid
+    assert got["finished"][-1][1] == ("pid", first_pid, skirt_pattern.name) and first_pid != os.getpid()
+    with qtbot.waitSignal(service.failed, timeout=TIMEOUT) as blocker:
+        service.submit(replace(skirt_pattern, name="crash"))
+    assert "drape process stopped (exit code 3)" in blocker.args[1]
+    with qtbot.waitSignal(service.finished, timeout=60_000) as blocker:
+        service.submit(skirt_pattern)
+    assert blocker.args[1][0] == "pid" and blocker.args[1][1] not in (first_pid, os.getpid())  # a new process
+    assert (service.submitted, service.completed, service.failed_count, service.superseded) == (7, 3, 1, 3)
+
+
+def test_an_isolated_service_reports_weights_it_cannot_load(qtbot, make_service, tmp_path, skirt_pattern):
+    from diffgi.pipeline import DrapePipeline
+
+    service = make_service(functools.partial(DrapePipeline.from_pretrained, tmp_path / "missing"), isolate=True)
+    with qtbot.waitSignal(service.failed, timeout=60_000) as blocker:
+        service.submit(skirt_pattern)
+    assert blocker.args[1].startswith("cannot load the drape model") and "missing" in blocker.args[1]
+
+
+def test_an_isolated_service_needs_a_picklable_factory(qapp):
+    with pytest.raises(ValueError, match="picklable"):
+        DrapeService(lambda: None, isolate=True)

@@ -3,6 +3,8 @@ responsiveness under a burst of edits."""
 
 from __future__ import annotations
 
+import functools
+import os
 import time
 
 import numpy as np
@@ -28,18 +30,42 @@ def pipe():
     return tiny_drape_pipeline()
 
 
-@pytest.fixture
-def studio(qtbot, tmp_path, monkeypatch, pipe):
+@pytest.fixture(scope="module")
+def pipe_folder(tmp_path_factory, pipe):
+    folder = tmp_path_factory.mktemp("tiny-weights")
+    pipe.save_pretrained(folder)
+    return folder
+
+
+def _window(qtbot, tmp_path, monkeypatch, factory, isolate: bool):
     monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
     monkeypatch.setenv("DIFFGI_STUDIO_NO_PROMPTS", "1")
     shown: list[str] = []
     monkeypatch.setattr(QMessageBox, "critical", lambda parent, title, text, *a, **k: shown.append(text))
-    w = StudioWindow(lambda: pipe)
+    w = StudioWindow(factory, isolate=isolate)
     w.dialogs = shown
     qtbot.addWidget(w)
     w.resize(1400, 800)
     w.show()
     qtbot.waitExposed(w)
+    return w
+
+
+@pytest.fixture
+def studio(qtbot, tmp_path, monkeypatch, pipe):
+    """The window draping on a worker thread of this process (the tests read the pipeline)."""
+    w = _window(qtbot, tmp_path, monkeypatch, lambda: pipe, isolate=False)
+    yield w
+    w.close()
+
+
+@pytest.fixture
+def isolated_studio(qtbot, tmp_path, monkeypatch, pipe_folder):
+    """The window as the app runs it: the drape in a process of its own."""
+    from diffgi.pipeline import DrapePipeline
+
+    w = _window(qtbot, tmp_path, monkeypatch, functools.partial(DrapePipeline.from_pretrained, pipe_folder),
+                isolate=True)
     yield w
     w.close()
 
@@ -175,10 +201,13 @@ def test_sleeve_tool_re_drapes_only_the_sleeves(qtbot, studio):
     assert w.undo.count() == 2  # the template, then one step for the whole sleeve session
 
 
-def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys):
-    """A 5 ms timer makes one edit per tick (200 in all) and records when it ran; the longest gap between ticks,
-    until the last drape is shown, is the event loop's longest stall (edit handling and drape display included)."""
-    w = studio
+def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studio, capsys):
+    """A 5 ms timer makes one edit per tick (200 in all, in bursts) and records when it ran; the longest gap between
+    ticks,
+    until the last drape is shown, is the event loop's longest stall while editing and draping. The gaps that span
+    the display of a drape (one 3D frame, software OpenGL here) are reported apart."""
+    w = isolated_studio
+    assert w.drapes.isolated
     w.new_from_template("tee")
     _draped(qtbot, w, lambda r: len(r.mesh.group_names) == 6)
     submitted0, completed0, shown0 = w.drapes.submitted, w.drapes.completed, len(w.display_log)
@@ -188,14 +217,15 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys
 
     def tick() -> None:
         beats.append(time.perf_counter())
-        if left[0] > 0:
+        # bursts of 40 edits, then 150 ms without: the debounce (120 ms) sends a drape that runs during the next burst
+        if left[0] > 0 and len(beats) % 70 < 40:
             k = 200 - left[0]
             w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.01 * (k + 1), 62.0)), f"edit {k}")
             left[0] -= 1
 
     timer = QTimer(interval=5, timeout=tick)
     timer.start()
-    qtbot.waitUntil(lambda: left[0] == 0, timeout=60_000)
+    qtbot.waitUntil(lambda: left[0] == 0, timeout=120_000)
     final = w.project
     _draped(qtbot, w, lambda r: w.drapes.completed > completed0 and len(w.display_log) > shown0)
     timer.stop()
@@ -216,10 +246,8 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, studio, capsys
               f" ms; last drape {latency:.0f} ms")
     assert w.project == final and w.undo.count() == 201
     assert drapes <= 20  # coalesced: far fewer drapes than edits
-    # 50 ms is the target; a quiet 2-core machine measures 26-44 ms. The bound is looser so that a busy machine
-    # (the worker's long NumPy calls hold the GIL) does not fail the suite; most ticks must still meet the target.
-    assert np.percentile(gaps_ms[~spans], 99) < 50.0
-    assert edit_stall < 100.0
+    assert w.drapes.worker_pid not in (None, os.getpid())  # the drapes ran in the drape process
+    assert edit_stall < 50.0
 
 
 def test_refine_with_physics_shows_the_cloth_result_and_can_be_cancelled(qtbot, studio):

@@ -186,3 +186,39 @@ def test_closing_finalises_the_plotter(qtbot):
     v.close()
     assert v.plotter._closed
     v.close_plotter()  # idempotent
+
+
+def test_vertex_normals_against_a_loop():
+    from app.ui.viewport import vertex_normals
+
+    rng = np.random.default_rng(1)
+    mesh = grid_mesh(4, 3, None)
+    verts = mesh.verts_v3 + rng.normal(0.0, 0.005, mesh.verts_v3.shape)
+    expected = np.zeros_like(verts)
+    for a, b, c in mesh.faces_f3.tolist():  # the area-weighted face normal, added at each corner
+        n = np.cross(verts[b] - verts[a], verts[c] - verts[a])
+        for k in (a, b, c):
+            expected[k] += n
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    np.testing.assert_allclose(vertex_normals(verts, mesh.faces_f3), expected, atol=1e-5)
+
+
+class _Caps:
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def ReportCapabilities(self) -> str:  # noqa: N802 (VTK naming)
+        return self.text
+
+
+def test_fxaa_is_left_for_screenshots_on_software_opengl(viewport):
+    from app.ui.viewport import software_opengl
+
+    assert software_opengl(_Caps("OpenGL vendor string:  Mesa\nOpenGL renderer string:  llvmpipe (LLVM 15)\n"))
+    assert not software_opengl(_Caps("OpenGL renderer string:  NVIDIA H100 80GB HBM3/PCIe/SSE2\n"))
+    assert not software_opengl(_Caps(""))
+    assert viewport.smoothing == (not viewport.software_gl)
+    viewport.set_smoothing(True)
+    assert viewport.smoothing and viewport.plotter.renderer.GetUseFXAA()
+    viewport.set_smoothing(False)
+    assert not viewport.smoothing and not viewport.plotter.renderer.GetUseFXAA()

@@ -1,0 +1,196 @@
+"""What the drape worker does with one request, wherever it runs: on a thread, or in its own process.
+
+:class:`DrapeEngine` holds the pipeline and the last result (for local edits) and turns a
+:class:`DrapeRequest` into ``(request as it ran, GarmentResult)``. :func:`serve` is the loop of the
+drape process (:mod:`app.ui.drape_worker` starts it with ``multiprocessing``'s *spawn*): the GUI
+process then shares no interpreter lock with the drape, so NumPy, SciPy and torch work there never
+holds up the event loop. This module imports no Qt, so the drape process does not load it.
+
+Messages on the pipe, GUI side to process: ``("load",)``, ``("drape", request)``, ``("stop",)``;
+process to GUI side: ``("loaded", description)``, ``("load_failed", message)``,
+``("done", request, result)``, ``("failed", request, message)``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from diffgi.garment.pattern import Pattern
+
+DRAPE_NICE = 10  # the drape process's scheduling niceness above the GUI's (POSIX)
+
+
+@dataclass(frozen=True)
+class DrapeRequest:
+    """One drape to make.
+
+    Attributes:
+        id: increasing from 1 in the order of :meth:`~app.ui.drape_worker.DrapeService.submit`.
+        pattern: the pattern as drawn (panels with problems are left out of the drape).
+        seed: the noise seed.
+        edit_panels: re-drape only these panels, holding the rest to the last result (a full
+            drape when there is none yet); ``None`` for a full drape.
+        collide: push the garment out of the mannequin.
+        local: work out ``edit_panels`` on the worker: the panels that differ from the last
+            drape's, when the panels, seams and seed are otherwise the same (else a full drape).
+    """
+
+    id: int
+    pattern: Pattern
+    seed: int
+    edit_panels: tuple[str, ...] | None = None
+    collide: bool = True
+    local: bool = False
+
+
+def default_factory():
+    """The shipped weights: ``DrapePipeline.from_pretrained()``."""
+    from diffgi.pipeline import DrapePipeline
+
+    return DrapePipeline.from_pretrained()
+
+
+def describe(pipeline) -> str:
+    """One line about a loaded pipeline (for the status bar)."""
+    config = getattr(pipeline, "config", None)
+    generator = getattr(pipeline, "generator", None)
+    if config is None or generator is None:
+        return f"drape model ready ({type(pipeline).__name__})"
+    return (f"drape model ready: {type(generator).__name__}, {config.resolution} px, "
+            f"{config.steps} {config.method} steps")
+
+
+def nothing_left(pattern: Pattern, skipped: dict[str, str]) -> str:
+    """The message for a pattern none of whose panels can be draped."""
+    if not skipped:
+        return f"nothing to drape: pattern '{pattern.name}' has no panels"
+    return "nothing to drape: " + "; ".join(f"panel '{name}': {why}" for name, why in skipped.items())
+
+
+def message(exc: BaseException) -> str:
+    """A one-line description of a failure for the status bar."""
+    if isinstance(exc, ValueError | FileNotFoundError | RuntimeError) and str(exc):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+class DrapeEngine:
+    """The pipeline, made on first use by ``factory``, and the last result it made.
+
+    Args:
+        factory: makes the :class:`~diffgi.pipeline.DrapePipeline` (called once, by :meth:`load`).
+    """
+
+    def __init__(self, factory: Callable[[], object]) -> None:
+        self._factory = factory
+        self.pipeline = None
+        self._last_result = None
+        self._last_key = None  # (pattern draped, seed, collide) of the last result
+
+    def load(self) -> tuple[object, bool]:
+        """The pipeline and whether this call made it.
+
+        Raises:
+            RuntimeError: the factory failed (the next call tries again).
+        """
+        if self.pipeline is not None:
+            return self.pipeline, False
+        try:
+            pipeline = self._factory()
+        except Exception as exc:
+            raise RuntimeError(f"cannot load the drape model: {message(exc)}") from exc
+        self.pipeline = pipeline
+        return pipeline, True
+
+    def drape(self, request: DrapeRequest) -> tuple[DrapeRequest, object]:
+        """Make ``request``'s garment; returns the request as it ran and the :class:`~diffgi.pipeline.GarmentResult`.
+
+        In the returned request ``edit_panels`` is the panels that were re-draped (``None``: a full
+        drape; ``()``: nothing the garment depends on changed, the last result is returned).
+
+        Raises:
+            ValueError: no panel of the pattern can be draped.
+            RuntimeError: the pipeline cannot be loaded.
+        """
+        from diffgi.pipeline import Edit
+
+        pipeline, _ = self.load()
+        pattern, skipped = request.pattern.without_problems()
+        if not pattern.panels:
+            raise ValueError(nothing_left(request.pattern, skipped))
+        edit = None
+        panels = request.edit_panels
+        if request.local:
+            panels = self._changed_panels(pattern, request.seed)
+            if panels == ():
+                return replace(request, edit_panels=()), self._last_result
+        if panels is not None and self._last_result is not None:
+            edit = Edit(self._last_result, tuple(panels))
+        result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide)
+        self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
+        return replace(request, edit_panels=None if edit is None else tuple(panels)), result
+
+    def _changed_panels(self, pattern: Pattern, seed: int) -> tuple[str, ...] | None:
+        """The panels that differ from the last drape's (``None``: a full drape is needed)."""
+        if self._last_result is None or self._last_key is None:
+            return None
+        last, last_seed, _ = self._last_key
+        if last_seed != seed or last.panel_names != pattern.panel_names or last.seams != pattern.seams:
+            return None
+        if pattern == last:
+            return ()
+        before = {p.name: p for p in last.panels}
+        return tuple(p.name for p in pattern.panels if before[p.name] != p)
+
+
+def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
+    """The drape process: answer the GUI side's messages on ``conn`` until ``("stop",)`` or a closed pipe.
+
+    Args:
+        conn: this end of a :func:`multiprocessing.Pipe`.
+        factory: a picklable pipeline factory (a module-level function or a :func:`functools.partial`).
+        torch_threads: torch's intra-op threads in this process.
+    """
+    import faulthandler
+    import signal
+
+    import torch
+
+    if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints where the drape process is (for a drape that hangs)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+    if hasattr(os, "nice"):
+        os.nice(DRAPE_NICE)  # the GUI process wins the CPU when they compete for it
+    torch.set_num_threads(max(1, int(torch_threads)))
+    engine = DrapeEngine(factory)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the GUI process went away
+            return
+        kind = msg[0]
+        if kind == "stop":
+            return
+        if kind == "load" or kind == "drape":
+            try:
+                pipeline, made = engine.load()
+            except Exception as exc:  # noqa: BLE001 (reported; the next message tries again)
+                conn.send(("load_failed", message(exc)))
+                if kind == "drape":
+                    conn.send(("failed", msg[1], message(exc)))
+                continue
+            if made:
+                conn.send(("loaded", describe(pipeline)))
+        if kind == "drape":
+            try:
+                request, result = engine.drape(msg[1])
+            except Exception as exc:  # noqa: BLE001 (any failure is reported; the process lives on)
+                conn.send(("failed", msg[1], message(exc)))
+            else:
+                conn.send(("done", request, result))
+
+
+def worker_threads() -> int:
+    """torch threads for a drape process: every core but one, which the GUI keeps."""
+    return max(1, (os.cpu_count() or 2) - 1)
