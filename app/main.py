@@ -108,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def self_test(weights: Path | None = None) -> int:
-    """Load the drape weights, drape the shipped tee, check the result; 0 when it works (no window needed)."""
+    """Load the drape weights in a drape process, as the window does, drape the shipped tee and check the result;
+    0 when it works (no window needed)."""
     import time
 
     import numpy as np
@@ -119,17 +120,23 @@ def self_test(weights: Path | None = None) -> int:
 
     example = example_pattern("tee")
     try:
+        from app.ui.drape_engine import DrapeRequest
+        from app.ui.drape_worker import ProcessEngine
+
         t0 = time.perf_counter()
-        pipe = DrapePipeline.from_pretrained(weights)
         pattern = load_pattern(example)
-        result = pipe(pattern, seed=0)
-    except (ValueError, FileNotFoundError, OSError) as exc:
+        engine = ProcessEngine(functools.partial(DrapePipeline.from_pretrained, weights))  # as the window drapes
+        try:
+            _, result = engine.drape(DrapeRequest(1, pattern, 0), lambda description: None)
+        finally:
+            engine.close()
+    except (ValueError, FileNotFoundError, OSError, RuntimeError) as exc:
         print(f"diffgi-studio: self-test failed: {exc}", file=sys.stderr)
         return 1
     mesh = result.mesh
     ok = mesh.group_names == pattern.panel_names and len(mesh.faces_f3) > 0 and np.isfinite(mesh.verts_v3).all()
     print(f"diffgi-studio self-test {'passed' if ok else 'FAILED'}: {example.name} -> {len(mesh.verts_v3)} vertices, "
-          f"{len(mesh.group_names)} panels in {(time.perf_counter() - t0) * 1e3:.0f} ms (weights "
+          f"{len(mesh.group_names)} panels in {(time.perf_counter() - t0) * 1e3:.0f} ms in a drape process (weights "
           f"{weights or default_weights() / 'drape'})")
     return 0 if ok else 1
 

@@ -4,24 +4,28 @@
 
 Opens the window on the tee (the shipped weights unless ``--weights``), waits
 for its first drape, then makes one edit (a shoulder point moves 0.1 mm) per
-5 ms timer tick. The longest gap between ticks is the longest time the event
-loop stalled. Gaps that span showing a drape in the 3D view are counted
-apart: that frame is the OpenGL driver's (software Mesa under Xvfb). It
-prints the edits, the drapes the worker ran for them (coalesced, latest wins),
-the longest stalls and the drape latency. Reference: the same pipeline
-draping the final pattern directly, outside the app, in the same run.
-Target: no stall over 50 ms.
+5 ms timer tick, in bursts of 40 edits with 150 ms pauses so that drapes run
+while the next burst is edited. The longest gap between ticks is the longest
+time the event loop stalled. Gaps that span showing a drape in the 3D view are
+counted apart: that frame is the OpenGL driver's (software Mesa under Xvfb).
+It prints the edits, the drapes the worker ran for them (coalesced, latest
+wins), the longest stalls and the drape latency, first with the drape in its
+own process (the app's default), then, as the reference in the same run, on a
+worker thread of the GUI process. Latency reference: the same pipeline draping
+the final pattern directly. Target: no stall over 50 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 
 def main() -> None:
@@ -35,17 +39,40 @@ def main() -> None:
     from PySide6.QtWidgets import QApplication
 
     from app.model import edits
+    from app.ui.drape_engine import worker_threads
     from app.ui.main_window import StudioWindow
     from diffgi.pipeline import DrapePipeline
 
-    pipe = DrapePipeline.from_pretrained(args.weights)
     qapp = QApplication.instance() or QApplication(sys.argv[:1])
-    w = StudioWindow(lambda: pipe)
+    weights = args.weights.resolve() if args.weights is not None else None
+    pipe = DrapePipeline.from_pretrained(weights)
+    results = {}
+    for mode, isolate in (("drape process", True), ("worker thread (reference)", False)):
+        factory = functools.partial(DrapePipeline.from_pretrained, weights) if isolate else (lambda: pipe)
+        results[mode] = burst(qapp, StudioWindow(factory, isolate=isolate), args.edits, edits, QTimer)
+    torch.set_num_threads(worker_threads())
+    t0 = time.perf_counter()
+    pipe(results["drape process"]["pattern"], seed=0)
+    direct = (time.perf_counter() - t0) * 1e3  # the plan of this pattern is cached now: like an unchanged re-drape
+    for mode, r in results.items():
+        print(f"DiffGI Studio, tee, {args.edits} edits at 5 ms in bursts, {mode}: {r['drapes']} drapes run "
+              f"({r['superseded']} superseded requests in all)")
+        print(f"  longest event-loop stall while editing and draping: {r['stall']:.1f} ms "
+              f"(p99 {r['p99']:.1f} ms); target <= 50 ms: {'met' if r['stall'] <= 50 else 'missed'}")
+        print(f"  showing a drape in the 3D view: {', '.join(f'{x:.0f}' for x in r['shows'])} ms")
+        print(f"  drape latency in the app: first {r['first']:.0f} ms, after the burst {r['last']:.0f} ms "
+              f"({r['last'] / direct:.2f}x the same pipeline called directly, {direct:.0f} ms, plan cached)")
+    a, b = results["drape process"]["stall"], results["worker thread (reference)"]["stall"]
+    print(f"longest stall, drape process / worker thread: {a:.1f} / {b:.1f} ms = {a / b:.2f}x")
+
+
+def burst(qapp, w, n_edits: int, edits, QTimer) -> dict:  # noqa: N803 (the Qt class)
+    """Edit the tee ``n_edits`` times in bursts; the stalls, drapes and latencies measured."""
     w.resize(1400, 800)
     w.show()
     w.new_from_template("tee")
 
-    def wait(cond, timeout=120.0):
+    def wait(cond, timeout=180.0):
         end = time.perf_counter() + timeout
         while not cond():
             qapp.processEvents()
@@ -56,12 +83,12 @@ def main() -> None:
     wait(lambda: w.last_result is not None and not w.drapes.busy)
     first_ms = w.last_result.timings["total"] * 1e3
     i = w.project.pattern.panel("front").vertices.index((20.0, 62.0))
-    done0, shown0, beats, left = w.drapes.completed, len(w.display_log), [], [args.edits]
+    done0, shown0, beats, left = w.drapes.completed, len(w.display_log), [], [n_edits]
 
     def tick() -> None:
         beats.append(time.perf_counter())
-        if left[0] > 0:
-            k = args.edits - left[0]
+        if left[0] > 0 and len(beats) % 70 < 40:  # 40 edits, then 150 ms without (the debounce sends a drape)
+            k = n_edits - left[0]
             w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.01 * (k + 1), 62.0)), f"edit {k}")
             left[0] -= 1
 
@@ -75,20 +102,12 @@ def main() -> None:
     gaps = np.diff(b) * 1e3
     shows = [(s, e) for s, e in w.display_log if s >= b[0]]
     spans = np.array([any(s < t1 and e > t0 for s, e in shows) for t0, t1 in zip(b[:-1], b[1:], strict=True)])
-    in_app = w.last_result.timings["total"] * 1e3
-    t0 = time.perf_counter()
-    pipe(w.project.pattern, seed=w.project.seed)
-    direct = (time.perf_counter() - t0) * 1e3  # the plan of this pattern is cached now: like an unchanged re-drape
-    print(f"DiffGI Studio, tee, {args.edits} edits at 5 ms: {w.drapes.completed - done0} drapes run "
-          f"({w.drapes.superseded} superseded requests in all)")
-    print(f"  longest event-loop stall while editing and draping: {gaps[~spans].max():.1f} ms "
-          f"(p99 {np.percentile(gaps[~spans], 99):.1f} ms); target <= 50 ms: "
-          f"{'met' if gaps[~spans].max() <= 50 else 'missed'}")
-    print(f"  showing a drape in the 3D view: {', '.join(f'{(e - s) * 1e3:.0f}' for s, e in shows)} ms")
-    print(f"  drape latency in the app: first {first_ms:.0f} ms, after the burst {in_app:.0f} ms "
-          f"({in_app / direct:.2f}x the same pipeline called directly, {direct:.0f} ms, plan cached)")
+    out = {"drapes": w.drapes.completed - done0, "superseded": w.drapes.superseded, "stall": gaps[~spans].max(),
+           "p99": np.percentile(gaps[~spans], 99), "shows": [(e - s) * 1e3 for s, e in shows], "first": first_ms,
+           "last": w.last_result.timings["total"] * 1e3, "pattern": w.project.pattern}
+    w.drapes.shutdown()
     w.close()
-
+    return out
 
 if __name__ == "__main__":
     main()

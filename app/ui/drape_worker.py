@@ -74,7 +74,7 @@ class _ThreadEngine:
         pass
 
 
-class _ProcessEngine:
+class ProcessEngine:
     """Drapes in a child process (:func:`app.ui.drape_engine.serve`), started on first use and after a crash."""
 
     def __init__(self, factory: Callable[[], object]) -> None:
@@ -219,7 +219,7 @@ class DrapeService(QObject):
                  isolate: bool = False) -> None:
         super().__init__(parent)
         factory = pipeline_factory or default_factory
-        self._engine = _ProcessEngine(factory) if isolate else _ThreadEngine(factory)
+        self._engine = ProcessEngine(factory) if isolate else _ThreadEngine(factory)
         self.isolated = bool(isolate)
         queued = Qt.ConnectionType.QueuedConnection
         self._began.connect(self.started, queued)
