@@ -12,5 +12,10 @@ fi
 python -m PyInstaller --noconfirm --distpath dist --workpath build/pyinstaller packaging/diffgi-studio.spec
 cp packaging/diffgi-studio.desktop resources/icons/diffgi-studio.png dist/diffgi-studio/
 QT_QPA_PLATFORM=offscreen dist/diffgi-studio/diffgi-studio --self-test
+if command -v xvfb-run > /dev/null; then  # the window itself: open the tee, drape it, save a screenshot, quit
+    xvfb-run -a dist/diffgi-studio/diffgi-studio resources/examples/patterns/tee.json \
+        --screenshot build/bundle-window.png --quit
+    echo "bundle window: build/bundle-window.png"
+fi
 echo "bundle: dist/diffgi-studio/ (run dist/diffgi-studio/diffgi-studio; install the .desktop entry with" \
      "desktop-file-install --dir ~/.local/share/applications dist/diffgi-studio/diffgi-studio.desktop)"

@@ -17,7 +17,7 @@ a = Analysis(  # noqa: F821
     datas=datas,
     hiddenimports=hidden,
     runtime_hooks=[str(ROOT / "packaging" / "rthook_resources.py")],
-    excludes=["tensorboard", "matplotlib", "training", "pytest"],
+    excludes=["tensorboard", "training", "pytest"],  # pyvista imports matplotlib for its colours
 )
 pyz = PYZ(a.pure)  # noqa: F821
 exe = EXE(pyz, a.scripts, [], exclude_binaries=True, name="diffgi-studio", console=True,  # noqa: F821
