@@ -376,7 +376,8 @@ class DrapePipeline(_Pipeline):
         return torch.from_numpy(sel.astype(np.float32))[None, None]
 
     def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
-                 weld: bool = True, edit: Edit | None = None, collide: bool = True) -> GarmentResult:
+                 weld: bool = True, edit: Edit | None = None, collide: bool = True,
+                 latent: tuple[torch.Tensor, Layout] | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -389,24 +390,39 @@ class DrapePipeline(_Pipeline):
                 seed, same layout when the edit fits in it; else a full drape).
             collide: push vertices that end up inside the mannequin (:attr:`body`)
                 out to :attr:`clearance` (``GarmentResult.pushed_out`` counts them).
+            latent: ``(z, layout)``: decode this normalised ``(1, 4, h, w)`` latent, made in this
+                chart layout of the pattern, instead of sampling one (``seed``, ``steps`` and ``edit``
+                are then unused), e.g. an encoded geometry image, to measure the VAE's share of an error.
 
         Raises:
-            ValueError: an empty or degenerate pattern.
+            ValueError: an empty or degenerate pattern, or a latent of the wrong shape or layout.
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
-        kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
-        cond, tsdf, chart, layout = self.condition(pattern, kept)
-        noise = self._noise(seed)
-        mask = reference = None
-        if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
-            names = pattern.panel_names
-            mask = self.edit_mask([chart, edit.previous.gi.chart], [names.index(p) for p in edit.panels if p in names])
-            reference = edit.previous.latent
-        t = _timed(timings, "condition", t0)
-        z = self._sample(noise, {"occupancy": cond}, None, steps, mask, reference)
+        if latent is not None:
+            z, given = latent
+            h = self.config.resolution // 8
+            if tuple(z.shape) != (1, 4, h, h):
+                raise ValueError(f"the latent is {tuple(z.shape)}; this pipeline decodes (1, 4, {h}, {h})")
+            if [c.name for c in given.charts] != pattern.panel_names:
+                raise ValueError(f"the latent's layout has the charts {[c.name for c in given.charts]}, not the "
+                                 f"pattern's panels {pattern.panel_names}")
+            cond, tsdf, chart, layout = self.condition(pattern, given)
+            t = _timed(timings, "condition", t0)
+        else:
+            kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
+            cond, tsdf, chart, layout = self.condition(pattern, kept)
+            noise = self._noise(seed)
+            mask = reference = None
+            if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
+                names = pattern.panel_names
+                mask = self.edit_mask([chart, edit.previous.gi.chart],
+                                      [names.index(p) for p in edit.panels if p in names])
+                reference = edit.previous.latent
+            t = _timed(timings, "condition", t0)
+            z = self._sample(noise, {"occupancy": cond}, None, steps, mask, reference)
         t = _timed(timings, "sampling", t)
         x = self._decode(z)
         t = _timed(timings, "decode", t)

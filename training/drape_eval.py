@@ -261,13 +261,41 @@ def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tupl
     return pairs
 
 
+def encoded_drape(pipe, folder: Path, pattern, seed: int = 0):
+    """The pipeline's garment made from the *encoded* physics drape instead of a sampled latent.
+
+    The garment's stored geometry image (``gi.exr``, in its own layout) is put in the pipeline's
+    position frame, encoded to its posterior mean, normalised with the pipeline's latent statistics,
+    and then goes through the pipeline's decode, exact boundary, DMS, weld and push-out
+    (``DrapePipeline(latent=...)``). So the score of this garment is what the drape would score
+    with a perfect generator: the VAE's share of the error.
+    """
+    import torch
+
+    from diffgi.geometry_image import GeometryImage
+
+    c = pipe.config
+    gi = GeometryImage.load(folder / "gi.exr")
+    if gi.resolution != c.resolution:
+        raise ValueError(f"{folder}: a {gi.resolution}^2 geometry image for a {c.resolution}^2 pipeline")
+    center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+    x = np.concatenate([(gi.position - center) / np.float32(c.frame_scale), gi.tsdf[None] / gi.meta.truncation])
+    with torch.no_grad():
+        mean = pipe.vae.encode(torch.from_numpy(x.astype(np.float32))[None]).mean
+    shift = torch.tensor(c.latent_shift, dtype=mean.dtype).view(1, -1, 1, 1)
+    scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
+    return pipe(pattern, seed=seed, latent=((mean - shift) / scale, gi.meta.layout))
+
+
 def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", limit: int = 0, seed: int = 0,
-                   steps: int | None = None, samples: int = 100_000,
-                   progress: bool = True) -> tuple[dict[str, float], list[dict[str, float]]]:
+                   steps: int | None = None, samples: int = 100_000, progress: bool = True,
+                   encoded: bool = False) -> tuple[dict[str, float], list[dict[str, float]]]:
     """Drape every garment of a split with a pipeline folder; the means and the per-garment rows.
 
     Garment ``i`` uses noise seed ``seed + i``. One drape of a template pattern runs first, untimed,
     so the latency is that of a warm pipeline (it still includes the mesh plan of each new pattern).
+    With ``encoded`` every garment is made by :func:`encoded_drape` instead (the VAE's share of the
+    error; needs the dataset's ``gi.exr``).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -287,7 +315,10 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     rows = []
     for i, (folder, _) in enumerate(tqdm(garments, desc=f"drape {split}", unit="garment", disable=not progress)):
         pattern = load_pattern(folder / "pattern.json")
-        result = pipe(pattern, seed=seed + i, steps=steps)
+        if encoded:
+            result = encoded_drape(pipe, folder, pattern, seed + i)
+        else:
+            result = pipe(pattern, seed=seed + i, steps=steps)
         rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed), "empty": 0.0})
     means = mean_scores(rows)
     return {**means, "garments": float(len(rows))}, rows

@@ -27,6 +27,7 @@ with ``--features`` (a local DINOv2 folder) also the FID / KID of its features
 of front normal maps, samples against the split's garments.
 
     python -m training.evaluate --task drape runs/drape_pipeline --data data/synthetic --split test --out drape.md
+    python -m training.evaluate --task drape resources/weights/drape --data data/synthetic --encoded
 
 ``--task drape``: a :class:`~diffgi.pipeline.DrapePipeline` folder drapes the
 ``pattern.json`` of every garment of the split (seed ``--seed`` plus the
@@ -36,7 +37,9 @@ scored against the garment's physics drape ``drape.obj``
 same pattern point (cm), CD (x1e-3), HD, BCD (normalised by the physics
 drape), the largest seam gap before and after welding (mm) and the latency
 (ms), averaged over garments, against the targets (mean vertex error at most
-1.5 cm, seam gap after welding 0).
+1.5 cm, seam gap after welding 0). ``--encoded`` adds a row where the latent is
+not sampled but the garment's own physics drape encoded by the pipeline's VAE:
+the error a perfect generator would leave.
 """
 
 from __future__ import annotations
@@ -284,13 +287,17 @@ def _main_drape(args: argparse.Namespace) -> int:
             raise ValueError(f"--steps must be at least 1, got {args.steps}")
         means, _ = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
                                              args.samples)
+        ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
+                                             args.samples, encoded=True)[0] if args.encoded else None)
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2
     steps = f"{args.steps} steps" if args.steps else "the pipeline's steps"
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
-    table = recon.markdown_table([(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means),
-                                  ("target (at most)", target)], drape_eval.COLUMNS)
+    rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
+    if ceiling is not None:
+        rows.append(("the physics drape encoded and decoded (the VAE's share)", ceiling))
+    table = recon.markdown_table(rows + [("target (at most)", target)], drape_eval.COLUMNS)
     met = [f"{c} {means[c]:.3f} {'<=' if means[c] <= t else '>'} {t:g}: {'met' if means[c] <= t else 'NOT met'}"
            for c, t in drape_eval.TARGETS.items()]
     table += ("\n\nVertex error: distance from each learned vertex to the physics drape at the same pattern point. "
@@ -321,6 +328,8 @@ def main(argv: list[str] | None = None) -> int:
     gen.add_argument("--guidance", type=float, default=1.0, help="classifier-free guidance (label, image)")
     gen.add_argument("--per-class", type=int, default=4, help="samples per class (label)")
     gen.add_argument("--features", type=Path, help="a local DINOv2 folder: FID/KID of the label samples")
+    gen.add_argument("--encoded", action="store_true",
+                     help="drape: also score the physics drapes encoded and decoded by the pipeline (no sampling)")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")
     gen.add_argument("--dino", type=Path, help="the DINOv2 folder, if not where the generator's checkpoint says")
     args = parser.parse_args(argv)

@@ -42,6 +42,19 @@ def test_drape_is_deterministic_and_round_trips(drape_pipe, tee, tmp_path):
     assert set(a.timings) >= {"sampling", "decode", "dms", "weld", "total"}
 
 
+def test_a_given_latent_is_decoded_instead_of_sampled(drape_pipe, tee):
+    _, _, pattern = tee
+    a = drape_pipe(pattern, seed=3)
+    b = drape_pipe(pattern, seed=11, latent=(a.latent, a.layout))  # the seed is not used
+    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
+    assert b.layout == a.layout and "sampling" in b.timings
+    with pytest.raises(ValueError, match="decodes"):
+        drape_pipe(pattern, latent=(a.latent[:, :, :8], a.layout))
+    skirt = templates.make("skirt")
+    with pytest.raises(ValueError, match="not the pattern's panels"):
+        drape_pipe(skirt, latent=(a.latent, a.layout))
+
+
 def test_drape_edges_are_the_drawn_edges(drape_pipe, tee):
     _, _, pattern = tee
     r = drape_pipe(pattern, seed=0, weld=False)

@@ -93,6 +93,21 @@ def test_evaluate_task_drape_prints_the_table(pipe_folder, data, tmp_path, capsy
     assert float(row["vertex error (cm)"]) > 1.5 and "NOT met" in text  # random weights miss the target
 
 
+def test_encoded_drapes_score_the_vae_alone(pipe_folder, data, capsys):
+    """``--encoded``: the physics drape's own geometry image goes through the VAE, no sampling."""
+    pipe = DrapePipeline.from_pretrained(pipe_folder)
+    folder = data / "garments" / "g000004"
+    pattern = load_pattern(folder / "pattern.json")
+    a, b = (drape_eval.encoded_drape(pipe, folder, pattern, seed) for seed in (0, 7))
+    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)  # seed unused
+    sampled = pipe(pattern, seed=0)
+    assert not torch.equal(a.latent, sampled.latent) and a.mesh.group_names == pattern.panel_names
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--split", "test",
+                        "--samples", "2000", "--encoded"])
+    lines = capsys.readouterr().out.splitlines()
+    assert rc == 0 and lines[3].startswith("| the physics drape encoded and decoded") and "target" in lines[4]
+
+
 def test_drape_pictures_writes_one_row_per_garment(pipe_folder, data, tmp_path):
     from PIL import Image
 
