@@ -7,7 +7,7 @@ process then shares no interpreter lock with the drape, so NumPy, SciPy and torc
 holds up the event loop. This module imports no Qt, so the drape process does not load it.
 
 Messages on the pipe, GUI side to process: ``("load",)``, ``("drape", request)``, ``("stop",)``;
-process to GUI side: ``("loaded", description)``, ``("load_failed", message)``,
+process to GUI side: ``("loaded", description, made now)``, ``("load_failed", message)``,
 ``("done", request, result)``, ``("failed", request, message)``.
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 from diffgi.garment.pattern import Pattern
 
-DRAPE_NICE = 10  # the drape process's scheduling niceness above the GUI's (POSIX)
+DRAPE_NICE = 5  # the drape process's niceness above the GUI's (POSIX): the GUI gets ~3x its CPU share when they compete
 
 
 @dataclass(frozen=True)
@@ -180,8 +180,8 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
                 if kind == "drape":
                     conn.send(("failed", msg[1], message(exc)))
                 continue
-            if made:
-                conn.send(("loaded", describe(pipeline)))
+            if made or kind == "load":  # a load is always answered; a drape says so only when it loaded
+                conn.send(("loaded", describe(pipeline), made))
         if kind == "drape":
             try:
                 request, result = engine.drape(msg[1])

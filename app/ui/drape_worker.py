@@ -117,7 +117,8 @@ class ProcessEngine:
                         raise EOFError("the drape process ended")
                 reply = conn.recv()
                 if reply[0] == "loaded":
-                    on_loaded(reply[1])
+                    if reply[2]:
+                        on_loaded(reply[1])
                     if msg[0] == "load":
                         return reply
                 elif reply[0] == "load_failed":

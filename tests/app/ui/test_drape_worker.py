@@ -301,6 +301,9 @@ def test_an_isolated_drape_runs_in_its_own_process_and_matches_the_same_weights_
 def test_an_isolated_service_coalesces_a_burst_and_survives_a_crashed_process(qtbot, make_service, skirt_pattern):
     service = make_service(pid_pipeline, isolate=True)
     got = _collect(service)
+    with qtbot.waitSignal(service.pipeline_ready, timeout=60_000):
+        service.warm_up()
+    service.warm_up()  # loaded already: answered without a second pipeline_ready
     with qtbot.waitSignal(service.started, timeout=TIMEOUT):
         service.submit(replace(skirt_pattern, name="slow"), seed=0)
     for seed in range(1, 5):  # while the first drapes, each replaces the one before it
@@ -316,6 +319,7 @@ def test_an_isolated_service_coalesces_a_burst_and_survives_a_crashed_process(qt
         service.submit(skirt_pattern)
     assert blocker.args[1][0] == "pid" and blocker.args[1][1] not in (first_pid, os.getpid())  # a new process
     assert (service.submitted, service.completed, service.failed_count, service.superseded) == (7, 3, 1, 3)
+    assert len(got["ready"]) == 2  # one per drape process: the first and the one after the crash
 
 
 def test_an_isolated_service_reports_weights_it_cannot_load(qtbot, make_service, tmp_path, skirt_pattern):
