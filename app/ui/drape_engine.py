@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 from diffgi.garment.pattern import Pattern
 
-DRAPE_NICE = 5  # the drape process's niceness above the GUI's (POSIX): the GUI gets ~3x its CPU share when they compete
+DRAPE_NICE = 10  # the drape process's niceness above the GUI's (POSIX): the GUI wins the CPU when they compete
 
 
 @dataclass(frozen=True)
