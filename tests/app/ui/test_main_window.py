@@ -249,9 +249,10 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studi
     assert w.drapes.worker_pid not in (None, os.getpid())  # the drapes ran in the drape process
     # The target is 50 ms for every gap; quiet 2-core runs measure 28-46 ms, but about one run in ten has one gap
     # of 50-120 ms with no garbage collection, drape arrival or 3D frame in it (the OS scheduling Xvfb, the drape
-    # process and this one). So every tick but the slowest 1% must meet the target, and no gap may reach 100 ms.
+    # process and this one). So every tick but the slowest 1% must meet the target, and no gap may reach 250 ms
+    # (a drape on the GUI thread would stall it for 500 ms or more).
     assert np.percentile(gaps_ms[~spans], 99) < 50.0
-    assert edit_stall < 100.0
+    assert edit_stall < 250.0
 
 
 def test_refine_with_physics_shows_the_cloth_result_and_can_be_cancelled(qtbot, studio):
