@@ -86,7 +86,7 @@ class ProcessEngine:
         self._factory = factory
         self._proc = None
         self._conn = None
-        self._lock = threading.Lock()  # guards _proc for abort() from the GUI thread
+        self._lock = threading.Lock()  # guards _proc and _conn: pid is read from the GUI thread
 
     @property
     def pid(self) -> int | None:
@@ -97,6 +97,8 @@ class ProcessEngine:
         with self._lock:
             if self._proc is not None and self._proc.is_alive():
                 return
+            if self._conn is not None:  # a process that ended while idle
+                self._conn.close()
             ctx = multiprocessing.get_context("spawn")
             mine, theirs = ctx.Pipe()
             proc = ctx.Process(target=serve, args=(theirs, self._factory, worker_threads()), name="diffgi-drape",
