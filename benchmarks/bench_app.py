@@ -35,10 +35,8 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("DIFFGI_STUDIO_HOME", "/tmp/diffgi-studio-bench")
     os.environ["DIFFGI_STUDIO_NO_PROMPTS"] = "1"
-    from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
-    from app.model import edits
     from app.ui.drape_engine import worker_threads
     from app.ui.main_window import StudioWindow
     from diffgi.pipeline import DrapePipeline
@@ -49,7 +47,7 @@ def main() -> None:
     results = {}
     for mode, isolate in (("drape process", True), ("worker thread (reference)", False)):
         factory = functools.partial(DrapePipeline.from_pretrained, weights) if isolate else (lambda: pipe)
-        results[mode] = burst(qapp, StudioWindow(factory, isolate=isolate), args.edits, edits, QTimer)
+        results[mode] = burst(qapp, StudioWindow(factory, isolate=isolate), args.edits)
     torch.set_num_threads(worker_threads())
     t0 = time.perf_counter()
     pipe(results["drape process"]["pattern"], seed=0)
@@ -66,8 +64,12 @@ def main() -> None:
     print(f"longest stall, drape process / worker thread: {a:.1f} / {b:.1f} ms = {a / b:.2f}x")
 
 
-def burst(qapp, w, n_edits: int, edits, QTimer) -> dict:  # noqa: N803 (the Qt class)
+def burst(qapp, w, n_edits: int) -> dict:
     """Edit the tee ``n_edits`` times in bursts; the stalls, drapes and latencies measured."""
+    from PySide6.QtCore import QTimer
+
+    from app.model import edits
+
     w.resize(1400, 800)
     w.show()
     w.new_from_template("tee")

@@ -168,6 +168,18 @@ class _Pipeline:
                            guidance=guidance, mask=mask, reference=reference)
 
     @torch.no_grad()
+    def encode(self, gi: GeometryImage) -> torch.Tensor:
+        """``(1, 4, h, w)`` the normalised latent (posterior mean) of a geometry image, in this pipeline's
+        position frame: the inverse of the decoding, e.g. for ``DrapePipeline(latent=...)``."""
+        c = self.config
+        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+        x = np.concatenate([(gi.position - center) / np.float32(c.frame_scale), gi.tsdf[None] / gi.meta.truncation])
+        mean = self.vae.encode(torch.from_numpy(x.astype(np.float32))[None]).mean
+        shift = torch.tensor(c.latent_shift, dtype=mean.dtype).view(1, -1, 1, 1)
+        scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
+        return (mean - shift) / scale
+
+    @torch.no_grad()
     def _decode(self, z: torch.Tensor) -> torch.Tensor:
         c = self.config
         shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)

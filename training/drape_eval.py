@@ -264,27 +264,20 @@ def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tupl
 def encoded_drape(pipe, folder: Path, pattern, seed: int = 0):
     """The pipeline's garment made from the *encoded* physics drape instead of a sampled latent.
 
-    The garment's stored geometry image (``gi.exr``, in its own layout) is put in the pipeline's
-    position frame, encoded to its posterior mean, normalised with the pipeline's latent statistics,
-    and then goes through the pipeline's decode, exact boundary, DMS, weld and push-out
-    (``DrapePipeline(latent=...)``). So the score of this garment is what the drape would score
-    with a perfect generator: the VAE's share of the error.
-    """
-    import torch
+    The garment's stored geometry image (``gi.exr``, in its own layout) is encoded by
+    :meth:`~diffgi.pipeline.DrapePipeline.encode` and goes through the pipeline's decode, exact
+    boundary, DMS, weld and push-out (``DrapePipeline(latent=...)``). So the score of this garment
+    is what the drape would score with a perfect generator: the VAE's share of the error.
 
+    Raises:
+        ValueError: a geometry image of another resolution than the pipeline's.
+    """
     from diffgi.geometry_image import GeometryImage
 
-    c = pipe.config
     gi = GeometryImage.load(folder / "gi.exr")
-    if gi.resolution != c.resolution:
-        raise ValueError(f"{folder}: a {gi.resolution}^2 geometry image for a {c.resolution}^2 pipeline")
-    center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
-    x = np.concatenate([(gi.position - center) / np.float32(c.frame_scale), gi.tsdf[None] / gi.meta.truncation])
-    with torch.no_grad():
-        mean = pipe.vae.encode(torch.from_numpy(x.astype(np.float32))[None]).mean
-    shift = torch.tensor(c.latent_shift, dtype=mean.dtype).view(1, -1, 1, 1)
-    scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
-    return pipe(pattern, seed=seed, latent=((mean - shift) / scale, gi.meta.layout))
+    if gi.resolution != pipe.config.resolution:
+        raise ValueError(f"{folder}: a {gi.resolution}^2 geometry image for a {pipe.config.resolution}^2 pipeline")
+    return pipe(pattern, seed=seed, latent=(pipe.encode(gi), gi.meta.layout))
 
 
 def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", limit: int = 0, seed: int = 0,

@@ -176,9 +176,7 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
             try:
                 pipeline, made = engine.load()
             except Exception as exc:  # noqa: BLE001 (reported; the next message tries again)
-                conn.send(("load_failed", message(exc)))
-                if kind == "drape":
-                    conn.send(("failed", msg[1], message(exc)))
+                conn.send(("load_failed", message(exc)) if kind == "load" else ("failed", msg[1], message(exc)))
                 continue
             if made or kind == "load":  # a load is always answered; a drape says so only when it loaded
                 conn.send(("loaded", describe(pipeline), made))

@@ -118,15 +118,11 @@ class ProcessEngine:
                     if not proc.is_alive():
                         raise EOFError("the drape process ended")
                 reply = conn.recv()
-                if reply[0] == "loaded":
-                    if reply[2]:
-                        on_loaded(reply[1])
-                    if msg[0] == "load":
-                        return reply
-                elif reply[0] == "load_failed":
-                    if msg[0] == "load":
-                        return reply
-                else:
+                if reply[0] != "loaded":
+                    return reply
+                if reply[2]:
+                    on_loaded(reply[1])
+                if msg[0] == "load":
                     return reply
         except (EOFError, OSError) as exc:
             proc.join(2.0)
@@ -146,7 +142,7 @@ class ProcessEngine:
     def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
         reply = self._exchange(("drape", request), on_loaded)
         if reply[0] == "failed":
-            raise _Reported(reply[2])
+            raise RuntimeError(reply[2])  # already a message
         return reply[1], reply[2]
 
     def close(self) -> None:
@@ -164,10 +160,6 @@ class ProcessEngine:
             proc.terminate()
             proc.join(2.0)
         conn.close()
-
-
-class _Reported(RuntimeError):
-    """A failure the drape process already turned into a message."""
 
 
 class _DrapeThread(QThread):
