@@ -45,7 +45,7 @@ class PipelineConfig:
     steps: int = 4
     method: str = "euler"
     guidance: float = 1.0
-    condition: str = "tsdf"  # occupancy task: the pattern's exact TSDF / truncation, or its +-1 occupancy
+    condition: str = "tsdf"  # occupancy task: one of diffgi.models.conditioning.CONDITIONS
     latent_shift: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     latent_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
     labels: tuple[str, ...] = ()
@@ -61,8 +61,10 @@ class PipelineConfig:
             raise ValueError(f"unknown pipeline task {self.task!r}; choose {', '.join(TASKS)}")
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
-        if self.condition not in ("tsdf", "occupancy"):
-            raise ValueError(f"condition {self.condition!r}: choose tsdf or occupancy")
+        from diffgi.models.conditioning import CONDITIONS
+
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
 
     @classmethod
     def from_json(cls, text: str) -> PipelineConfig:
@@ -355,14 +357,16 @@ class DrapePipeline(_Pipeline):
         """The generator's condition for a pattern.
 
         Returns:
-            ``(cond_11rr, tsdf_rr, chart_rr, layout)``: the map the UNet sees
-            (``tsdf / truncation`` or ``+-1``), the exact TSDF in base pixels,
-            the panel index of every pixel (``-1`` outside) and the layout.
+            ``(cond_1crr, tsdf_rr, chart_rr, layout)``: the map the UNet sees
+            (:func:`~diffgi.models.conditioning.pattern_condition`: ``tsdf / truncation``,
+            ``+-1``, or the TSDF and the panels' placement in the position frame), the exact
+            TSDF in base pixels, the panel index of every pixel (``-1`` outside) and the layout.
 
         Raises:
             ValueError: an empty pattern.
         """
-        from diffgi.garment.layout import chart_map, pattern_layout, pattern_tsdf
+        from diffgi.garment.layout import chart_map, pattern_layout, pattern_tsdf, placement_map
+        from diffgi.models.conditioning import pattern_condition
 
         if not pattern.panels:
             raise ValueError("the pattern has no panels; draw or load one first")
@@ -372,8 +376,13 @@ class DrapePipeline(_Pipeline):
         chart = np.where(tsdf > 0, chart_map(pattern, layout, c.resolution), -1).astype(np.int32)
         if not (tsdf > 0).any():
             raise ValueError("the pattern's panels cover no pixel of the canvas; are they degenerate?")
-        m = np.clip(tsdf / c.truncation, -1, 1) if c.condition == "tsdf" else np.where(tsdf > 0, 1.0, -1.0)
-        return torch.from_numpy(m.astype(np.float32))[None, None], tsdf, chart, layout
+        m = torch.from_numpy(np.clip(tsdf / c.truncation, -1, 1).astype(np.float32))[None, None]
+        placement = None
+        if c.condition == "tsdf+placement":
+            center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+            placement = torch.from_numpy((placement_map(pattern, layout, chart) - center) / np.float32(c.frame_scale))
+            placement = placement[None]
+        return pattern_condition(m, c.condition, placement), tsdf, chart, layout
 
     def edit_mask(self, charts: list[np.ndarray], panels: list[int], grow: int = 1) -> torch.Tensor:
         """``(1, 1, h, w)`` latent mask (1 = re-sample) over the pixels of ``panels`` in any of the chart maps

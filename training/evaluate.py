@@ -133,6 +133,9 @@ def evaluate_conditional(model_path: str | Path, data: str | Path, task: str, sp
     gen = load_generator(model_path, vae, dino, device)
     if gen.task != task:
         raise ValueError(f"{model_path}: a generator of the {gen.task} task, not {task}; pass --task {gen.task}")
+    if gen.condition == "tsdf+placement":
+        raise ValueError(f"{model_path}: a tsdf+placement generator needs the garments' patterns; export it with "
+                         f"training.export_pipeline and evaluate that with --task drape")
     ds = GIDataset(data, split, "tsdf", limit, cache=False, frame=gen.info.get("frame", "garment"))
     if len(ds) == 0:
         raise ValueError(f"{data}: the {split!r} split has no garments")

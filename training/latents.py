@@ -9,6 +9,9 @@
     cond          (N, 1, R, R)  float16  the garment's own TSDF / truncation in that layout (the
                                          pattern's exact TSDF for make_dataset garments): the
                                          occupancy generator's condition
+    placement     (N, 3, R, R)  float16  where each pixel's pattern point starts the drape, in the
+                                         VAE's position frame (0 outside the panels and for garments
+                                         without pattern.json): the ``tsdf+placement`` condition
     image         (N, 3, S, S)  uint8    front-view normal map of the DMS mesh (the image condition)
     garment       (N,)          int64    position of the garment in ``manifest.json``'s list
     variant       (N,)          int64    0 = the stored ``gi.exr``, k > 0 = re-laid-out copy k
@@ -98,6 +101,28 @@ def _relayouts(folder: Path, gi: GeometryImage, count: int, rng: np.random.Gener
     return out
 
 
+def placement_of(gi: GeometryImage, pattern, frame: str, folder: Path) -> torch.Tensor:
+    """``(3, R, R)`` the placement map of a garment's pattern in the chart layout of ``gi``, in ``frame``
+    (zeros without a pattern).
+
+    Raises:
+        ValueError: a geometry image whose charts are not the pattern's panels.
+    """
+    from diffgi.garment.layout import placement_map
+    from diffgi.models.gi_tensor import frame_of
+
+    r = gi.resolution
+    if pattern is None:
+        return torch.zeros(3, r, r)
+    layout = gi.meta.layout
+    if [c.name for c in layout.charts] != pattern.panel_names:
+        raise ValueError(f"{folder}: the geometry image's charts are not the panels of its pattern.json; "
+                         f"remake the garment with training/make_dataset.py")
+    center, scale = frame_of(gi, frame)
+    p = (placement_map(pattern, layout, gi.chart) - np.asarray(center, dtype=np.float32)[:, None, None]) / scale
+    return torch.from_numpy(np.where(gi.chart >= 0, p, 0).astype(np.float32))
+
+
 def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike[str], out: str | os.PathLike[str],
                 split: str = "train", variants: int = 1, seed: int = 0, limit: int = 0, image_size: int = 224,
                 batch: int = 8, device: str = "cpu", progress: bool = True) -> Path:
@@ -144,8 +169,9 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     vae_dir = model_folder(vae_folder)
     vae = DiffGIVAE.from_pretrained(vae_dir).to(device).eval()
     frame = trained_data(vae_dir, "frame") or "garment"  # encode positions in the frame the VAE learned
-    rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("mean", "logvar", "label", "cond", "image", "garment",
-                                                          "variant")}
+    rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("mean", "logvar", "label", "cond", "placement", "image",
+                                                          "garment", "variant")}
+    missing = 0  # garments without pattern.json: no placement map
     pending: list[torch.Tensor] = []
 
     def flush() -> None:
@@ -174,10 +200,18 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
                 plain += 1
         x0 = to_tensor(gi, frame)
         image = front_normals(x0, image_size)  # the 3D surface is the same in every layout
+        pattern = None
+        if (folder / "pattern.json").is_file():
+            from diffgi.garment.io.native import load_pattern
+
+            pattern = load_pattern(folder / "pattern.json")
+        else:
+            missing += 1
         for k, layout in enumerate(layouts):
             x = x0 if k == 0 else to_tensor(layout, frame)
             pending.append(x)
             rows["cond"].append(x[3:4].to(torch.float16))
+            rows["placement"].append(placement_of(layout, pattern, frame, folder).to(torch.float16))
             rows["image"].append(image)
             rows["label"].append(torch.tensor(labels.index(entry.get("family", DEFAULT_FAMILY))))
             rows["garment"].append(torch.tensor(pos))
@@ -196,6 +230,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         "limit": limit, "image_size": image_size, "resolution": resolution, "frame": frame,
         "latent_size": int(tensors["mean"].shape[-1]), "rows": int(tensors["mean"].shape[0]),
         "garments": len(chosen), "relaid_out": len(chosen) - plain if variants > 1 else 0,
+        "placement_missing": missing,
         "labels": labels, "stats": {"shift": shift, "scale": scale},
         "vae": {"folder": str(vae_dir.resolve()), "config": vae.config,
                 "sha256": file_digest(vae_dir / "model.safetensors")},

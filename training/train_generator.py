@@ -10,7 +10,8 @@ classifier-free guidance; the image task drops its tokens likewise, the occupanc
 drops its condition), ``image`` (ImageDiT over the tokens of a frozen local DINOv2,
 ``model.dino_path``, of the garment's front normal map; ``model.dino_tiny = true`` makes a tiny
 random one, saved into the run, for tests) and ``occupancy`` (UNet-Tiny over the pattern's TSDF
-map, or its ``+-1`` occupancy with ``data.condition = "occupancy"``).
+map, or its ``+-1`` occupancy with ``data.condition = "occupancy"``, or the TSDF and the panels'
+placement on the body with ``data.condition = "tsdf+placement"``).
 
 The latents come from the cache in ``data.cache`` (default ``RUN/latents``,
 see :mod:`training.latents`); when it is missing and ``data.vae`` names a VAE
@@ -22,7 +23,9 @@ normalises it with the cache's statistics and takes the flow-matching loss
 Settings come from the defaults below, then the TOML file, then
 ``section.key=value`` overrides; ``train.stop_at = N`` ends the session at step ``N``;
 ``model.hidden_size``, ``depth``, ``num_heads``, ``patch_size`` (0: the preset's) resize a DiT
-preset, e.g. ``model.preset="DiT-S/2" model.patch_size=4`` for DiT-S/4.
+preset, e.g. ``model.preset="DiT-S/2" model.patch_size=4`` for DiT-S/4;
+``train.init_from = <run or checkpoint>`` starts from another generator's EMA weights
+(:func:`~training.common.generation.init_from`: a ``tsdf`` UNet widens to ``tsdf+placement``).
 
 Into ``run.out``: TensorBoard events (loss, learning rate, gradient norm;
 pictures of EMA samples decoded by the VAE, geometry images and the normals
@@ -43,7 +46,7 @@ import numpy as np
 import torch
 
 from diffgi.flow import flow_loss
-from diffgi.models.conditioning import DinoEncoder, LabelVocabulary
+from diffgi.models.conditioning import DinoEncoder, LabelVocabulary, pattern_condition
 from diffgi.models.vae import DiffGIVAE
 from diffgi.models.vae_loss import extract_meshes
 from training import latents
@@ -59,7 +62,7 @@ from training.common.generation import (
     build_generator,
     check_task,
     checkpoint_extras,
-    condition_map,
+    init_from,
     load_dino,
     read_extras,
     tiny_dino_config,
@@ -73,7 +76,8 @@ DEFAULTS: dict = {
     "model": {"preset": "", "hidden_size": 0, "depth": 0, "num_heads": 0, "patch_size": 0, "dino_path": "",
               "dino_tiny": False, "dino_size": 224},
     "train": {"steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500, "grad_clip": 1.0,
-              "ema_decay": 0.9999, "stop_at": 0, "cond_drop": 0.1, "time_mean": 0.0, "time_std": 1.0},
+              "ema_decay": 0.9999, "stop_at": 0, "cond_drop": 0.1, "time_mean": 0.0, "time_std": 1.0,
+              "init_from": ""},
     "log": {"every": 50, "image_every": 1000, "ckpt_every": 1000, "keep": 3, "samples": 4, "sample_steps": 32,
             "guidance": 1.5, "render_size": 128},
 }
@@ -143,7 +147,13 @@ class Conditions:
                  device: torch.device) -> None:
         self.task, self.cache, self.net, self.dino, self.device = cfg["run"]["task"], cache, net, dino, device
         self.drop, self.mode = cfg["train"]["cond_drop"], cfg["data"]["condition"]
-        condition_map(cache.tensors["cond"][:1], self.mode)  # a bad data.condition fails before training
+        self.placement = cache.tensors.get("placement") if self.mode == "tsdf+placement" else None
+        if self.mode == "tsdf+placement" and (self.placement is None or cache.meta.get("placement_missing", 0)):
+            raise ValueError(f"data.condition = 'tsdf+placement' needs a latent cache with the panels' placement "
+                             f"for every row; rebuild {cache.meta.get('folder', 'the cache')} with python -m "
+                             f"training.latents from a dataset whose garments have pattern.json")
+        first = self.placement[:1] if self.placement is not None else None
+        pattern_condition(cache.tensors["cond"][:1], self.mode, first)  # a bad data.condition fails before training
         self.tokens = None
         if dino is not None and cfg["data"]["cache_tokens"]:
             images = cache.tensors["image"]  # fixed chunks: the same tokens whatever the run's history
@@ -157,7 +167,8 @@ class Conditions:
         if self.task == "label":
             return {"labels": self.net.drop_labels(t["label"][idx].to(self.device), self.drop, generator)}
         if self.task == "occupancy":
-            return {"occupancy": condition_map(t["cond"][idx].to(self.device), self.mode)}
+            placement = self.placement[idx].to(self.device) if self.placement is not None else None
+            return {"occupancy": pattern_condition(t["cond"][idx].to(self.device), self.mode, placement)}
         tokens = self.tokens[idx].to(self.device).float() if self.tokens is not None else self._encode(t["image"][idx])
         return {"tokens": self.net.drop_tokens(tokens, self.drop, generator)}
 
@@ -171,7 +182,8 @@ def log_pictures(board: Board, gen: Generator, cache: latents.LatentCache, cfg: 
     if gen.task == "label":
         cond, uncond = gen.conditions(labels=idx % gen.labels.num_classes)
     else:
-        cond, uncond = gen.conditions(cond_b1rr=t["cond"][idx], images_b3ss=t["image"][idx])
+        cond, uncond = gen.conditions(cond_b1rr=t["cond"][idx], images_b3ss=t["image"][idx],
+                                      placement_b3rr=t["placement"][idx] if "placement" in t else None)
     exact = t["cond"][idx].float() if gen.task == "occupancy" else None
     x = gen.decode(gen.sample(cond, uncond, list(range(k)), log["sample_steps"], log["guidance"]), exact)
     size = log["render_size"]
@@ -225,7 +237,14 @@ def train(cfg: dict, resume: bool = False) -> Path:
         torch.manual_seed(cfg["run"]["seed"])  # the initial weights (DDP broadcasts rank 0's anyway)
         sizes = {k: cfg["model"][k] for k in ("hidden_size", "depth", "num_heads", "patch_size")}
         net = build_generator(task, cfg["model"]["preset"], meta["latent_size"], meta["resolution"],
-                              len(cache.labels), dino.hidden_size if dino is not None else 0, sizes)
+                              len(cache.labels), dino.hidden_size if dino is not None else 0, sizes,
+                              cfg["data"]["condition"])
+        if t_cfg["init_from"]:
+            with torch.no_grad():
+                widened = init_from(net, t_cfg["init_from"])
+            if ctx.main:
+                print(f"train_generator: started from {t_cfg['init_from']}"
+                      + (f" (widened: {', '.join(widened)})" if widened else ""), file=sys.stderr)
         net = net.to(ctx.device).train()
         opt = torch.optim.AdamW(net.parameters(), lr=t_cfg["lr"], weight_decay=t_cfg["weight_decay"])
         ema = EMA(net, t_cfg["ema_decay"])
@@ -251,7 +270,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
     if ctx.main:
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg, indent=1) + "\n")
-        where = f"resumed at step {start} from {found}" if found is not None else "from scratch"
+        where = (f"resumed at step {start} from {found}" if found is not None else
+                 f"from the weights of {t_cfg['init_from']}" if t_cfg["init_from"] else "from scratch")
         print(f"train_generator: {task} ({type(net).__name__}), {len(cache)} cached latents of {meta['garments']} "
               f"garments, {ctx.world} process(es) on {ctx.device}, {where}", file=sys.stderr)
     model = distributed.wrap(net, ctx)

@@ -13,6 +13,11 @@ tessellation in place of DMS. ``train.batch_size`` is per process;
 long schedule can run in slices with ``--resume``; ``train.precision = "bf16"``
 runs the networks under bfloat16 autocast (about 2x faster on CPUs with bf16
 units and on GPUs; the decoder's output layer and the losses stay float32).
+``train.init_from = <checkpoint or model folder>`` starts a new run from those
+weights (a checkpoint's EMA ones) with a fresh optimiser, and
+``train.freeze = "encoder"`` trains the decoder alone: the latents of the
+encoder do not change, so a latent cache and the generators trained on it stay
+valid while the decoder improves.
 
 Into ``run.out``: TensorBoard events (losses, learning rate, gradient norm,
 validation CD/NC of the EMA weights, pictures of the geometry images and of the
@@ -39,7 +44,7 @@ from training import recon
 from training.common import distributed
 from training.common.batches import StepBatchSampler
 from training.common.board import Board, gi_picture, normals_picture
-from training.common.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from training.common.checkpoint import latest_checkpoint, load_checkpoint, model_folder, save_checkpoint
 from training.common.cli import run_training, training_parser
 from training.common.config import load_config
 from training.common.ema import EMA
@@ -53,7 +58,8 @@ DEFAULTS: dict = {
     "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0,
              "cache_targets": True},
     "train": {"steps": 20000, "batch_size": 8, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500,
-              "grad_clip": 1.0, "ema_decay": 0.999, "stop_at": 0, "precision": "fp32"},
+              "grad_clip": 1.0, "ema_decay": 0.999, "stop_at": 0, "precision": "fp32",
+              "init_from": "", "freeze": ""},
     "log": {"every": 50, "image_every": 500, "val_every": 1000, "val_limit": 16, "val_samples": 20000,
             "ckpt_every": 1000, "keep": 3},
 }
@@ -69,6 +75,21 @@ def build_model(cfg: dict) -> DiffGIVAE:
             raise ValueError("model.sd15_path needs model.layout = 'sd15'")
         return DiffGIVAE.from_sd15(sd15)
     return DiffGIVAE(layout)
+
+
+def frozen_parameters(vae: DiffGIVAE, freeze: str) -> list[torch.nn.Parameter]:
+    """Freeze a part of the VAE (``""``: nothing, ``"encoder"``: the encoder and its ``quant_conv``);
+    returns the parameters left to train.
+
+    Raises:
+        ValueError: another ``freeze`` value.
+    """
+    if freeze not in ("", "encoder"):
+        raise ValueError(f"train.freeze {freeze!r}: choose '' (train everything) or 'encoder'")
+    if freeze == "encoder":
+        vae.ae.encoder.requires_grad_(False)
+        vae.ae.quant_conv.requires_grad_(False)
+    return [p for p in vae.parameters() if p.requires_grad]
 
 
 def keep_output_fp32(vae: DiffGIVAE) -> None:
@@ -164,7 +185,10 @@ def train(cfg: dict, resume: bool = False) -> Path:
         raise ValueError(f"{cfg['data']['root']}: the train split is empty; make a dataset first")
     val_set = GIDataset(cfg["data"]["root"], "val", boundary, log["val_limit"], frame=frame) if ctx.main else None
     vae = build_model(cfg).to(ctx.device).train()
-    opt = torch.optim.AdamW(vae.parameters(), lr=t_cfg["lr"], weight_decay=t_cfg["weight_decay"])
+    if t_cfg["init_from"]:
+        vae.load_state_dict(DiffGIVAE.from_pretrained(model_folder(t_cfg["init_from"])).state_dict())
+    trainable = frozen_parameters(vae, t_cfg["freeze"])
+    opt = torch.optim.AdamW(trainable, lr=t_cfg["lr"], weight_decay=t_cfg["weight_decay"])
     ema = EMA(vae, t_cfg["ema_decay"])
     start = 0
     found = latest_checkpoint(out) if resume else None
@@ -214,7 +238,7 @@ def train(cfg: dict, resume: bool = False) -> Path:
                 raise FloatingPointError(f"step {step}: the loss is {float(terms['total'])}; lower train.lr")
             opt.zero_grad(set_to_none=True)
             terms["total"].backward()
-            gnorm = torch.nn.utils.clip_grad_norm_(vae.parameters(), t_cfg["grad_clip"])
+            gnorm = torch.nn.utils.clip_grad_norm_(trainable, t_cfg["grad_clip"])
             opt.step()
             ema.update(vae)
             done = step + 1

@@ -90,6 +90,38 @@ def placed_positions(pattern: Pattern, k: int, uv_v2: np.ndarray, units_per_metr
     return (rot.apply(np.c_[uv_v2, np.zeros(len(uv_v2))]) + np.asarray(p.translation)) / units_per_metre
 
 
+def placement_map(pattern: Pattern, layout: Layout, chart_rr: np.ndarray) -> np.ndarray:
+    """``(3, R, R)`` float32: where each pixel's pattern point starts a drape (metres, :func:`placed_positions`).
+
+    Pixel centres are mapped back to their panel's UV through the layout's chart affines;
+    pixels outside every panel (``chart_rr < 0``) are 0. The map tells a drape generator
+    which panel goes where on the body (left from right sleeve, front from back, the
+    body's height), which the panel outlines alone do not.
+
+    Args:
+        chart_rr: ``(R, R)`` panel index of every pixel (``-1`` outside), e.g. :func:`chart_map`.
+
+    Raises:
+        ValueError: a chart map that is not square or names a panel the layout lacks.
+    """
+    chart_rr = np.asarray(chart_rr)
+    r = chart_rr.shape[0]
+    if chart_rr.ndim != 2 or chart_rr.shape[1] != r:
+        raise ValueError(f"the chart map must be square (R, R), got {chart_rr.shape}")
+    if chart_rr.max(initial=-1) >= len(layout.charts) or len(layout.charts) != len(pattern.panels):
+        raise ValueError(f"the chart map names panel {int(chart_rr.max())}, the layout has {len(layout.charts)} "
+                         f"charts and the pattern {len(pattern.panels)} panels")
+    out = np.zeros((3, r, r), dtype=np.float32)
+    factor = layout.resolution / r
+    affines = layout.chart_affines()  # (C, 2, 3): uv -> canvas
+    for k in np.unique(chart_rr[chart_rr >= 0]):
+        iy, ix = np.nonzero(chart_rr == k)
+        canvas = np.stack([(ix + 0.5) * factor, (iy + 0.5) * factor], axis=1)
+        uv = np.linalg.solve(affines[k, :, :2], (canvas - affines[k, :, 2]).T).T
+        out[:, iy, ix] = placed_positions(pattern, int(k), uv).T
+    return out
+
+
 def flat_mesh(pattern: Pattern, max_area: float = 4.0) -> UVMesh:
     """The panels triangulated and placed flat in 3D: UVs in cm, metres, one group per panel."""
     parts = []

@@ -4,8 +4,9 @@
 - :class:`LabelVocabulary`: class names <-> indices, with a null class for guidance.
 - :class:`DinoEncoder`: a frozen DINOv2 (transformers) read from a local folder; tokens for
   the image DiT's cross-attention. ``transformers`` is needed only when it is used.
-- :class:`OccupancyEncoder`: a strided CNN pyramid over a ``(B, 1, 256, 256)`` pattern map
-  (occupancy 0/1 or TSDF / 15), one feature map per UNet level.
+- :func:`pattern_condition`: the drape UNet's pattern map in one of :data:`CONDITIONS`.
+- :class:`OccupancyEncoder`: a strided CNN pyramid over a ``(B, C, 256, 256)`` pattern map
+  (occupancy 0/1 or TSDF / 15, and the placement channels), one feature map per UNet level.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ from torch import nn
 if TYPE_CHECKING:
     from transformers import Dinov2Config, Dinov2Model
 
+# the drape UNet's pattern maps: the exact TSDF / truncation, its sign (+-1 occupancy, the paper's
+# ablation), or the TSDF and the 3D position each pattern point starts the drape at (3 channels)
+CONDITIONS = ("tsdf", "occupancy", "tsdf+placement")
+CONDITION_CHANNELS = {"tsdf": 1, "occupancy": 1, "tsdf+placement": 4}
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -130,19 +135,51 @@ class LabelVocabulary:
         return [None if int(i) == self.null_index else self.name(int(i)) for i in indices]
 
 
+def pattern_condition(tsdf_b1rr: torch.Tensor, mode: str, placement_b3rr: torch.Tensor | None = None) -> torch.Tensor:
+    """The drape UNet's pattern map ``(B, C, R, R)`` (``C`` = :data:`CONDITION_CHANNELS`), float32 in ``[-1, 1]``.
+
+    Args:
+        tsdf_b1rr: the pattern's TSDF / truncation (positive inside the panels).
+        mode: one of :data:`CONDITIONS`.
+        placement_b3rr: for ``tsdf+placement``, each pixel's drape start position in the
+            generator's position frame (``(P - center) / scale``); clipped to ``[-1, 1]`` and
+            set to 0 outside the panels.
+
+    Raises:
+        ValueError: an unknown mode, or placement missing (or of the wrong shape) for ``tsdf+placement``.
+    """
+    if mode not in CONDITIONS:
+        raise ValueError(f"condition {mode!r}: choose {', '.join(CONDITIONS)}")
+    c = tsdf_b1rr.float()
+    if mode == "occupancy":
+        return torch.where(c > 0, 1.0, -1.0)
+    if mode == "tsdf":
+        return c
+    if placement_b3rr is None:
+        raise ValueError("the tsdf+placement condition needs the panels' placement map (rebuild a latent cache "
+                         "made without one)")
+    want = (c.shape[0], 3, *c.shape[2:])
+    if tuple(placement_b3rr.shape) != want:
+        raise ValueError(f"the placement map must be {want}, got {tuple(placement_b3rr.shape)}")
+    p = torch.where(c > 0, placement_b3rr.to(c.device).float().clamp(-1, 1), 0.0)
+    return torch.cat([c, p], dim=1)
+
+
 class OccupancyEncoder(nn.Module):
     """A strided CNN pyramid over a pattern map, one feature map per UNet level.
 
-    Stride-2 convolutions bring ``(B, 1, S, S)`` down to the latent size, then one
+    Stride-2 convolutions bring ``(B, C, S, S)`` down to the latent size, then one
     more per level; level ``l`` gives ``(B, channels[l], latent / 2^l, latent / 2^l)``.
 
     Args:
         channels: output channels per level, the first at the latent size.
         in_size: the pattern map's side ``S`` (256).
         latent_size: the latent's side (32); ``in_size / latent_size`` must be a power of two.
+        in_channels: the pattern map's channels ``C`` (:data:`CONDITION_CHANNELS`).
     """
 
-    def __init__(self, channels: Sequence[int], in_size: int = 256, latent_size: int = 32) -> None:
+    def __init__(self, channels: Sequence[int], in_size: int = 256, latent_size: int = 32,
+                 in_channels: int = 1) -> None:
         super().__init__()
         ratio = in_size // latent_size
         if in_size % latent_size or ratio & (ratio - 1):
@@ -150,7 +187,7 @@ class OccupancyEncoder(nn.Module):
         pre = int(math.log2(ratio))
         stem = [max(4, channels[0] >> (pre - k)) for k in range(1, pre)]  # channels before the latent size
         layers: list[nn.Module] = []
-        c = 1
+        c = in_channels
         for out in stem:
             layers += [nn.Conv2d(c, out, 3, stride=2, padding=1), nn.SiLU()]
             c = out
@@ -169,7 +206,7 @@ class OccupancyEncoder(nn.Module):
             c = out
 
     def forward(self, occupancy: torch.Tensor) -> list[torch.Tensor]:
-        """Feature maps ``[(B, channels[l], latent / 2^l, latent / 2^l)]`` of ``(B, 1, S, S)``."""
+        """Feature maps ``[(B, channels[l], latent / 2^l, latent / 2^l)]`` of ``(B, C, S, S)``."""
         h = self.stem(occupancy)  # (B, c, 2 latent, 2 latent)
         feats = []
         for level in self.levels:

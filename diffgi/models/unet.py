@@ -75,6 +75,7 @@ class UNetTiny(SerialMixin, nn.Module):
         in_channels: latent channels (4); the velocity has as many.
         latent_size: latent side (32).
         cond_size: pattern map side (256).
+        cond_channels: pattern map channels (1: TSDF or occupancy; 4: TSDF and placement).
         layers_per_block: residual blocks per level (the decoder has one more, as in ADM).
         groups: GroupNorm groups (must divide every width).
         attention: self-attention at the bottleneck.
@@ -88,6 +89,7 @@ class UNetTiny(SerialMixin, nn.Module):
         in_channels: int = 4,
         latent_size: int = 32,
         cond_size: int = 256,
+        cond_channels: int = 1,
         layers_per_block: int = 1,
         groups: int = 8,
         attention: bool = True,
@@ -101,10 +103,14 @@ class UNetTiny(SerialMixin, nn.Module):
             raise ValueError(f"latent_size {latent_size} does not halve {len(channels) - 1} times")
         if any(c % groups for c in channels):
             raise ValueError(f"groups {groups} must divide every width in {channels}")
+        if cond_channels < 1:
+            raise ValueError(f"cond_channels must be at least 1, got {cond_channels}")
         self.in_channels, self.latent_size, self.cond_size = in_channels, latent_size, cond_size
+        self.cond_channels = cond_channels
         t_dim = 4 * channels[0]
         self.time_embed = TimestepEmbedder(t_dim)
-        self.occ_encoder = OccupancyEncoder(occ_channels, in_size=cond_size, latent_size=latent_size)
+        self.occ_encoder = OccupancyEncoder(occ_channels, in_size=cond_size, latent_size=latent_size,
+                                            in_channels=cond_channels)
         self.inject = nn.ModuleList(nn.Conv2d(o, c, 1) for o, c in zip(occ_channels, channels, strict=True))
         self.conv_in = nn.Conv2d(in_channels, channels[0], 3, padding=1)
         skip_levels = channels[:-1]
@@ -135,6 +141,7 @@ class UNetTiny(SerialMixin, nn.Module):
             in_channels=in_channels,
             latent_size=latent_size,
             cond_size=cond_size,
+            cond_channels=cond_channels,
             layers_per_block=layers_per_block,
             groups=groups,
             attention=attention,
@@ -145,10 +152,10 @@ class UNetTiny(SerialMixin, nn.Module):
         s, c = self.latent_size, self.in_channels
         if x.dim() != 4 or tuple(x.shape[1:]) != (c, s, s):
             raise ValueError(f"expected latents (B, {c}, {s}, {s}), got {tuple(x.shape)}")
-        n = self.cond_size
-        if occupancy.dim() != 4 or tuple(occupancy.shape) != (x.shape[0], 1, n, n):
+        n, k = self.cond_size, self.cond_channels
+        if occupancy.dim() != 4 or tuple(occupancy.shape) != (x.shape[0], k, n, n):
             raise ValueError(
-                f"occupancy must be ({x.shape[0]}, 1, {n}, {n}) to match the latents, got {tuple(occupancy.shape)}"
+                f"occupancy must be ({x.shape[0]}, {k}, {n}, {n}) to match the latents, got {tuple(occupancy.shape)}"
             )
         if not occupancy.is_floating_point():
             raise ValueError(f"occupancy must be a float map (0/1 occupancy or TSDF / 15), got {occupancy.dtype}")
@@ -161,7 +168,7 @@ class UNetTiny(SerialMixin, nn.Module):
         Args:
             x: latents ``(B, C, S, S)`` (``S = latent_size``).
             t: flow times ``(B,)`` in ``[0, 1]`` (a scalar is broadcast).
-            occupancy: pattern maps ``(B, 1, cond_size, cond_size)`` in ``[-1, 1]``.
+            occupancy: pattern maps ``(B, cond_channels, cond_size, cond_size)`` in ``[-1, 1]``.
         """
         self._check(x, occupancy)
         t = check_timesteps(t, x.shape[0], x.device)  # (B,)

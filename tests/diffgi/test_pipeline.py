@@ -218,3 +218,31 @@ def test_image_pipeline(tmp_path):
         pipe(image[..., :1])
     with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
         pipe(image.astype(np.float32))
+
+
+def test_placement_condition_tells_the_generator_where_each_panel_goes(tee, tmp_path):
+    """A ``tsdf+placement`` pipeline feeds the UNet the TSDF and each panel's start position in the
+    position frame; a body twice as tall moves the condition and so the drape; it round-trips."""
+    from diffgi.garment.layout import placement_map
+    from diffgi.models.unet import unet_from_preset
+
+    body, design, pattern = tee
+    torch.manual_seed(0)
+    pipe = DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test", cond_channels=4), std=0.05),
+                         PipelineConfig(task="occupancy", steps=2, condition="tsdf+placement"))
+    cond, tsdf, chart, layout = pipe.condition(pattern)
+    assert cond.shape == (1, 4, 256, 256)
+    assert torch.equal(cond[0, 0], torch.from_numpy(np.clip(tsdf / 15.0, -1, 1).astype(np.float32)))
+    inside = tsdf > 0
+    want = placement_map(pattern, layout, chart) - np.array([0.0, 1.0, 0.0], dtype=np.float32)[:, None, None]
+    assert np.allclose(cond[0, 1:].numpy()[:, inside], want[:, inside], atol=1e-6)
+    assert torch.all(cond[0, 1:][:, ~torch.from_numpy(inside)] == 0)
+    tall = templates.make("tee", dataclasses.replace(body, height=1.1 * body.height), design)
+    a, b = pipe(pattern, seed=0), pipe(tall, seed=0)
+    assert a.mesh.verts_v3.shape == b.mesh.verts_v3.shape and not np.allclose(a.mesh.verts_v3, b.mesh.verts_v3)
+    pipe.save_pretrained(tmp_path / "p")
+    back = DrapePipeline.from_pretrained(tmp_path / "p")
+    assert back.config.condition == "tsdf+placement"
+    assert np.array_equal(back(pattern, seed=0).mesh.verts_v3, a.mesh.verts_v3)
+    with pytest.raises(ValueError, match="choose tsdf, occupancy, tsdf\\+placement"):
+        PipelineConfig(task="occupancy", condition="mask")

@@ -29,6 +29,7 @@ def test_shapes_labels_and_stats(cache):
     assert len(c) == 3 * len(train)
     assert t["mean"].shape == t["logvar"].shape == (9, 4, 8, 8) and t["mean"].dtype == torch.float32
     assert t["cond"].shape == (9, 1, 64, 64) and t["cond"].dtype == torch.float16
+    assert t["placement"].shape == (9, 3, 64, 64) and t["placement"].dtype == torch.float16
     assert t["image"].shape == (9, 3, 32, 32) and t["image"].dtype == torch.uint8
     assert t["garment"].tolist() == [g for g in train for _ in range(3)]
     assert t["variant"].tolist() == [0, 1, 2] * 3
@@ -62,6 +63,12 @@ def test_variant_zero_is_the_stored_image_and_the_others_are_relaid_out(cache):
         area, area0 = (t["cond"][row] > 0).sum(), (t["cond"][0] > 0).sum()
         assert abs(int(area) - int(area0)) < 0.1 * int(area0)
         assert torch.equal(t["image"][row], t["image"][0])  # one surface, one front view
+        # the placement map moves with the charts: the same start positions, re-laid out
+        for rows in ((0, row),):
+            means = [t["placement"][r].float()[:, t["cond"][r, 0] > 0].mean(1) for r in rows]
+            assert torch.allclose(means[0], means[1], atol=0.02)
+    assert torch.all(t["placement"][0][:, t["cond"][0, 0] <= 0] == 0)
+    assert c.meta["placement_missing"] == 0
     assert (t["image"][0] > 0).any() and not torch.equal(t["image"][0], t["image"][3])
 
 
@@ -81,6 +88,7 @@ def test_without_drapes_there_is_no_augmentation(gi_dataset, tmp_path_factory, t
     assert "2 of 2 garments have no drape.obj + pattern.json" in capsys.readouterr().err
     c = latents.load_cache(out)
     assert len(c) == 2 and c.tensors["variant"].tolist() == [0, 0] and c.labels == ["skirt"]
+    assert c.meta["placement_missing"] == 2 and not c.tensors["placement"].any()  # no pattern, no placement
 
 
 def test_bad_inputs(cache, tmp_path, capsys):

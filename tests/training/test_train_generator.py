@@ -112,6 +112,39 @@ def test_occupancy_samples_keep_the_pattern(runs):
     assert torch.equal(x[:, 3:4], cond_map)
 
 
+def test_placement_generator_starts_from_a_tsdf_one(runs, tmp_path, capsys):
+    """``tsdf+placement`` widens a trained ``tsdf`` UNet: the new channels start at zero, so it begins as the old."""
+    from diffgi.models.conditioning import pattern_condition
+    from training.common.generation import init_from
+
+    data, _, cache_dir, out = runs
+    cache = latents.load_cache(cache_dir)
+    old = load_generator(out["occupancy"])
+    net = build_generator("occupancy", "UNet-Test", 8, 64, 3, condition="tsdf+placement")
+    with torch.no_grad():
+        assert init_from(net, out["occupancy"]) == ["occ_encoder.stem.0.weight"]
+    cond_map, place = cache.tensors["cond"][:2].float(), cache.tensors["placement"][:2].float()
+    x, t = torch.randn(2, 4, 8, 8), torch.full((2,), 0.3)
+    with torch.no_grad():
+        want = old.model(x, t, **old.conditions(cond_b1rr=cond_map)[0])
+        got = net.eval()(x, t, occupancy=pattern_condition(cond_map, "tsdf+placement", place))
+    assert torch.allclose(got, want, atol=1e-6)
+    run = tmp_path / "place"
+    assert train_generator.main(_args("occupancy", data, run, cache_dir, "data.condition='tsdf+placement'",
+                                      f"train.init_from='{out['occupancy']}'")) == 0
+    assert "widened: occ_encoder.stem.0.weight" in capsys.readouterr().err
+    gen = load_generator(run)
+    assert gen.condition == "tsdf+placement" and gen.model.config["cond_channels"] == 4
+    cond, _ = gen.conditions(cond_b1rr=cond_map, placement_b3rr=place)
+    assert cond["occupancy"].shape == (2, 4, 64, 64)
+    with pytest.raises(ValueError, match="needs the panels' placement map"):
+        gen.conditions(cond_b1rr=cond_map)
+    with pytest.raises(ValueError, match="the checkpoint's tensors are not this network's"), torch.no_grad():
+        init_from(net, out["label"])
+    assert evaluate.main(["--task", "occupancy", str(run), "--data", str(data)]) == 2
+    assert "evaluate that with --task drape" in capsys.readouterr().err
+
+
 def test_resume_continues_bit_for_bit(runs, tmp_path):
     data, _, cache, _ = runs
     straight, split = tmp_path / "straight", tmp_path / "split"

@@ -83,6 +83,23 @@ def test_resume_continues_bit_for_bit(gi_dataset, tmp_path):
     assert not all(torch.equal(a[k], v) for k, v in fresh.state_dict().items())  # it did train on
 
 
+def test_decoder_alone_continues_from_a_checkpoint(gi_dataset, tmp_path):
+    """``train.init_from`` + ``train.freeze = 'encoder'``: the encoder (and so every cached latent) stays bit for
+    bit the checkpoint's EMA encoder, the decoder trains on."""
+    first = tmp_path / "first"
+    assert train_vae.main(_args(gi_dataset, first, "log.val_every=100")) == 0
+    start = DiffGIVAE.from_pretrained(latest_checkpoint(first) / "ema", layout="tiny").state_dict()
+    run = tmp_path / "decoder"
+    assert train_vae.main(_args(gi_dataset, run, "log.val_every=100", "train.lr=1e-3",
+                                f"train.init_from='{latest_checkpoint(first)}'", "train.freeze='encoder'")) == 0
+    for part in ("model", "ema"):
+        after = DiffGIVAE.from_pretrained(latest_checkpoint(run) / part, layout="tiny").state_dict()
+        enc = [k for k in start if k.startswith(("ae.encoder.", "ae.quant_conv."))]
+        assert enc and all(torch.equal(after[k], start[k]) for k in enc)
+        assert not all(torch.equal(after[k], start[k]) for k in start if k.startswith("ae.decoder."))
+    assert train_vae.main(_args(gi_dataset, tmp_path / "r", "train.freeze='decoder'")) == 2
+
+
 def test_bf16_run(gi_dataset, tmp_path):
     run = tmp_path / "bf16"
     assert train_vae.main(_args(gi_dataset, run, "train.precision='bf16'", "log.val_every=100")) == 0

@@ -21,13 +21,12 @@ import torch
 from torch import nn
 
 from diffgi.flow import noise_like, sample
-from diffgi.models.conditioning import DinoEncoder, LabelVocabulary
+from diffgi.models.conditioning import CONDITION_CHANNELS, DinoEncoder, LabelVocabulary, pattern_condition
 from diffgi.models.dit import ImageDiT, LabelDiT, dit_from_preset
 from diffgi.models.unet import UNetTiny, unet_from_preset
 from diffgi.models.vae import DiffGIVAE
 
 TASKS = ("label", "image", "occupancy")
-CONDITIONS = ("tsdf", "occupancy")
 DEFAULT_PRESETS = {"label": "DiT-B/2", "image": "DiT-L/2", "occupancy": "UNet-Tiny"}
 CLASSES: dict[str, type[nn.Module]] = {"label": LabelDiT, "image": ImageDiT, "occupancy": UNetTiny}
 INFO, LABELS, STATS = "generator.json", "labels.json", "latent_stats.json"
@@ -40,16 +39,8 @@ def check_task(task: str) -> str:
     return task
 
 
-def condition_map(cond_b1rr: torch.Tensor, mode: str) -> torch.Tensor:
-    """The UNet's pattern map: the TSDF / truncation as is (``tsdf``) or its sign as ``+-1`` (``occupancy``)."""
-    if mode not in CONDITIONS:
-        raise ValueError(f"data.condition {mode!r}: choose {' or '.join(CONDITIONS)}")
-    c = cond_b1rr.float()
-    return c if mode == "tsdf" else torch.where(c > 0, 1.0, -1.0)
-
-
 def build_generator(task: str, preset: str, latent_size: int, resolution: int, num_classes: int,
-                    cond_dim: int = 0, sizes: dict[str, int] | None = None) -> nn.Module:
+                    cond_dim: int = 0, sizes: dict[str, int] | None = None, condition: str = "tsdf") -> nn.Module:
     """A new velocity network for ``task`` (``preset`` empty: :data:`DEFAULT_PRESETS`).
 
     Args:
@@ -59,6 +50,7 @@ def build_generator(task: str, preset: str, latent_size: int, resolution: int, n
         cond_dim: token width of the image DiT (the DINOv2 hidden size).
         sizes: DiT ``hidden_size``, ``depth``, ``num_heads``, ``patch_size`` that replace the
             preset's (0 keeps it), e.g. ``{"patch_size": 4}`` turns DiT-S/2 into DiT-S/4.
+        condition: the occupancy UNet's pattern map (:data:`~diffgi.models.conditioning.CONDITIONS`).
 
     Raises:
         ValueError: an unknown preset, a UNet preset for a DiT task, sizes for the UNet, or sizes
@@ -69,7 +61,10 @@ def build_generator(task: str, preset: str, latent_size: int, resolution: int, n
     if task == "occupancy":
         if sizes:
             raise ValueError(f"model.{', model.'.join(sizes)}: DiT sizes; the occupancy UNet takes model.preset only")
-        return unet_from_preset(preset, latent_size=latent_size, cond_size=resolution)
+        if condition not in CONDITION_CHANNELS:
+            raise ValueError(f"data.condition {condition!r}: choose {', '.join(CONDITION_CHANNELS)}")
+        return unet_from_preset(preset, latent_size=latent_size, cond_size=resolution,
+                                cond_channels=CONDITION_CHANNELS[condition])
     if preset.startswith("UNet"):
         raise ValueError(f"model.preset {preset!r} is a UNet; the {task} task takes a DiT preset (e.g. DiT-B/2)")
     cls = LabelDiT if task == "label" else ImageDiT
@@ -79,6 +74,41 @@ def build_generator(task: str, preset: str, latent_size: int, resolution: int, n
     with torch.device("meta"):  # only its config is needed
         config = dit_from_preset(preset, cls, input_size=latent_size, **extra).config
     return cls(**{**config, **sizes})
+
+
+def init_from(net: nn.Module, path: str | os.PathLike[str]) -> list[str]:
+    """Start ``net`` from the (EMA) weights of another generator's checkpoint; returns the widened tensors.
+
+    Tensors of the same shape are copied. A convolution whose input channels grew (the
+    occupancy UNet's first pattern-map layer, from a ``tsdf`` to a ``tsdf+placement``
+    condition) keeps the old channels' weights and starts the new ones at zero, so the
+    widened network computes what the old one did until training moves the new weights.
+
+    Raises:
+        FileNotFoundError: no model folder there.
+        ValueError: weights of another architecture.
+    """
+    from safetensors.torch import load_file
+
+    from training.common.checkpoint import model_folder
+
+    old = load_file(str(model_folder(path) / "model.safetensors"))
+    state, widened = net.state_dict(), []
+    if set(old) != set(state):
+        raise ValueError(f"{path}: the checkpoint's tensors are not this network's (missing "
+                         f"{sorted(set(state) - set(old))[:3]}, unexpected {sorted(set(old) - set(state))[:3]})")
+    for name, new in state.items():
+        got = old[name]
+        if got.shape == new.shape:
+            new.copy_(got)
+        elif got.dim() == 4 and got.shape[0] == new.shape[0] and got.shape[2:] == new.shape[2:] \
+                and got.shape[1] < new.shape[1]:
+            new.zero_()
+            new[:, : got.shape[1]] = got
+            widened.append(name)
+        else:
+            raise ValueError(f"{path}: tensor {name} is {tuple(got.shape)}, this network's is {tuple(new.shape)}")
+    return widened
 
 
 def checkpoint_extras(info: dict, labels: list[str], shift: list[float], scale: list[float]) -> dict[str, str]:
@@ -132,13 +162,16 @@ class Generator:
         return self.shift.device
 
     def conditions(self, labels: torch.Tensor | None = None, cond_b1rr: torch.Tensor | None = None,
-                   images_b3ss: torch.Tensor | None = None) -> tuple[dict, dict | None]:
+                   images_b3ss: torch.Tensor | None = None,
+                   placement_b3rr: torch.Tensor | None = None) -> tuple[dict, dict | None]:
         """``(cond, uncond)`` model kwargs; ``uncond`` is ``None`` for the occupancy task (no guidance).
 
         Args:
             labels: ``(B,)`` class indices (label task).
             cond_b1rr: ``(B, 1, R, R)`` TSDF / truncation of the patterns (occupancy task).
             images_b3ss: ``(B, 3, S, S)`` uint8 front normal maps (image task).
+            placement_b3rr: ``(B, 3, R, R)`` the panels' drape start positions in the position
+                frame (occupancy task with the ``tsdf+placement`` condition).
         """
         dev = self.device
         if self.task == "label":
@@ -149,7 +182,7 @@ class Generator:
         if self.task == "occupancy":
             if cond_b1rr is None:
                 raise ValueError("the occupancy generator needs the pattern's TSDF map")
-            return {"occupancy": condition_map(cond_b1rr.to(dev), self.condition)}, None
+            return {"occupancy": pattern_condition(cond_b1rr.to(dev), self.condition, placement_b3rr)}, None
         if images_b3ss is None:
             raise ValueError("the image generator needs front normal maps")
         tokens = self.dino.encode(images_b3ss.to(dev).float() / 255.0)  # (B, N, C)

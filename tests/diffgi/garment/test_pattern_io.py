@@ -211,3 +211,32 @@ def test_bad_garmentcode(garmentcode_dir, tmp_path, edit, msg):
     with pytest.raises(ValueError, match=msg) as info:
         load_garmentcode(path)
     assert "broken_specification.json" in str(info.value)
+
+
+def test_placement_map_puts_each_pixel_where_its_panel_starts_the_drape():
+    from diffgi.garment import templates
+    from diffgi.garment.layout import placed_positions, placement_map
+
+    tee = templates.make("tee")
+    maps = []
+    for turns in (None, np.arange(len(tee.panels)) % 4):  # two layouts: the plain one and quarter turns
+        layout = pattern_layout(tee, 1024, 16, rotations=turns)
+        charts = chart_map(tee, layout, 256)
+        place = placement_map(tee, layout, charts)
+        assert place.shape == (3, 256, 256) and place.dtype == np.float32
+        assert np.all(place[:, charts < 0] == 0)
+        for k, panel in enumerate(tee.panels):
+            pts = place[:, charts == k].T  # (P, 3) metres
+            # on the panel's placed plane, inside its placed outline's box
+            corners = placed_positions(tee, k, np.asarray(panel.vertices, dtype=float))
+            normal = np.cross(corners[1] - corners[0], corners[2] - corners[0])
+            normal /= np.linalg.norm(normal)
+            assert np.abs((pts - corners[0]) @ normal).max() < 1e-5
+            outline = placed_positions(tee, k, panel.outline())
+            assert np.all(pts >= outline.min(0) - 0.01) and np.all(pts <= outline.max(0) + 0.01)
+        maps.append((place, charts))
+    (a, ca), (b, cb) = maps
+    for k in range(len(tee.panels)):  # a turned chart starts its panel at the same place
+        assert np.allclose(a[:, ca == k].mean(1), b[:, cb == k].mean(1), atol=0.005)
+    with pytest.raises(ValueError, match="must be square"):
+        placement_map(tee, layout, charts[:10])

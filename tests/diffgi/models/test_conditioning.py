@@ -1,4 +1,4 @@
-"""Conditioning: label vocabulary, time embedding, occupancy pyramid, and DINOv2 from a local folder."""
+"""Conditioning: label vocabulary, time embedding, pattern maps and their pyramid, and DINOv2 from a local folder."""
 
 from __future__ import annotations
 
@@ -9,11 +9,13 @@ import pytest
 import torch
 
 from diffgi.models.conditioning import (
+    CONDITION_CHANNELS,
     IMAGENET_MEAN,
     IMAGENET_STD,
     LabelVocabulary,
     OccupancyEncoder,
     check_timesteps,
+    pattern_condition,
     timestep_embedding,
 )
 
@@ -143,3 +145,26 @@ def test_preprocess_and_loading_reject_bad_input(dino_folder, tmp_path):
     (tmp_path / "config.json").write_text(json.dumps({"model_type": "vit"}))
     with pytest.raises(ValueError, match="not a DINOv2"):
         DinoEncoder.from_pretrained(tmp_path)
+
+
+def test_pattern_condition_modes():
+    tsdf = torch.linspace(-1, 1, 16).view(1, 1, 4, 4)
+    assert torch.equal(pattern_condition(tsdf, "tsdf"), tsdf)
+    assert torch.equal(pattern_condition(tsdf, "occupancy"), torch.where(tsdf > 0, 1.0, -1.0))
+    place = torch.full((1, 3, 4, 4), 2.0)  # outside the frame: clipped
+    both = pattern_condition(tsdf, "tsdf+placement", place)
+    assert both.shape == (1, CONDITION_CHANNELS["tsdf+placement"], 4, 4)
+    assert torch.equal(both[:, :1], tsdf)
+    inside = (tsdf > 0).expand(-1, 3, -1, -1)
+    assert torch.all(both[:, 1:][inside] == 1.0) and torch.all(both[:, 1:][~inside] == 0.0)
+    with pytest.raises(ValueError, match="needs the panels' placement map"):
+        pattern_condition(tsdf, "tsdf+placement")
+    with pytest.raises(ValueError, match=r"must be \(1, 3, 4, 4\)"):
+        pattern_condition(tsdf, "tsdf+placement", place[:, :2])
+    with pytest.raises(ValueError, match="choose tsdf, occupancy, tsdf\\+placement"):
+        pattern_condition(tsdf, "mask")
+
+
+def test_occupancy_encoder_takes_more_channels():
+    feats = OccupancyEncoder((4, 6), in_size=64, latent_size=16, in_channels=4)(torch.rand(2, 4, 64, 64))
+    assert [tuple(f.shape) for f in feats] == [(2, 4, 16, 16), (2, 6, 8, 8)]

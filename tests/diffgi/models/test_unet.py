@@ -154,3 +154,20 @@ def test_bad_input():
         UNetTiny(channels=(6, 8, 16, 16), groups=4)
     with pytest.raises(ValueError, match="one occupancy width per level"):
         UNetTiny(channels=(8, 8, 16, 16), occ_channels=(4, 4), groups=4)
+
+
+def test_placement_channels_feed_the_unet():
+    """A 4-channel pattern map (TSDF and placement): accepted, and the placement changes the velocity."""
+    torch.manual_seed(0)
+    m = perturbed(unet_from_preset("UNet-Test", cond_channels=4).eval())
+    assert m.config["cond_channels"] == 4
+    x, t, occ = torch.randn(1, 4, 32, 32), torch.rand(1), _pattern(1)
+    a_place = torch.cat([occ, 0.5 * occ.expand(-1, 3, -1, -1)], dim=1)
+    b_place = torch.cat([occ, -0.5 * occ.expand(-1, 3, -1, -1)], dim=1)
+    with torch.no_grad():
+        a, b = m(x, t, occupancy=a_place), m(x, t, occupancy=b_place)
+    assert (a - b).abs().max() > 1e-4  # where the panels start the drape matters
+    with pytest.raises(ValueError, match=r"occupancy must be \(1, 4, 256, 256\)"):
+        m(x, t, occupancy=occ)
+    with pytest.raises(ValueError, match="cond_channels must be at least 1"):
+        UNetTiny(cond_channels=0)
