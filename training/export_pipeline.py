@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=4, help="sampler steps the pipeline uses by default")
     parser.add_argument("--method", choices=["euler", "heun"], default="euler")
     parser.add_argument("--guidance", type=float, default=1.0, help="classifier-free guidance (label, image)")
-    parser.add_argument("--vae", type=Path, help="the VAE folder, if it moved since training")
+    parser.add_argument("--vae", type=Path, help="the VAE folder, if it moved since training, or one with the same "
+                        "encoder (a decoder trained on with train.freeze = 'encoder')")
     parser.add_argument("--shared-vae", type=Path, help="write the VAE to this folder (shared by several pipelines)")
     args = parser.parse_args(argv)
     try:

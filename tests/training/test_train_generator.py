@@ -145,6 +145,24 @@ def test_placement_generator_starts_from_a_tsdf_one(runs, tmp_path, capsys):
     assert "evaluate that with --task drape" in capsys.readouterr().err
 
 
+def test_a_vae_with_the_same_encoder_may_replace_the_generators_own(runs, tmp_path):
+    """A decoder trained on (encoder frozen) keeps the latents: load_generator takes it; another encoder it refuses."""
+    from diffgi.models.vae import DiffGIVAE
+
+    _, vae, _, out = runs
+    model = DiffGIVAE.from_pretrained(vae)
+    with torch.no_grad():
+        model.ae.decoder.conv_out.bias.add_(0.1)
+    model.save_pretrained(tmp_path / "decoder")
+    gen = load_generator(out["occupancy"], vae=tmp_path / "decoder")
+    assert torch.equal(gen.vae.ae.decoder.conv_out.bias, model.ae.decoder.conv_out.bias)
+    with torch.no_grad():
+        model.ae.quant_conv.bias.add_(0.1)
+    model.save_pretrained(tmp_path / "encoder")
+    with pytest.raises(ValueError, match="nor one with its encoder"):
+        load_generator(out["occupancy"], vae=tmp_path / "encoder")
+
+
 def test_resume_continues_bit_for_bit(runs, tmp_path):
     data, _, cache, _ = runs
     straight, split = tmp_path / "straight", tmp_path / "split"

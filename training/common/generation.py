@@ -207,6 +207,25 @@ class Generator:
         return x
 
 
+ENCODER_PREFIXES = ("ae.encoder.", "ae.quant_conv.")
+
+
+def same_encoder(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two VAE folders (or checkpoints, runs) hold the same encoder weights, bit for bit, so they make
+    the same latents; ``False`` if either is missing."""
+    from safetensors.torch import load_file
+
+    from training.common.checkpoint import model_folder
+
+    try:
+        wa, wb = (load_file(str(model_folder(p) / "model.safetensors")) for p in (a, b))
+    except FileNotFoundError:
+        return False
+    keys = sorted(k for k in wa if k.startswith(ENCODER_PREFIXES))
+    return bool(keys) and keys == sorted(k for k in wb if k.startswith(ENCODER_PREFIXES)) and all(
+        torch.equal(wa[k], wb[k]) for k in keys)
+
+
 def load_dino(folder: str | os.PathLike[str], image_size: int, device: torch.device | str = "cpu") -> DinoEncoder:
     """A frozen DINOv2 from a local folder, resizing images to ``image_size``."""
     return DinoEncoder.from_pretrained(folder, image_size=image_size).to(device)
@@ -236,8 +255,9 @@ def load_generator(path: str | os.PathLike[str], vae: str | os.PathLike[str] | N
     model = cls.from_pretrained(folder).to(device).eval()
     vae_dir = model_folder(vae or info["vae"])
     vae_model = DiffGIVAE.from_pretrained(vae_dir).to(device).eval()
-    if file_digest(vae_dir / "model.safetensors") != info["vae_sha256"]:
-        raise ValueError(f"{vae_dir}: not the VAE the generator's latents were encoded with ({info['vae']})")
+    if file_digest(vae_dir / "model.safetensors") != info["vae_sha256"] and not same_encoder(vae_dir, info["vae"]):
+        raise ValueError(f"{vae_dir}: not the VAE the generator's latents were encoded with ({info['vae']}), nor one "
+                         f"with its encoder (a decoder trained on with train.freeze = 'encoder')")
     enc = None
     if info["task"] == "image":
         enc = load_dino(dino or info["dino"], info["dino_size"], device)
