@@ -146,6 +146,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     from safetensors.torch import save_file
     from tqdm import tqdm
 
+    from diffgi.garment.io.native import load_pattern
     from diffgi.models.vae import DiffGIVAE
     from training.common.checkpoint import model_folder, trained_data
 
@@ -200,13 +201,8 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
                 plain += 1
         x0 = to_tensor(gi, frame)
         image = front_normals(x0, image_size)  # the 3D surface is the same in every layout
-        pattern = None
-        if (folder / "pattern.json").is_file():
-            from diffgi.garment.io.native import load_pattern
-
-            pattern = load_pattern(folder / "pattern.json")
-        else:
-            missing += 1
+        pattern = load_pattern(folder / "pattern.json") if (folder / "pattern.json").is_file() else None
+        missing += pattern is None
         for k, layout in enumerate(layouts):
             x = x0 if k == 0 else to_tensor(layout, frame)
             pending.append(x)
