@@ -22,8 +22,8 @@ from diffgi import metrics
 from diffgi.mesh import UVMesh
 from training.uv_locate import locate
 
-COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "CD (1e-3)", "HD", "BCD", "seam gap before (mm)",
-           "seam gap after (mm)", "latency (ms)")
+COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm)", "within panels (cm)", "CD (1e-3)", "HD",
+           "BCD", "seam gap before (mm)", "seam gap after (mm)", "latency (ms)")
 TARGETS = {"vertex error (cm)": 1.5, "seam gap after (mm)": 0.0}  # at most
 
 
@@ -36,21 +36,18 @@ def _corners(mesh: UVMesh, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return v, t, g
 
 
-def vertex_error(learned: UVMesh, physics: UVMesh) -> np.ndarray:
-    """Per learned vertex, the 3D distance (metres) to the physics drape at the same pattern point.
+def corner_offsets(learned: UVMesh, physics: UVMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per face corner of ``learned`` (one per distinct vertex and panel), its 3D offset from the physics
+    drape at the same pattern point.
 
-    Each face corner of ``learned`` gives a pattern point: its UV (pattern cm) on its panel (its
-    group's name). The physics triangle of the same panel containing that UV (barycentric lookup;
-    a point outside every triangle, on the outline, takes the nearest triangle's closest point)
-    gives the physics position by barycentric interpolation. A vertex shared by several panels
-    (a welded seam) has one UV per panel; the distances of its occurrences are averaged.
-
-    Args:
-        learned: the learned drape (metres, pattern-cm UVs, one group per panel).
-        physics: the reference drape, same conventions and panel names.
+    Each corner gives a pattern point: its UV (pattern cm) on its panel (its group's name). The
+    physics triangle of the same panel containing that UV (barycentric lookup; a point outside every
+    triangle, on the outline, takes the nearest triangle's closest point) gives the physics position
+    by barycentric interpolation.
 
     Returns:
-        ``(V,)`` float64 metres, one per vertex of ``learned`` (``NaN`` for a vertex in no face).
+        ``(offset_c3 metres, vertex_c, group_c)``: learned minus physics position, the learned vertex
+        and the learned group of each corner.
 
     Raises:
         ValueError: a mesh without UVs, or a learned panel the physics drape lacks.
@@ -58,7 +55,7 @@ def vertex_error(learned: UVMesh, physics: UVMesh) -> np.ndarray:
     v, t, g = _corners(learned, "learned drape")
     if not physics.has_uvs:
         raise ValueError("physics drape: the mesh has no UVs; pattern-cm UVs per panel are needed to match points")
-    total, count = np.zeros(len(learned.verts_v3)), np.zeros(len(learned.verts_v3))
+    offset = np.zeros((len(v), 3))
     for gi in np.unique(g):
         name = learned.group_names[gi]
         if name not in physics.group_names:
@@ -70,11 +67,45 @@ def vertex_error(learned: UVMesh, physics: UVMesh) -> np.ndarray:
         sel = g == gi
         f, w, _ = locate(learned.uvs_t2[t[sel]], physics.uvs_t2[physics.face_uvs_f3[faces]])
         pos = np.einsum("pk,pkc->pc", w, physics.verts_v3[physics.faces_f3[faces[f]]])
-        d = np.linalg.norm(learned.verts_v3[v[sel]] - pos, axis=1)
-        np.add.at(total, v[sel], d)
-        np.add.at(count, v[sel], 1)
+        offset[sel] = learned.verts_v3[v[sel]] - pos
+    return offset, v, g
+
+
+def vertex_error(learned: UVMesh, physics: UVMesh) -> np.ndarray:
+    """Per learned vertex, the 3D distance (metres) to the physics drape at the same pattern point
+    (:func:`corner_offsets`). A vertex shared by several panels (a welded seam) has one UV per panel;
+    the distances of its occurrences are averaged.
+
+    Args:
+        learned: the learned drape (metres, pattern-cm UVs, one group per panel).
+        physics: the reference drape, same conventions and panel names.
+
+    Returns:
+        ``(V,)`` float64 metres, one per vertex of ``learned`` (``NaN`` for a vertex in no face).
+
+    Raises:
+        ValueError: a mesh without UVs, or a learned panel the physics drape lacks.
+    """
+    offset, v, _ = corner_offsets(learned, physics)
+    total, count = np.zeros(len(learned.verts_v3)), np.zeros(len(learned.verts_v3))
+    np.add.at(total, v, np.linalg.norm(offset, axis=1))
+    np.add.at(count, v, 1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, total / count, np.nan)
+
+
+def panel_shift(learned: UVMesh, physics: UVMesh) -> tuple[float, float]:
+    """How much of the vertex error a rigid shift of each panel would remove: ``(shift, rest)`` in metres,
+    the mean length of each corner's panel-mean offset and of what is left after subtracting it.
+
+    A panel put on the wrong arm or at the wrong height shows in ``shift``; a rough or wrongly
+    shaped surface in ``rest``.
+    """
+    offset, _, g = corner_offsets(learned, physics)
+    mean = np.zeros_like(offset)
+    for gi in np.unique(g):
+        mean[g == gi] = offset[g == gi].mean(axis=0)
+    return float(np.linalg.norm(mean, axis=1).mean()), float(np.linalg.norm(offset - mean, axis=1).mean())
 
 
 def _project(p_n2: np.ndarray, line_m2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +241,8 @@ def _vertex_uvs(mesh: UVMesh, group: int) -> np.ndarray:
 def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, seed: int = 0) -> dict[str, float]:
     """One garment's row: a :class:`~diffgi.pipeline.GarmentResult` against its physics drape.
 
-    Returns (see :data:`COLUMNS`): the mean and 95th percentile of :func:`vertex_error` (cm); CD
+    Returns (see :data:`COLUMNS`): the mean and 95th percentile of :func:`vertex_error` (cm), and
+    its split by :func:`panel_shift` (cm); CD
     (x1e-3), HD and BCD of :func:`diffgi.metrics.compare_meshes` on ``samples`` surface points,
     both meshes normalised by the physics drape's box (half its largest extent = 1); the largest
     seam gap before welding (``result.seam_gap``, mm) and after (:func:`seam_gap_after` on
@@ -219,6 +251,7 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
     """
     err = vertex_error(result.mesh, physics_mesh)
     err = err[np.isfinite(err)]
+    shift, rest = panel_shift(result.mesh, physics_mesh)
     m = result.mesh
     s = metrics.compare_meshes(m.verts_v3, m.faces_f3, physics_mesh.verts_v3, physics_mesh.faces_f3, n=samples,
                                seed=seed, with_emd=False)
@@ -232,7 +265,7 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
         return float(np.nanmax(x)) * 1e3 if len(x) and np.isfinite(x).any() else math.nan
 
     return {"vertex error (cm)": float(err.mean()) * 100, "p95 vertex error (cm)": float(np.percentile(err, 95)) * 100,
-            "CD (1e-3)": s.cd * 1e3, "HD": s.hd, "BCD": s.bcd, "seam gap before (mm)": largest(before),
+            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100, "CD (1e-3)": s.cd * 1e3, "HD": s.hd, "BCD": s.bcd, "seam gap before (mm)": largest(before),
             "seam gap after (mm)": largest(after), "latency (ms)": result.timings.get("total", math.nan) * 1e3}
 
 

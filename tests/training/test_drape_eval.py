@@ -49,6 +49,17 @@ def test_vertex_error_is_zero_against_itself_and_the_shift_against_a_shifted_cop
     err = drape_eval.vertex_error(replace(physics, verts_v3=physics.verts_v3 + shift), physics)
     assert err.shape == (len(physics.verts_v3),)
     np.testing.assert_allclose(err, 0.01, atol=1e-9)
+    shifted = replace(physics, verts_v3=physics.verts_v3 + shift)
+    assert drape_eval.panel_shift(shifted, physics) == pytest.approx((0.01, 0.0), abs=1e-9)
+    # one panel shifted, the others jittered: the shift is the one panel's share, the rest the jitter's
+    moved = physics.verts_v3.copy()
+    front = np.unique(physics.faces_f3[physics.face_groups_f == 0])
+    rest = np.setdiff1d(np.arange(len(moved)), front)
+    moved[front] += [0.0, 0.05, 0.0]
+    rng = np.random.default_rng(0)
+    moved[rest] += rng.normal(0, 0.002, (len(rest), 3))
+    shift_m, rest_m = drape_eval.panel_shift(replace(physics, verts_v3=moved), physics)
+    assert 0.05 / len(physics.group_names) * 0.5 < shift_m < 0.05 and 0.0005 < rest_m < 0.004
 
 
 def test_vertex_error_matches_the_same_pattern_point_across_triangulations(garment):
