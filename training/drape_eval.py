@@ -265,7 +265,8 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
         return float(np.nanmax(x)) * 1e3 if len(x) and np.isfinite(x).any() else math.nan
 
     return {"vertex error (cm)": float(err.mean()) * 100, "p95 vertex error (cm)": float(np.percentile(err, 95)) * 100,
-            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100, "CD (1e-3)": s.cd * 1e3, "HD": s.hd, "BCD": s.bcd, "seam gap before (mm)": largest(before),
+            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100,
+            "CD (1e-3)": s.cd * 1e3, "HD": s.hd, "BCD": s.bcd, "seam gap before (mm)": largest(before),
             "seam gap after (mm)": largest(after), "latency (ms)": result.timings.get("total", math.nan) * 1e3}
 
 
