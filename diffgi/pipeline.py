@@ -1,7 +1,7 @@
 """Generation pipelines: condition -> latent -> VAE decode -> GeometryImage -> DMS -> welded mesh.
 
 - :class:`DrapePipeline`: a drawn sewing pattern -> its draped garment (UNet-Tiny
-  on the pattern's exact TSDF). The decoded TSDF is replaced by the pattern's own
+  on the pattern's exact TSDF, and its panels' placement on the body). The decoded TSDF is replaced by the pattern's own
   (switchable), so the garment's edges are exactly the drawn edges; sewn edges
   are welded; local edits re-sample only inside a latent mask.
 - :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG).
@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,75 +30,11 @@ from diffgi.dms import extract
 from diffgi.geometry_image import GeometryImage, GIMeta
 from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
-from diffgi.models.gi_tensor import BODY_FRAME
 from diffgi.models.vae import DiffGIVAE
+from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
 
-CONFIG = "pipeline.json"
-TASKS = ("occupancy", "label", "image")
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """How a pipeline samples and decodes (stored as ``pipeline.json``)."""
-
-    task: str
-    steps: int = 4
-    method: str = "euler"
-    guidance: float = 1.0
-    condition: str = "tsdf"  # occupancy task: one of diffgi.models.conditioning.CONDITIONS
-    latent_shift: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
-    latent_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    labels: tuple[str, ...] = ()
-    resolution: int = 256
-    base_resolution: int = 1024
-    truncation: float = 15.0
-    frame_center: tuple[float, float, float] = BODY_FRAME[0]
-    frame_scale: float = BODY_FRAME[1]
-    vae: str = "vae"  # the VAE folder, relative to the pipeline folder (pipelines may share one)
-
-    def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"unknown pipeline task {self.task!r}; choose {', '.join(TASKS)}")
-        if self.steps < 1:
-            raise ValueError(f"steps must be at least 1, got {self.steps}")
-        from diffgi.models.conditioning import CONDITIONS
-
-        if self.condition not in CONDITIONS:
-            raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
-
-    @classmethod
-    def from_json(cls, text: str) -> PipelineConfig:
-        d = json.loads(text)
-        d.pop("pipeline", None)
-        for key in ("latent_shift", "latent_scale", "labels", "frame_center"):
-            if key in d:
-                d[key] = tuple(d[key])
-        return cls(**d)
-
-
-@dataclass
-class GarmentResult:
-    """A generated garment.
-
-    Attributes:
-        mesh: the garment (metres, Y up), one group per panel; UVs are pattern
-            centimetres for a drape, canvas ``[0, 1]`` otherwise.
-        gi: the decoded geometry image (positions in metres).
-        latent: ``(1, 4, h, w)`` the normalised latent (for local edits).
-        layout: the chart layout the garment was made in.
-        timings: seconds per stage (``sampling``, ``decode``, ``dms``, ``weld``, ``collide``, ``total``).
-        seam_gap: per-seam maximum 3D gap in metres before welding (empty if none).
-        pushed_out: vertices moved out of the mannequin (drapes with ``collide``).
-    """
-
-    mesh: UVMesh
-    gi: GeometryImage
-    latent: torch.Tensor
-    layout: Layout | None
-    timings: dict[str, float] = field(default_factory=dict)
-    seam_gap: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    pushed_out: int = 0
-
+__all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
+           "PipelineConfig", "default_weights"]
 
 class _Pipeline:
     """Shared: the folder format, the sampler call and the decoding of a latent."""
@@ -174,8 +110,7 @@ class _Pipeline:
         """``(1, 4, h, w)`` the normalised latent (posterior mean) of a geometry image, in this pipeline's
         position frame: the inverse of the decoding, e.g. for ``DrapePipeline(latent=...)``."""
         c = self.config
-        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
-        x = np.concatenate([(gi.position - center) / np.float32(c.frame_scale), gi.tsdf[None] / gi.meta.truncation])
+        x = np.concatenate([self._to_frame(gi.position), gi.tsdf[None] / gi.meta.truncation])
         mean = self.vae.encode(torch.from_numpy(x.astype(np.float32))[None]).mean
         shift = torch.tensor(c.latent_shift, dtype=mean.dtype).view(1, -1, 1, 1)
         scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
@@ -192,6 +127,12 @@ class _Pipeline:
         c = self.config
         center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
         return x[:3].numpy().astype(np.float32) * np.float32(c.frame_scale) + center
+
+    def _to_frame(self, p_3rr: np.ndarray) -> np.ndarray:
+        """Metres ``(3, R, R)`` -> the VAE's position frame: the inverse of :meth:`_positions`."""
+        c = self.config
+        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+        return ((p_3rr - center) / np.float32(c.frame_scale)).astype(np.float32)
 
     def _meta(self, layout: Layout | None, seams: tuple[dict, ...], source: str) -> GIMeta:
         c = self.config
@@ -379,9 +320,7 @@ class DrapePipeline(_Pipeline):
         m = torch.from_numpy(np.clip(tsdf / c.truncation, -1, 1).astype(np.float32))[None, None]
         placement = None
         if c.condition == "tsdf+placement":
-            center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
-            placement = torch.from_numpy((placement_map(pattern, layout, chart) - center) / np.float32(c.frame_scale))
-            placement = placement[None]
+            placement = torch.from_numpy(self._to_frame(placement_map(pattern, layout, chart)))[None]
         return pattern_condition(m, c.condition, placement), tsdf, chart, layout
 
     def edit_mask(self, charts: list[np.ndarray], panels: list[int], grow: int = 1) -> torch.Tensor:

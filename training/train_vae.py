@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from diffgi.models.vae import LAYOUTS, DiffGIVAE
+from diffgi.models.vae import ENCODER_PREFIXES, LAYOUTS, DiffGIVAE
 from diffgi.models.vae_loss import extract_meshes, target_normals, vae_loss
 from training import recon
 from training.common import distributed
@@ -86,9 +86,9 @@ def frozen_parameters(vae: DiffGIVAE, freeze: str) -> list[torch.nn.Parameter]:
     """
     if freeze not in ("", "encoder"):
         raise ValueError(f"train.freeze {freeze!r}: choose '' (train everything) or 'encoder'")
-    if freeze == "encoder":
-        vae.ae.encoder.requires_grad_(False)
-        vae.ae.quant_conv.requires_grad_(False)
+    for name, p in vae.named_parameters():
+        if freeze == "encoder" and name.startswith(ENCODER_PREFIXES):
+            p.requires_grad_(False)
     return [p for p in vae.parameters() if p.requires_grad]
 
 

@@ -18,6 +18,8 @@ from torch import nn
 
 from diffgi.models.serial import SerialMixin
 
+# the parameters that make the latents (the rest is the decoder): frozen to train the decoder alone
+ENCODER_PREFIXES = ("ae.encoder.", "ae.quant_conv.")
 LAYOUTS: dict[str, dict] = {
     "sd15": {"block_out_channels": [128, 256, 512, 512], "layers_per_block": 2, "norm_num_groups": 32},
     "small": {"block_out_channels": [16, 48, 96, 128], "layers_per_block": 1, "norm_num_groups": 8},

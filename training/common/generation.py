@@ -24,7 +24,7 @@ from diffgi.flow import noise_like, sample
 from diffgi.models.conditioning import CONDITION_CHANNELS, DinoEncoder, LabelVocabulary, pattern_condition
 from diffgi.models.dit import ImageDiT, LabelDiT, dit_from_preset
 from diffgi.models.unet import UNetTiny, unet_from_preset
-from diffgi.models.vae import DiffGIVAE
+from diffgi.models.vae import ENCODER_PREFIXES, DiffGIVAE
 
 TASKS = ("label", "image", "occupancy")
 DEFAULT_PRESETS = {"label": "DiT-B/2", "image": "DiT-L/2", "occupancy": "UNet-Tiny"}
@@ -205,9 +205,6 @@ class Generator:
         if cond_b1rr is not None:
             x[:, 3:4] = cond_b1rr.to(x.device, x.dtype)
         return x
-
-
-ENCODER_PREFIXES = ("ae.encoder.", "ae.quant_conv.")
 
 
 def same_encoder(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
