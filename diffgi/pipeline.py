@@ -93,9 +93,10 @@ class _Pipeline:
         return cls(vae, generator, config)
 
     # -- stages ----------------------------------------------------------------------------------------------
-    def _noise(self, seed: int) -> torch.Tensor:
+    def _noise(self, seed: int, count: int = 1) -> torch.Tensor:
+        """``(count, 4, h, w)`` noise from one seed; its first row is the noise of ``count = 1``."""
         h = self.config.resolution // 8
-        return flow.noise_like((1, 4, h, h), seed)
+        return flow.noise_like((count, 4, h, h), seed)
 
     @torch.no_grad()
     def _sample(self, noise: torch.Tensor, cond: dict, uncond: dict | None, steps: int | None,
@@ -342,7 +343,8 @@ class DrapePipeline(_Pipeline):
 
         Args:
             pattern: a :class:`~diffgi.garment.pattern.Pattern`.
-            seed: the noise seed (the same seed gives the same garment).
+            seed: the noise seed (the same seed gives the same garment). With ``config.ensemble = k``
+                the latent is the mean of ``k`` samples whose noise comes from this one seed.
             steps: sampler steps (default the pipeline's).
             exact_boundary: replace the decoded TSDF by the pattern's exact one.
             weld: weld the sewn edges into one connected mesh.
@@ -374,7 +376,8 @@ class DrapePipeline(_Pipeline):
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
-            noise = self._noise(seed)
+            k = self.config.ensemble
+            noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
                 names = pattern.panel_names
@@ -382,7 +385,13 @@ class DrapePipeline(_Pipeline):
                                       [names.index(p) for p in edit.panels if p in names])
                 reference = edit.previous.latent
             t = _timed(timings, "condition", t0)
-            z = self._sample(noise, {"occupancy": cond}, None, steps, mask, reference)
+            z = self._sample(noise, {"occupancy": cond.expand(k, -1, -1, -1)}, None, steps,
+                             None if mask is None else mask.expand(k, -1, -1, -1),
+                             None if reference is None else reference.expand(k, -1, -1, -1))
+            if k > 1:  # the mean of the samples: the drape is one garment, not a distribution of them
+                z = z.mean(0, keepdim=True)
+                if mask is not None:  # held cells stay the previous latent bit for bit
+                    z = torch.where(mask == 0, reference, z)
         t = _timed(timings, "sampling", t)
         x = self._decode(z)
         t = _timed(timings, "decode", t)

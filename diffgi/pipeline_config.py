@@ -35,12 +35,15 @@ class PipelineConfig:
     frame_center: tuple[float, float, float] = BODY_FRAME[0]
     frame_scale: float = BODY_FRAME[1]
     vae: str = "vae"  # the VAE folder, relative to the pipeline folder (pipelines may share one)
+    ensemble: int = 1  # drape: the latent is the mean of this many samples drawn from one seed (one batch)
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise ValueError(f"unknown pipeline task {self.task!r}; choose {', '.join(TASKS)}")
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
+        if self.ensemble < 1:
+            raise ValueError(f"ensemble must be at least 1 sample, got {self.ensemble}")
         from diffgi.models.conditioning import CONDITIONS
 
         if self.condition not in CONDITIONS:

@@ -14,6 +14,7 @@ edges of a (welded) mesh, :func:`score_drape` gathers one garment's row and
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -316,13 +317,15 @@ def encoded_drape(pipe, folder: Path, pattern, seed: int = 0):
 
 def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", limit: int = 0, seed: int = 0,
                    steps: int | None = None, samples: int = 100_000, progress: bool = True,
-                   encoded: bool = False) -> tuple[dict[str, float], list[dict[str, float]]]:
+                   encoded: bool = False,
+                   ensemble: int | None = None) -> tuple[dict[str, float], list[dict[str, float]]]:
     """Drape every garment of a split with a pipeline folder; the means and the per-garment rows.
 
     Garment ``i`` uses noise seed ``seed + i``. One drape of a template pattern runs first, untimed,
     so the latency is that of a warm pipeline (it still includes the mesh plan of each new pattern).
     With ``encoded`` every garment is made by :func:`encoded_drape` instead (the VAE's share of the
-    error; needs the dataset's ``gi.exr``).
+    error; needs the dataset's ``gi.exr``). ``ensemble`` overrides the pipeline's number of samples
+    averaged per drape (``PipelineConfig.ensemble``).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -337,6 +340,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     from training.recon import mean_scores
 
     pipe = DrapePipeline.from_pretrained(pipeline)
+    if ensemble is not None:
+        pipe.config = replace(pipe.config, ensemble=ensemble)
     garments = held_out(data, split, limit)
     pipe(templates.make("skirt"), seed=seed, steps=steps)  # warm-up
     rows = []

@@ -288,14 +288,18 @@ def _main_drape(args: argparse.Namespace) -> int:
     try:
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps must be at least 1, got {args.steps}")
+        if args.ensemble is not None and args.ensemble < 1:
+            raise ValueError(f"--ensemble must be at least 1, got {args.ensemble}")
         means, _ = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
-                                             args.samples)
+                                             args.samples, ensemble=args.ensemble)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
                                              args.samples, encoded=True)[0] if args.encoded else None)
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2
     steps = f"{args.steps} steps" if args.steps else "the pipeline's steps"
+    if args.ensemble:
+        steps += f", mean of {args.ensemble} samples"
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
     if ceiling is not None:
@@ -333,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     gen.add_argument("--features", type=Path, help="a local DINOv2 folder: FID/KID of the label samples")
     gen.add_argument("--encoded", action="store_true",
                      help="drape: also score the physics drapes encoded and decoded by the pipeline (no sampling)")
+    gen.add_argument("--ensemble", type=int, help="drape: samples averaged per garment (default the pipeline's)")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")
     gen.add_argument("--dino", type=Path, help="the DINOv2 folder, if not where the generator's checkpoint says")
     args = parser.parse_args(argv)

@@ -32,8 +32,10 @@ PIPELINES = {"occupancy": DrapePipeline, "label": LabelPipeline, "image": ImageP
 
 def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int = 4, method: str = "euler",
            guidance: float = 1.0, vae: str | os.PathLike[str] | None = None,
-           shared_vae: str | os.PathLike[str] | None = None) -> Path:
+           shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1) -> Path:
     """Write the pipeline of a generator run to ``out``; returns ``out``.
+
+    ``ensemble``: a drape pipeline's samples averaged per drape (``PipelineConfig.ensemble``).
 
     ``shared_vae``: a VAE folder outside ``out`` that the pipeline records relative to itself.
 
@@ -52,7 +54,8 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
     config = PipelineConfig(task=gen.task, steps=steps, method=method, guidance=guidance, condition=gen.condition,
                             latent_shift=tuple(gen.shift.flatten().tolist()),
                             latent_scale=tuple(gen.scale.flatten().tolist()), labels=tuple(gen.labels.names),
-                            resolution=int(gen.info["resolution"]), frame_center=tuple(center), frame_scale=scale)
+                            resolution=int(gen.info["resolution"]), frame_center=tuple(center), frame_scale=scale,
+                            ensemble=ensemble)
     cls = PIPELINES[gen.task]
     pipe = cls(gen.vae, gen.model, config, gen.dino) if gen.task == "image" else cls(gen.vae, gen.model, config)
     out = Path(out)
@@ -95,9 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vae", type=Path, help="the VAE folder, if it moved since training, or one with the same "
                         "encoder (a decoder trained on with train.freeze = 'encoder')")
     parser.add_argument("--shared-vae", type=Path, help="write the VAE to this folder (shared by several pipelines)")
+    parser.add_argument("--ensemble", type=int, default=1, help="drape: samples averaged per drape (one batch)")
     args = parser.parse_args(argv)
     try:
-        out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae)
+        out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae,
+                     args.ensemble)
     except (ValueError, FileNotFoundError) as exc:
         print(f"export_pipeline: error: {exc}", file=sys.stderr)
         return 2

@@ -19,7 +19,27 @@ from dataclasses import dataclass, replace
 
 from diffgi.garment.pattern import Pattern
 
-DRAPE_NICE = 10  # the drape process's niceness above the GUI's (POSIX): the GUI wins the CPU when they compete
+DRAPE_NICE = 10  # the drape process's niceness above the GUI's where the idle class is not available (POSIX)
+
+
+def lower_priority() -> str:
+    """Put the calling process below every ordinary one in the CPU scheduler; what it did, in words.
+
+    Linux: the ``SCHED_IDLE`` class, so the GUI process and the X server preempt the drape the
+    moment they wake up and it only runs on a CPU they leave. Elsewhere on POSIX: niceness
+    :data:`DRAPE_NICE`. ``DIFFGI_DRAPE_SCHED=nice`` chooses the niceness on Linux too.
+    """
+    idle = getattr(os, "SCHED_IDLE", None)
+    if idle is not None and os.environ.get("DIFFGI_DRAPE_SCHED", "idle") != "nice":
+        try:
+            os.sched_setscheduler(0, idle, os.sched_param(0))
+            return "SCHED_IDLE"
+        except OSError:
+            pass
+    if hasattr(os, "nice"):
+        os.nice(DRAPE_NICE)
+        return f"nice {DRAPE_NICE}"
+    return "unchanged"
 
 
 @dataclass(frozen=True)
@@ -160,8 +180,7 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
 
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints where the drape process is (for a drape that hangs)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
-    if hasattr(os, "nice"):
-        os.nice(DRAPE_NICE)  # the GUI process wins the CPU when they compete for it
+    lower_priority()  # the GUI process wins the CPU when they compete for it
     torch.set_num_threads(max(1, int(torch_threads)))
     engine = DrapeEngine(factory)
     while True:

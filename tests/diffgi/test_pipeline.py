@@ -103,6 +103,30 @@ def test_sleeve_edit_keeps_the_rest(drape_pipe, tee):
     assert held < 0.25 * fresh, (held, fresh)
 
 
+def test_an_ensemble_drape_is_the_mean_of_its_samples(drape_pipe, tee):
+    """``ensemble = k``: the latent is the mean of the k samples of one seed's ``(k, 4, h, w)`` noise, the first
+    of which is the one-sample drape; a local edit still holds the rest of the garment bit for bit."""
+    from diffgi.pipeline import _with
+
+    body, design, pattern = tee
+    three = _with(drape_pipe, ensemble=3)
+    noise = three._noise(5, 3)
+    assert torch.equal(noise[:1], drape_pipe._noise(5))
+    cond = three.condition(pattern)[0]
+    alone = [drape_pipe._sample(noise[j:j + 1], {"occupancy": cond}, None, None) for j in range(3)]
+    mean = three(pattern, seed=5, weld=False)
+    assert torch.allclose(mean.latent, torch.stack(alone).mean(0), atol=1e-5)
+    assert torch.equal(drape_pipe(pattern, seed=5, weld=False).latent, alone[0])
+    assert not torch.allclose(mean.latent, alone[0], atol=1e-3)
+    shorter = templates.make("tee", body, dataclasses.replace(design, sleeve_length=design.sleeve_length - 6))
+    sleeves = tuple(n for n in pattern.panel_names if "sleeve" in n)
+    edited = three(shorter, seed=5, weld=False, edit=Edit(mean, sleeves))
+    keep = three.edit_mask([edited.gi.chart, mean.gi.chart], [pattern.panel_names.index(n) for n in sleeves])[0, 0] == 0
+    assert keep.any() and torch.equal(edited.latent[0][:, keep], mean.latent[0][:, keep])
+    with pytest.raises(ValueError, match="ensemble"):
+        PipelineConfig(task="occupancy", ensemble=0)
+
+
 def test_layout_kept_only_when_the_edit_fits(tee):
     body, design, pattern = tee
     layout = pattern_layout(pattern, 1024)

@@ -104,6 +104,18 @@ def test_evaluate_task_drape_prints_the_table(pipe_folder, data, tmp_path, capsy
     assert float(row["vertex error (cm)"]) > 1.5 and "NOT met" in text  # random weights miss the target
 
 
+def test_evaluate_task_drape_can_average_samples(pipe_folder, data, capsys):
+    """``--ensemble k`` scores the pipeline with ``PipelineConfig.ensemble = k`` (a different garment)."""
+    one, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False)
+    two, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False, ensemble=2)
+    assert one["garments"] == two["garments"] == 2 and one["vertex error (cm)"] != two["vertex error (cm)"]
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--ensemble", "2",
+                        "--samples", "2000"])
+    assert rc == 0 and "mean of 2 samples" in capsys.readouterr().out
+    assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--ensemble", "0"]) == 2
+    assert "--ensemble must be at least 1" in capsys.readouterr().err
+
+
 def test_encoded_drapes_score_the_vae_alone(pipe_folder, data, capsys):
     """``--encoded``: the physics drape's own geometry image goes through the VAE, no sampling."""
     pipe = DrapePipeline.from_pretrained(pipe_folder)

@@ -288,6 +288,8 @@ def test_an_isolated_drape_runs_in_its_own_process_and_matches_the_same_weights_
     request, result = blocker.args
     pid = service.worker_pid
     assert pid is not None and pid != os.getpid() and service._pipeline is None  # no pipeline in this process
+    if hasattr(os, "SCHED_IDLE"):  # below every ordinary process: the GUI and the X server preempt it at once
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE
     assert got["threads"] == [True] and len(got["ready"]) == 1 and "UNetTiny, 256 px" in got["ready"][0]
     here = DrapePipeline.from_pretrained(tiny_folder)(skirt_pattern, seed=3, collide=False)
     assert result.mesh.group_names == here.mesh.group_names
@@ -334,3 +336,23 @@ def test_an_isolated_service_reports_weights_it_cannot_load(qtbot, make_service,
 def test_an_isolated_service_needs_a_picklable_factory(qapp):
     with pytest.raises(ValueError, match="picklable"):
         DrapeService(lambda: None, isolate=True)
+
+
+@pytest.mark.parametrize("choice", ["idle", "nice"])
+def test_the_drape_process_lowers_its_own_priority(choice):
+    """``lower_priority`` in a fresh process: the idle class on Linux, or niceness when asked (or elsewhere)."""
+    import subprocess
+    import sys
+
+    code = ("import os; from app.ui.drape_engine import lower_priority; done = lower_priority(); "
+            "print(done, os.sched_getscheduler(0) if hasattr(os, 'sched_getscheduler') else -1, os.nice(0))")
+    env = {**os.environ, "DIFFGI_DRAPE_SCHED": choice}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
+                         timeout=60).stdout.split()
+    before = os.nice(0)
+    if choice == "idle" and hasattr(os, "SCHED_IDLE"):
+        assert out[0] == "SCHED_IDLE" and int(out[1]) == os.SCHED_IDLE and int(out[2]) == before
+    else:
+        from app.ui.drape_engine import DRAPE_NICE
+
+        assert out[:2] == ["nice", str(DRAPE_NICE)] and int(out[-1]) == min(19, before + DRAPE_NICE)
