@@ -14,6 +14,7 @@ process to GUI side: ``("loaded", description, made now)``, ``("load_failed", me
 from __future__ import annotations
 
 import os
+import pickle
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -40,6 +41,21 @@ def lower_priority() -> str:
         os.nice(DRAPE_NICE)
         return f"nice {DRAPE_NICE}"
     return "unchanged"
+
+
+def send(conn, msg: tuple) -> None:
+    """Send a message down a drape pipe, by value.
+
+    A plain pickle, not the pipe's own ``send``: that one hands torch tensors over as shared memory
+    (torch registers that with multiprocessing), so taking a result in would block the GUI process's
+    worker thread on a socket to a resource-sharing thread of the (lowest-priority) drape process.
+    """
+    conn.send_bytes(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def receive(conn) -> tuple:
+    """The next message :func:`send` put down a drape pipe (blocks; ``EOFError`` when the other end closed)."""
+    return pickle.loads(conn.recv_bytes())
 
 
 @dataclass(frozen=True)
@@ -185,7 +201,7 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
     engine = DrapeEngine(factory)
     while True:
         try:
-            msg = conn.recv()
+            msg = receive(conn)
         except (EOFError, OSError):  # the GUI process went away
             return
         kind = msg[0]
@@ -195,17 +211,17 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
             try:
                 pipeline, made = engine.load()
             except Exception as exc:  # noqa: BLE001 (reported; the next message tries again)
-                conn.send(("load_failed", message(exc)) if kind == "load" else ("failed", msg[1], message(exc)))
+                send(conn, ("load_failed", message(exc)) if kind == "load" else ("failed", msg[1], message(exc)))
                 continue
             if made or kind == "load":  # a load is always answered; a drape says so only when it loaded
-                conn.send(("loaded", describe(pipeline), made))
+                send(conn, ("loaded", describe(pipeline), made))
         if kind == "drape":
             try:
                 request, result = engine.drape(msg[1])
             except Exception as exc:  # noqa: BLE001 (any failure is reported; the process lives on)
-                conn.send(("failed", msg[1], message(exc)))
+                send(conn, ("failed", msg[1], message(exc)))
             else:
-                conn.send(("done", request, result))
+                send(conn, ("done", request, result))
 
 
 def worker_threads() -> int:

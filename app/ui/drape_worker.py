@@ -41,6 +41,8 @@ from app.ui.drape_engine import (
     describe,
     message,
     nothing_left,
+    receive,
+    send,
     serve,
     worker_threads,
 )
@@ -112,12 +114,12 @@ class ProcessEngine:
         self._ensure()
         conn, proc = self._conn, self._proc
         try:
-            conn.send(msg)
+            send(conn, msg)
             while True:
                 while not conn.poll(POLL_S):  # a process that hangs up without closing its pipe still ends this
                     if not proc.is_alive():
                         raise EOFError("the drape process ended")
-                reply = conn.recv()
+                reply = receive(conn)
                 if reply[0] != "loaded":
                     return reply
                 if reply[2]:
@@ -152,7 +154,7 @@ class ProcessEngine:
         if proc is None:
             return
         try:
-            conn.send(("stop",))
+            send(conn, ("stop",))
         except (OSError, ValueError):
             pass
         proc.join(2.0)

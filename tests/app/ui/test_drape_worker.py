@@ -356,3 +356,22 @@ def test_the_drape_process_lowers_its_own_priority(choice):
         from app.ui.drape_engine import DRAPE_NICE
 
         assert out[:2] == ["nice", str(DRAPE_NICE)] and int(out[-1]) == min(19, before + DRAPE_NICE)
+
+
+def test_drape_messages_carry_tensors_by_value():
+    """The pipe's own ``send`` would hand a tensor over as shared memory through a resource-sharing thread of the
+    sending process; the drape pipe's messages hold their bytes."""
+    import multiprocessing
+
+    from app.ui.drape_engine import receive, send
+
+    mine, theirs = multiprocessing.Pipe()
+    latent = torch.arange(12.0).reshape(1, 3, 2, 2)
+    send(theirs, ("done", {"latent": latent}))
+    kind, got = receive(mine)
+    assert kind == "done" and torch.equal(got["latent"], latent) and not got["latent"].is_shared()
+    theirs.send(("done", {"latent": latent}))  # the pipe's own pickler, for contrast
+    assert mine.recv()[1]["latent"].is_shared()
+    theirs.close()
+    with pytest.raises(EOFError):
+        receive(mine)
