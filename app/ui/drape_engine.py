@@ -94,8 +94,9 @@ def describe(pipeline) -> str:
     generator = getattr(pipeline, "generator", None)
     if config is None or generator is None:
         return f"drape model ready ({type(pipeline).__name__})"
+    mean = f", mean of {config.ensemble} samples" if getattr(config, "ensemble", 1) > 1 else ""
     return (f"drape model ready: {type(generator).__name__}, {config.resolution} px, "
-            f"{config.steps} {config.method} steps")
+            f"{config.steps} {config.method} steps{mean}")
 
 
 def nothing_left(pattern: Pattern, skipped: dict[str, str]) -> str:

@@ -375,3 +375,11 @@ def test_drape_messages_carry_tensors_by_value():
     theirs.close()
     with pytest.raises(EOFError):
         receive(mine)
+
+
+def test_the_status_line_names_the_samples_averaged(tiny_pipe):
+    from app.ui.drape_engine import describe
+    from diffgi.pipeline import _with
+
+    assert "samples" not in describe(tiny_pipe)
+    assert describe(_with(tiny_pipe, ensemble=3)).endswith(f"{tiny_pipe.config.steps} euler steps, mean of 3 samples")
