@@ -247,10 +247,10 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studi
     assert w.project == final and w.undo.count() == 201
     assert drapes <= 20  # coalesced: far fewer drapes than edits
     assert w.drapes.worker_pid not in (None, os.getpid())  # the drapes ran in the drape process
-    # The target is 50 ms for every gap; quiet 2-core runs measure 28-46 ms, but about one run in ten has one gap
-    # of 50-120 ms with no garbage collection, drape arrival or 3D frame in it (the OS scheduling Xvfb, the drape
-    # process and this one). So every tick but the slowest 1% must meet the target, and no gap may reach 250 ms
-    # (a drape on the GUI thread would stall it for 500 ms or more).
+    # The target is 50 ms for every gap: quiet 2-core runs measure 20-31 ms alone and 26-42 ms inside the suite
+    # (an edit alone costs this thread about 24 ms), but with more runnable work than cores the OS still hands out
+    # gaps of 50-190 ms (docs/results.md). So every tick but the slowest 1% must meet the target, and no gap may
+    # reach 250 ms (a drape on the GUI thread would stall it for 500 ms or more).
     assert np.percentile(gaps_ms[~spans], 99) < 50.0
     assert edit_stall < 250.0
 
