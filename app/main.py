@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import functools
 import multiprocessing
+import os
 import sys
 from pathlib import Path
 
@@ -56,7 +57,9 @@ def main(argv: list[str] | None = None) -> int:
         from diffgi.pipeline import DrapePipeline
 
         factory = functools.partial(DrapePipeline.from_pretrained, args.weights.resolve())
-    window = StudioWindow(factory)
+    # DIFFGI_STUDIO_NATIVE_VIEW=0: the 3D view in the main window's surface (for platforms where a native child
+    # window misbehaves; edits then cost the GUI thread about twice as much)
+    window = StudioWindow(factory, native_view=os.environ.get("DIFFGI_STUDIO_NATIVE_VIEW", "1") != "0")
     batch = args.quit or args.screenshot is not None
     if args.file is not None:
         try:

@@ -9,10 +9,12 @@ while the next burst is edited. The longest gap between ticks is the longest
 time the event loop stalled. Gaps that span showing a drape in the 3D view are
 counted apart: that frame is the OpenGL driver's (software Mesa under Xvfb).
 It prints the edits, the drapes the worker ran for them (coalesced, latest
-wins), the longest stalls and the drape latency, first with the drape in its
-own process (the app's default), then, as the reference in the same run, on a
-worker thread of the GUI process. Latency reference: the same pipeline draping
-the final pattern directly. Target: no stall over 50 ms.
+wins), the longest stalls, what one edit costs the GUI thread (the edit and the
+repaint it causes, median of 40) and the drape latency: first as the app runs
+(the drape in its own process, the 3D view in a native child window), then, as
+references in the same run, with the 3D view in the window's own surface and
+with the drape on a worker thread of the GUI process. Latency reference: the
+same pipeline draping the final pattern directly. Target: no stall over 50 ms.
 """
 
 from __future__ import annotations
@@ -45,9 +47,11 @@ def main() -> None:
     weights = args.weights.resolve() if args.weights is not None else None
     pipe = DrapePipeline.from_pretrained(weights)
     results = {}
-    for mode, isolate in (("drape process", True), ("worker thread (reference)", False)):
+    modes = (("drape process", True, True), ("3D view in the window's surface (reference)", True, False),
+             ("worker thread (reference)", False, True))
+    for mode, isolate, native_view in modes:
         factory = functools.partial(DrapePipeline.from_pretrained, weights) if isolate else (lambda: pipe)
-        results[mode] = burst(qapp, StudioWindow(factory, isolate=isolate), args.edits)
+        results[mode] = burst(qapp, StudioWindow(factory, isolate=isolate, native_view=native_view), args.edits)
     torch.set_num_threads(worker_threads())
     t0 = time.perf_counter()
     pipe(results["drape process"]["pattern"], seed=0)
@@ -57,11 +61,16 @@ def main() -> None:
               f"({r['superseded']} superseded requests in all)")
         print(f"  longest event-loop stall while editing and draping: {r['stall']:.1f} ms "
               f"(p99 {r['p99']:.1f} ms); target <= 50 ms: {'met' if r['stall'] <= 50 else 'missed'}")
+        print(f"  an edit costs the GUI thread {r['edit']:.1f} ms (median of 40, the repaint included)")
         print(f"  showing a drape in the 3D view: {', '.join(f'{x:.0f}' for x in r['shows'])} ms")
         print(f"  drape latency in the app: first {r['first']:.0f} ms, after the burst {r['last']:.0f} ms "
               f"({r['last'] / direct:.2f}x the same pipeline called directly, {direct:.0f} ms, plan cached)")
-    a, b = results["drape process"]["stall"], results["worker thread (reference)"]["stall"]
-    print(f"longest stall, drape process / worker thread: {a:.1f} / {b:.1f} ms = {a / b:.2f}x")
+    app_run = results["drape process"]
+    for mode, _, _ in modes[1:]:
+        ref = results[mode]
+        print(f"as the app runs / {mode}: longest stall {app_run['stall']:.1f} / {ref['stall']:.1f} ms = "
+              f"{app_run['stall'] / ref['stall']:.2f}x; an edit {app_run['edit']:.1f} / {ref['edit']:.1f} ms = "
+              f"{app_run['edit'] / ref['edit']:.2f}x")
 
 
 def burst(qapp, w, n_edits: int) -> dict:
@@ -107,6 +116,13 @@ def burst(qapp, w, n_edits: int) -> dict:
     out = {"drapes": w.drapes.completed - done0, "superseded": w.drapes.superseded, "stall": gaps[~spans].max(),
            "p99": np.percentile(gaps[~spans], 99), "shows": [(e - s) * 1e3 for s, e in shows], "first": first_ms,
            "last": w.last_result.timings["total"] * 1e3, "pattern": w.project.pattern}
+    cost = []  # one edit and the repaint it causes, on the GUI thread (the drape it asks for comes after the loop)
+    for k in range(45):
+        t0 = time.perf_counter()
+        w.commit(edits.move_vertex(w.project, "front", i, (20.0 - 0.01 * (k + 1), 62.0)), f"cost {k}")
+        qapp.processEvents()
+        cost.append(time.perf_counter() - t0)
+    out["edit"] = float(np.median(cost[5:])) * 1e3
     w.drapes.shutdown()
     w.close()
     return out

@@ -13,6 +13,7 @@ process to GUI side: ``("loaded", description, made now)``, ``("load_failed", me
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 from collections.abc import Callable
@@ -23,22 +24,36 @@ from diffgi.garment.pattern import Pattern
 DRAPE_NICE = 10  # the drape process's niceness above the GUI's where the idle class is not available (POSIX)
 
 
+def process_threads() -> list[int]:
+    """The native ids of this process's threads (Linux); ``[0]``, the calling thread, elsewhere."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [0]
+
+
 def lower_priority() -> str:
-    """Put the calling process below every ordinary one in the CPU scheduler; what it did, in words.
+    """Put every thread of the calling process below every ordinary one in the CPU scheduler; what it did, in words.
 
     Linux: the ``SCHED_IDLE`` class, so the GUI process and the X server preempt the drape the
     moment they wake up and it only runs on a CPU they leave. Elsewhere on POSIX: niceness
-    :data:`DRAPE_NICE`. ``DIFFGI_DRAPE_SCHED=nice`` chooses the niceness on Linux too.
+    :data:`DRAPE_NICE`. ``DIFFGI_DRAPE_SCHED=nice`` chooses the niceness on Linux too. Both are
+    per thread on Linux: the threads that imports started before this call (torch's among them)
+    are moved too, and threads started later inherit the setting.
     """
+    threads = process_threads()
     idle = getattr(os, "SCHED_IDLE", None)
     if idle is not None and os.environ.get("DIFFGI_DRAPE_SCHED", "idle") != "nice":
         try:
-            os.sched_setscheduler(0, idle, os.sched_param(0))
+            for tid in threads:
+                os.sched_setscheduler(tid, idle, os.sched_param(0))
             return "SCHED_IDLE"
         except OSError:
             pass
-    if hasattr(os, "nice"):
-        os.nice(DRAPE_NICE)
+    if hasattr(os, "setpriority"):
+        for tid in threads:
+            with contextlib.suppress(OSError):  # a thread that has ended since the listing
+                os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + DRAPE_NICE))
         return f"nice {DRAPE_NICE}"
     return "unchanged"
 

@@ -40,6 +40,8 @@ class StudioWindow(FileActions, QMainWindow):
     With ``isolate`` (the default) the drape runs in a process of its own and ``pipeline_factory``
     must be picklable (a module-level function or :func:`functools.partial`); ``isolate=False``
     drapes on a worker thread of this process (:class:`~app.ui.drape_worker.DrapeService`).
+    ``native_view=False`` keeps the 3D view in the main window's surface instead of a native child window of
+    its own (slower edits; for platforms where native child windows misbehave).
     """
 
     drape_done = Signal(object)  # the GarmentResult now shown
@@ -47,7 +49,7 @@ class StudioWindow(FileActions, QMainWindow):
     project_applied = Signal()
 
     def __init__(self, pipeline_factory: Callable | None = None, autosave_ms: int = AUTOSAVE_MS,
-                 parent: QWidget | None = None, isolate: bool = True) -> None:
+                 parent: QWidget | None = None, isolate: bool = True, native_view: bool = True) -> None:
         super().__init__(parent)
         from app.ui.canvas import PatternCanvas
         from app.ui.drape_worker import DrapeService
@@ -67,6 +69,15 @@ class StudioWindow(FileActions, QMainWindow):
         split.addWidget(self.viewport)
         split.setSizes([700, 600])
         self.setCentralWidget(split)
+        if native_view:
+            # The 3D view in a native child window of its own. pyvistaqt's interactor is a QOpenGLWidget, and Qt
+            # composes a window that holds one through OpenGL (software Mesa on many machines): every repaint of
+            # the canvas, the docks and the status bar went through it, more than half of what an edit costs this
+            # thread. In a native child the view is composed alone and the rest of the window is flushed as plain
+            # pixels: an edit costs 9 ms instead of 22 (docs/results.md). Set once the viewport is in the window:
+            # set while it was parentless, Qt painted the view once before its framebuffer existed.
+            self.viewport.setAttribute(Qt.WidgetAttribute.WA_DontCreateNativeAncestors)
+            self.viewport.setAttribute(Qt.WidgetAttribute.WA_NativeWindow)
         self.panels, self.properties, self.seams = PanelList(), PanelProperties(), SeamList()
         docks = {}
         for title, widget in (("Panels", self.panels), ("Seams", self.seams), ("Properties", self.properties)):

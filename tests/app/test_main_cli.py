@@ -18,19 +18,22 @@ from PIL import Image  # noqa: E402
 from app.ui.colours import panel_rgb  # noqa: E402
 
 
-def _run(*args, tmp_path):
-    env = {**os.environ, "DIFFGI_STUDIO_HOME": str(tmp_path / "home")}
+def _run(*args, tmp_path, **env_vars):
+    env = {**os.environ, "DIFFGI_STUDIO_HOME": str(tmp_path / "home"), **env_vars}
     return subprocess.run([sys.executable, "-m", "app.main", *map(str, args)], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=300)
 
 
-def test_screenshot_of_a_draped_pattern(tmp_path):
+@pytest.mark.parametrize("native_view", ["1", "0"])
+def test_screenshot_of_a_draped_pattern(tmp_path, native_view):
+    """The 3D view in a native child window (the default) and in the window's own surface."""
     weights = tmp_path / "pipe"
     tiny_drape_pipeline().save_pretrained(weights)
     png = tmp_path / "shot.png"
     r = _run(REPO / "resources" / "examples" / "patterns" / "skirt.json", "--weights", weights, "--screenshot", png,
-             "--quit", tmp_path=tmp_path)
+             "--quit", tmp_path=tmp_path, DIFFGI_STUDIO_NATIVE_VIEW=native_view)
     assert r.returncode == 0, r.stderr
+    assert "QOpenGLWidget" not in r.stderr
     img = np.asarray(Image.open(png).convert("RGB")).astype(int)
     assert img.shape[0] > 400 and img.shape[1] > 800
     assert img.reshape(-1, 3).std(axis=0).min() > 20  # not blank
@@ -38,6 +41,9 @@ def test_screenshot_of_a_draped_pattern(tmp_path):
     for k in range(2):
         near = np.abs(img - np.asarray(panel_rgb(k))).sum(axis=2) < 30
         assert near.sum() > 200, k
+    # and so is the 3D view: the shaded garment's coloured pixels on the right (background and mannequin are grey)
+    right = img[:, int(img.shape[1] * 0.65):]
+    assert ((right.max(axis=2) - right.min(axis=2)) > 80).sum() > 2000
 
 
 def test_bad_files_exit_2_with_one_line(tmp_path):

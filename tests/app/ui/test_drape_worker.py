@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import os
+import textwrap
 import threading
 from dataclasses import replace
 
@@ -289,7 +290,8 @@ def test_an_isolated_drape_runs_in_its_own_process_and_matches_the_same_weights_
     pid = service.worker_pid
     assert pid is not None and pid != os.getpid() and service._pipeline is None  # no pipeline in this process
     if hasattr(os, "SCHED_IDLE"):  # below every ordinary process: the GUI and the X server preempt it at once
-        assert os.sched_getscheduler(pid) == os.SCHED_IDLE
+        threads = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+        assert len(threads) > 1 and all(os.sched_getscheduler(t) == os.SCHED_IDLE for t in threads)
     assert got["threads"] == [True] and len(got["ready"]) == 1 and "UNetTiny, 256 px" in got["ready"][0]
     here = DrapePipeline.from_pretrained(tiny_folder)(skirt_pattern, seed=3, collide=False)
     assert result.mesh.group_names == here.mesh.group_names
@@ -344,18 +346,44 @@ def test_the_drape_process_lowers_its_own_priority(choice):
     import subprocess
     import sys
 
-    code = ("import os; from app.ui.drape_engine import lower_priority; done = lower_priority(); "
-            "print(done, os.sched_getscheduler(0) if hasattr(os, 'sched_getscheduler') else -1, os.nice(0))")
+    # a thread started before the call (as imports start them) is lowered too; one started after inherits
+    code = textwrap.dedent("""
+        import os, threading
+        from app.ui.drape_engine import lower_priority
+
+        def mine():  # this thread's scheduling class (-1 without one) and niceness
+            cls = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else -1
+            return [cls, os.getpriority(os.PRIO_PROCESS, threading.get_native_id())]
+
+        asked, told, seen = threading.Event(), threading.Event(), []
+        def early():
+            asked.wait(30)
+            seen.extend(mine())
+            told.set()
+        t = threading.Thread(target=early, daemon=True)
+        t.start()
+        done = lower_priority()
+        asked.set()
+        told.wait(30)
+        later = threading.Thread(target=lambda: seen.extend(mine()))
+        later.start()
+        later.join()
+        print(*mine(), *seen)
+        print(done)
+    """)
     env = {**os.environ, "DIFFGI_DRAPE_SCHED": choice}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
-                         timeout=60).stdout.split()
+                         timeout=60).stdout.splitlines()
     before = os.nice(0)
+    values, done = out[0].split(), out[1]
+    threads = [values[0:2], values[2:4], values[4:6]]  # (class, niceness): the calling, an earlier, a later thread
     if choice == "idle" and hasattr(os, "SCHED_IDLE"):
-        assert out[0] == "SCHED_IDLE" and int(out[1]) == os.SCHED_IDLE and int(out[2]) == before
+        assert done == "SCHED_IDLE" and threads == [[str(os.SCHED_IDLE), str(before)]] * 3
     else:
         from app.ui.drape_engine import DRAPE_NICE
 
-        assert out[:2] == ["nice", str(DRAPE_NICE)] and int(out[-1]) == min(19, before + DRAPE_NICE)
+        assert done == f"nice {DRAPE_NICE}"
+        assert [int(n) for _, n in threads] == [min(19, before + DRAPE_NICE)] * 3
 
 
 def test_drape_messages_carry_tensors_by_value():

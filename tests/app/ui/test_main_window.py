@@ -247,12 +247,33 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studi
     assert w.project == final and w.undo.count() == 201
     assert drapes <= 20  # coalesced: far fewer drapes than edits
     assert w.drapes.worker_pid not in (None, os.getpid())  # the drapes ran in the drape process
-    # The target is 50 ms for every gap: quiet 2-core runs measure 20-31 ms alone and 26-42 ms inside the suite
-    # (an edit alone costs this thread about 24 ms), but with more runnable work than cores the OS still hands out
-    # gaps of 50-190 ms (docs/results.md). So every tick but the slowest 1% must meet the target, and no gap may
-    # reach 250 ms (a drape on the GUI thread would stall it for 500 ms or more).
-    assert np.percentile(gaps_ms[~spans], 99) < 50.0
-    assert edit_stall < 250.0
+    # an edit costs this thread about 9 ms since the 3D view became a native child window (22 ms before), and quiet
+    # 2-core runs measure longest stalls of 15-40 ms (docs/results.md)
+    assert edit_stall < 50.0
+
+
+def test_the_3d_view_is_a_native_child_window_and_paints_without_warnings(qtbot, studio, qtlog):
+    """Only the 3D view is composed through OpenGL; the rest of the window is flushed as pixels."""
+    w = studio
+    w.new_from_template("skirt")
+    _draped(qtbot, w, lambda r: r.mesh.group_names == ["front", "back"])
+    assert w.viewport.testAttribute(Qt.WidgetAttribute.WA_NativeWindow)
+    assert w.viewport.internalWinId() not in (0, w.internalWinId())
+    assert not w.canvas.view.viewport().testAttribute(Qt.WidgetAttribute.WA_NativeWindow)
+    assert w.viewport.garment_faces > 0
+    image = w.viewport.screenshot()
+    assert image.reshape(-1, image.shape[-1]).std(axis=0).max() > 5  # a picture, not a blank frame
+    assert not [r.message for r in qtlog.records if "QOpenGLWidget" in r.message]
+
+
+def test_native_view_false_keeps_the_3d_view_in_the_window_surface(qtbot, tmp_path, monkeypatch, pipe):
+    monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
+    w = StudioWindow(lambda: pipe, isolate=False, native_view=False)
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    assert not w.viewport.testAttribute(Qt.WidgetAttribute.WA_NativeWindow) and w.viewport.internalWinId() == 0
+    w.close()
 
 
 def test_refine_with_physics_shows_the_cloth_result_and_can_be_cancelled(qtbot, studio):
