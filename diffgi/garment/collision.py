@@ -2,7 +2,9 @@
 
 :class:`BodyCollider` spreads ``samples`` points uniformly over a closed body
 mesh (outward-wound faces, as :func:`diffgi.garment.body.mannequin` makes
-them) and keeps them in a KD-tree with their face normals. A query point's
+them) and keeps them in a KD-tree (pykdtree: 2-3x faster than SciPy's for
+these queries, the same nearest samples; `benchmarks/bench_pipeline.py`) with
+their face normals. A query point's
 signed distance is its offset from the nearest sample along that sample's
 normal: negative inside. That is exact for a convex body and right for the
 mannequin except within about one sample spacing (``sqrt(area / samples)``,
@@ -35,7 +37,7 @@ class BodyCollider:
             ValueError: a body without faces, or ``samples < 1``.
         """
         import trimesh
-        from scipy.spatial import cKDTree
+        from pykdtree.kdtree import KDTree
 
         if len(body.faces_f3) == 0:
             raise ValueError("the body mesh has no faces")
@@ -43,9 +45,16 @@ class BodyCollider:
             raise ValueError(f"samples must be at least 1, got {samples}")
         tm = trimesh.Trimesh(body.verts_v3, body.faces_f3, process=False)
         surface_s3, face_s = trimesh.sample.sample_surface(tm, samples, seed=seed)
-        self.points_s3 = np.asarray(surface_s3, dtype=np.float64)
+        self.points_s3 = np.ascontiguousarray(surface_s3, dtype=np.float64)
         self.normals_s3 = np.asarray(tm.face_normals[face_s], dtype=np.float64)
-        self._tree = cKDTree(self.points_s3)
+        self._tree = KDTree(self.points_s3)
+
+    def _nearest(self, points_p3: np.ndarray) -> np.ndarray:
+        """``(P,)`` index of the body sample nearest each of ``(P, 3)`` float64 points."""
+        if len(points_p3) == 0:
+            return np.zeros(0, dtype=np.int64)
+        _, nearest = self._tree.query(np.ascontiguousarray(points_p3, dtype=np.float64), k=1)
+        return nearest.astype(np.int64)
 
     def signed_distance(self, points_p3: np.ndarray) -> np.ndarray:
         """``(P,)`` signed distance (metres, negative inside) of ``(P, 3)`` points.
@@ -56,7 +65,7 @@ class BodyCollider:
         points_p3 = np.asarray(points_p3, dtype=np.float64)
         if points_p3.ndim != 2 or points_p3.shape[1] != 3:
             raise ValueError(f"points must be (P, 3), got {points_p3.shape}")
-        _, nearest = self._tree.query(points_p3)
+        nearest = self._nearest(points_p3)
         offset_p3 = points_p3 - self.points_s3[nearest]
         return np.einsum("pi,pi->p", offset_p3, self.normals_s3[nearest])
 
@@ -89,7 +98,7 @@ class BodyCollider:
         moved_p = np.zeros(len(points_p3), dtype=bool)
         look = np.arange(len(points_p3))
         for _ in range(passes):
-            _, nearest = self._tree.query(points_p3[look])
+            nearest = self._nearest(points_p3[look])
             normal_k3 = self.normals_s3[nearest]
             depth_k = np.einsum("ki,ki->k", points_p3[look] - self.points_s3[nearest], normal_k3)
             hit = depth_k < clearance
