@@ -74,7 +74,7 @@ class StudioWindow(FileActions, QMainWindow):
             # composes a window that holds one through OpenGL (software Mesa on many machines): every repaint of
             # the canvas, the docks and the status bar went through it, more than half of what an edit costs this
             # thread. In a native child the view is composed alone and the rest of the window is flushed as plain
-            # pixels: an edit costs 9 ms instead of 22 (docs/results.md). Set once the viewport is in the window:
+            # pixels: an edit costs 7.5 ms instead of 20-22 (docs/results.md). Set once the viewport is in the window:
             # set while it was parentless, Qt painted the view once before its framebuffer existed.
             self.viewport.setAttribute(Qt.WidgetAttribute.WA_DontCreateNativeAncestors)
             self.viewport.setAttribute(Qt.WidgetAttribute.WA_NativeWindow)
