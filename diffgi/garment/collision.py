@@ -4,8 +4,8 @@
 mesh (outward-wound faces, as :func:`diffgi.garment.body.mannequin` makes
 them) and keeps them in a KD-tree (pykdtree: 2-3x faster than SciPy's for
 these queries, the same nearest samples; `benchmarks/bench_collide.py`) with
-their face normals. A query point's signed distance is its offset from the nearest sample along that sample's
-normal: negative inside. That is exact for a convex body and right for the
+their face normals. A query point's signed distance is its offset from the
+nearest sample along that sample's normal: negative inside. That is exact for a convex body and right for the
 mannequin except within about one sample spacing (``sqrt(area / samples)``,
 4 mm for the default body at 100K samples) of a crease such as the armpits.
 
