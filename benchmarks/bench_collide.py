@@ -4,14 +4,15 @@
 
 Drapes each shipped example pattern with the shipped weights (no push-out),
 then times :meth:`diffgi.garment.collision.BodyCollider.push_out` (pykdtree)
-and the same three passes over a SciPy ``cKDTree`` of the same body samples,
-the reference. Prints the median times, their ratio and whether both moved
+and the same passes over a SciPy ``cKDTree`` of the same body samples, the
+reference. Prints the median times, their ratio and whether both moved
 every vertex to exactly the same place.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from pathlib import Path
 
@@ -22,23 +23,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import median_ms  # noqa: E402
 
 
-def scipy_push_out(collider, points_p3: np.ndarray, clearance: float, passes: int = 3) -> np.ndarray:
-    """The reference: :meth:`BodyCollider.push_out`'s passes over a SciPy tree of the collider's samples."""
+def scipy_collider(collider):
+    """The reference: a copy of ``collider`` whose push-out passes query a SciPy tree of the same samples."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(collider.points_s3)
-    points_p3 = np.array(points_p3, dtype=np.float64)
-    look = np.arange(len(points_p3))
-    for _ in range(passes):
-        _, nearest = tree.query(points_p3[look])
-        normal_k3 = collider.normals_s3[nearest]
-        depth_k = np.einsum("ki,ki->k", points_p3[look] - collider.points_s3[nearest], normal_k3)
-        hit = depth_k < clearance
-        look, normal_k3, depth_k = look[hit], normal_k3[hit], depth_k[hit]
-        points_p3[look] += (clearance - depth_k)[:, None] * normal_k3
-        if len(look) == 0:
-            break
-    return points_p3
+    ref = copy.copy(collider)
+    ref._nearest = lambda points_p3: tree.query(points_p3)[1]
+    return ref
 
 
 def main() -> None:
@@ -52,12 +44,12 @@ def main() -> None:
     torch.set_num_threads(1)
     pipe = DrapePipeline.from_pretrained()
     collider = pipe.collider
+    reference = scipy_collider(collider)
     for name in ("tee", "shirt", "dress", "skirt", "trousers"):
         verts = pipe(load_pattern(example_pattern(name)), seed=0, collide=False).mesh.verts_v3
         ours = median_ms(lambda v=verts: collider.push_out(v, pipe.clearance), args.repeats)
-        ref = median_ms(lambda v=verts: scipy_push_out(collider, v, pipe.clearance), args.repeats)
-        same = np.array_equal(collider.push_out(verts, pipe.clearance)[0],
-                              scipy_push_out(collider, verts, pipe.clearance))
+        ref = median_ms(lambda v=verts: reference.push_out(v, pipe.clearance), args.repeats)
+        same = np.array_equal(collider.push_out(verts, pipe.clearance)[0], reference.push_out(verts, pipe.clearance)[0])
         print(f"{name:9s} {len(verts):6d} vertices: push-out {ours:6.1f} ms, SciPy tree {ref:6.1f} ms "
               f"({ours / ref:.2f}x); same result: {same}")
 
