@@ -17,7 +17,10 @@ units and on GPUs; the decoder's output layer and the losses stay float32).
 weights (a checkpoint's EMA ones) with a fresh optimiser, and
 ``train.freeze = "encoder"`` trains the decoder alone: the latents of the
 encoder do not change, so a latent cache and the generators trained on it stay
-valid while the decoder improves.
+valid while the decoder improves. ``loss.pos_outside = w`` weighs the
+position loss of the dilated background (pixels more than ``loss.pos_band``
+outside a chart, in TSDF-over-truncation units) by ``w`` instead of 1, so the
+decoder spends its capacity on the pixels that become vertices.
 
 Into ``run.out``: TensorBoard events (losses, learning rate, gradient norm,
 validation CD/NC of the EMA weights, pictures of the geometry images and of the
@@ -56,7 +59,7 @@ DEFAULTS: dict = {
              "workers": 0},
     "model": {"layout": "small", "sd15_path": ""},
     "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0,
-             "cache_targets": True},
+             "cache_targets": True, "pos_outside": 1.0, "pos_band": 0.6},
     "train": {"steps": 20000, "batch_size": 8, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500,
               "grad_clip": 1.0, "ema_decay": 0.999, "stop_at": 0, "precision": "fp32",
               "init_from": "", "freeze": ""},
@@ -233,7 +236,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
             use_normal = l_cfg["l_normal"] if step >= l_cfg["normal_start"] else 0.0
             terms = vae_loss(pred, x, post, l_cfg["l_tsdf"], use_normal, l_cfg["l_kl"], l_cfg["render_size"],
                              recon.extractor_of(boundary), normal_target=ref, target_extractor="dms",
-                             target_maps=targets(keys, ref) if use_normal > 0 else None)
+                             target_maps=targets(keys, ref) if use_normal > 0 else None,
+                             pos_outside=l_cfg["pos_outside"], pos_band=l_cfg["pos_band"])
             if not bool(torch.isfinite(terms["total"])):
                 raise FloatingPointError(f"step {step}: the loss is {float(terms['total'])}; lower train.lr")
             opt.zero_grad(set_to_none=True)

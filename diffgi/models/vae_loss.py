@@ -1,7 +1,9 @@
 """The DiffGI-VAE loss: L_pos + l_tsdf L_tsdf + l_normal L_normal + l_kl L_kl.
 
 ``L_pos`` and ``L_tsdf`` are L1 on the position channels and on the TSDF
-channel (already divided by the truncation). ``L_normal`` extracts the mesh
+channel (already divided by the truncation). ``L_pos`` may weight the
+background down (:func:`position_loss`): only the pixels of the charts and a
+band around them become mesh vertices, the rest is dilated fill. ``L_normal`` extracts the mesh
 of the reconstruction and of the target with differentiable marching squares
 (or, for the occupancy ablation, the differentiable tessellation), renders
 both as normal maps from four views and takes the L1 of the maps, so its
@@ -64,6 +66,30 @@ def normal_loss(pred: torch.Tensor, target: torch.Tensor, size: int = 128, extra
     return torch.stack(losses).mean()
 
 
+def position_loss(pred: torch.Tensor, target: torch.Tensor, boundary: torch.Tensor | None = None,
+                  band: float = 0.6, outside: float = 1.0) -> torch.Tensor:
+    """Weighted L1 of the position channels of ``pred`` and ``target`` ``(B, 4, R, R)``.
+
+    A pixel whose boundary value (``boundary`` ``(B, R, R)``, default ``target[:, 3]``: the TSDF
+    over the truncation) is above ``-band`` weighs 1; one further outside, in the dilated fill that
+    no mesh vertex reads, weighs ``outside``. The sum is divided by the total weight, so
+    ``outside = 1`` is the plain mean. DMS puts a boundary vertex between an inside pixel and an
+    outside neighbour, so ``band`` must reach one pixel out: with the default truncation (15 base
+    pixels = 3.75 pixels of a 256 image) 0.6 is 2.25 pixels.
+
+    Raises:
+        ValueError: a weight outside [0, 1] or a negative band.
+    """
+    if not 0.0 <= outside <= 1.0 or band < 0:
+        raise ValueError(f"position loss: outside weight {outside} must be in [0, 1] and band {band} >= 0")
+    err = (pred[:, :3] - target[:, :3]).abs()
+    if outside == 1.0:
+        return err.mean()
+    b = target[:, 3] if boundary is None else boundary
+    w = torch.where(b > -band, 1.0, outside).to(err.dtype)[:, None]  # (B, 1, R, R)
+    return (w * err).sum() / (w.sum() * err.shape[1]).clamp_min(1e-12)
+
+
 def vae_loss(
     pred: torch.Tensor,
     target: torch.Tensor,
@@ -76,18 +102,23 @@ def vae_loss(
     normal_target: torch.Tensor | None = None,
     target_extractor: str | None = None,
     target_maps: list[torch.Tensor | None] | None = None,
+    pos_outside: float = 1.0,
+    pos_band: float = 0.6,
 ) -> dict[str, torch.Tensor]:
     """The loss terms and their weighted sum (key ``"total"``); ``l_normal = 0`` skips the rendering.
 
     ``normal_target`` (default ``target``) is the image whose mesh, extracted
     with ``target_extractor``, gives the reference normal maps; ``target_maps``
-    passes them ready-made (see :func:`normal_loss`).
+    passes them ready-made (see :func:`normal_loss`). ``pos_outside`` and
+    ``pos_band`` weight the position term's background (:func:`position_loss`,
+    the band read from ``normal_target``'s TSDF).
     """
     if pred.shape != target.shape or pred.dim() != 4 or pred.shape[1] != 4:
         raise ValueError(f"pred and target must both be (B, 4, R, R), got {tuple(pred.shape)} and "
                          f"{tuple(target.shape)}")
     terms = {
-        "pos": (pred[:, :3] - target[:, :3]).abs().mean(),
+        "pos": position_loss(pred, target, (target if normal_target is None else normal_target)[:, 3], pos_band,
+                             pos_outside),
         "tsdf": (pred[:, 3] - target[:, 3]).abs().mean(),
         "kl": posterior.kl().mean() if posterior is not None else pred.new_zeros(()),
     }

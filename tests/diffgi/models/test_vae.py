@@ -12,7 +12,7 @@ pytest.importorskip("diffusers")
 from diffgi.convert import mesh_to_gi  # noqa: E402
 from diffgi.models.gi_tensor import from_tensor, to_tensor  # noqa: E402
 from diffgi.models.vae import DiffGIVAE  # noqa: E402
-from diffgi.models.vae_loss import normal_loss, vae_loss  # noqa: E402
+from diffgi.models.vae_loss import normal_loss, position_loss, vae_loss  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +101,22 @@ def test_loss_terms_and_bad_input(batch):
         vae.encode(x[:, :3])
     with pytest.raises(ValueError, match="unknown VAE layout"):
         DiffGIVAE("huge")
+
+
+def test_position_loss_weighs_the_background_down(batch):
+    x, _ = batch
+    inside = x[:, 3:4] > -0.6  # the charts and a band around them
+    assert inside.any() and (~inside).any()
+    off_inside = x.clone()
+    off_inside[:, :3] += 0.1 * inside
+    off_outside = x.clone()
+    off_outside[:, :3] += 0.1 * ~inside
+    # the plain mean with weight 1; background errors do not count with weight 0
+    assert torch.allclose(position_loss(off_inside, x), (off_inside[:, :3] - x[:, :3]).abs().mean())
+    assert position_loss(off_outside, x, outside=0.0) == 0
+    assert torch.allclose(position_loss(off_inside, x, outside=0.0), torch.tensor(0.1), atol=1e-6)
+    half = position_loss(off_outside, x, outside=0.5)
+    assert 0 < half < position_loss(off_outside, x)
+    assert torch.allclose(vae_loss(off_outside, x, None, l_normal=0.0, pos_outside=0.0)["pos"], torch.tensor(0.0))
+    with pytest.raises(ValueError, match="outside weight"):
+        position_loss(x, x, outside=2.0)
