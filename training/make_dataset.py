@@ -49,12 +49,19 @@ def split_of(gseed: int) -> str:
     return next(name for name, upper in SPLITS if u < upper)
 
 
+def drape_settings(coarse: bool):
+    """The :class:`~diffgi.garment.drape.DrapeSettings` a dataset's drapes use (``coarse``: its manifest's flag)."""
+    from diffgi.garment.drape import DrapeSettings
+
+    return DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60) if coarse else DrapeSettings()
+
+
 def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     """Make garment ``index`` (in a worker process); returns its manifest entry."""
     index, seed, out, coarse, resolution = job
     from diffgi.garment import templates
     from diffgi.garment.body import mannequin
-    from diffgi.garment.drape import DrapeError, DrapeSettings, drape
+    from diffgi.garment.drape import DrapeError, drape
     from diffgi.garment.drape_gi import drape_to_gi
     from diffgi.garment.io.native import save_pattern
     from diffgi.obj_io import write_obj
@@ -67,7 +74,7 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     if all((folder / f).is_file() for f in FILES):
         entry["status"] = "done"
         return entry
-    settings = DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60) if coarse else DrapeSettings()
+    settings = drape_settings(coarse)
     t0 = time.perf_counter()
     try:
         result = drape(pattern, mannequin(body), settings)

@@ -1,0 +1,133 @@
+"""The physics drape's own spread: the same pattern draped again from a start moved by a millimetre.
+
+    python -m training.drape_spread --data data/synthetic --split test --jitter-mm 1
+
+The learned drape is scored against one Newton drape per pattern
+(:mod:`training.drape_eval`). That drape is one outcome of a simulation that
+may be sensitive to its start: cloth that buckles or swings can settle into
+another fold. This measures that sensitivity. Every garment of a split is
+draped again, with its own body and the dataset's settings
+(:func:`training.make_dataset.drape_settings`), from the pattern's placement
+moved by seeded Gaussian noise of ``jitter`` metres per coordinate, and the
+second drape is scored against the stored one with the same vertex error as
+the learned drape (:func:`~training.drape_eval.vertex_error`, the same pattern
+point on both). With ``jitter = 0`` the drape is made again exactly (the
+engine is deterministic), so what a jitter gives is the spread of the physics,
+a floor below which a score against one physics drape says little.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SPREAD_COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm)", "within panels (cm)")
+
+
+def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
+    """A garment of a dataset draped again, its start moved by ``N(0, jitter_m^2)`` per coordinate.
+
+    Args:
+        entry: the garment's manifest entry (its ``seed`` gives its pattern and body).
+        coarse: the dataset's ``coarse`` flag (its drape settings).
+        jitter_m: the noise's standard deviation in metres (``0``: the stored drape's own start).
+        seed: the noise seed.
+
+    Returns:
+        The drape as a :class:`~diffgi.mesh.UVMesh` (pattern-cm UVs, one group per panel).
+
+    Raises:
+        ValueError: a negative jitter.
+        DrapeError: the simulation failed.
+    """
+    from diffgi.garment import templates
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.drape import cloth_mesh, drape
+    from training.make_dataset import drape_settings
+
+    if not jitter_m >= 0:
+        raise ValueError(f"the jitter must be >= 0 metres, got {jitter_m}")
+    _, body, _, pattern = templates.sample(seed=int(entry["seed"]))
+    settings = drape_settings(coarse)
+    start = cloth_mesh(pattern, settings).xyz_v3
+    start = start + np.random.default_rng(seed).normal(scale=jitter_m, size=start.shape)
+    return drape(pattern, mannequin(body), settings, start_v3=start).to_uvmesh()
+
+
+def spread_row(mesh, reference) -> dict[str, float]:
+    """The vertex error columns (:data:`SPREAD_COLUMNS`, cm) of one drape against another."""
+    from training.drape_eval import panel_shift, vertex_error
+
+    err = vertex_error(mesh, reference)
+    err = err[np.isfinite(err)]
+    shift, rest = panel_shift(mesh, reference)
+    return {"vertex error (cm)": float(err.mean()) * 100, "p95 vertex error (cm)": float(np.percentile(err, 95)) * 100,
+            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100, "empty": 0.0}
+
+
+def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0, limit: int = 0, seed: int = 1,
+                   progress: bool = True) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
+    """Drape every garment of a split again from a jittered start; the means and ``(folder, family, row)`` rows.
+
+    Raises:
+        FileNotFoundError: no dataset there, or a garment without its drape.
+        ValueError: an unknown or empty split, a negative jitter, or a garment whose pattern its seed
+            no longer makes (the templates changed since the dataset was made).
+    """
+    import json
+
+    from tqdm import tqdm
+
+    from diffgi.obj_io import read_obj
+    from training.drape_eval import held_out
+    from training.recon import mean_scores
+
+    if not jitter_mm >= 0:
+        raise ValueError(f"the jitter must be >= 0 mm, got {jitter_mm}")
+    garments = held_out(data, split, limit)  # checks the dataset and the split
+    coarse = bool(json.loads((Path(data) / "manifest.json").read_text()).get("coarse", False))
+    rows = []
+    for folder, entry in tqdm(garments, desc=f"physics spread ({split})", unit="garment",
+                              disable=not progress):
+        reference = read_obj(folder / "drape.obj")
+        mesh = redrape(entry, coarse, jitter_mm / 1000.0, seed)
+        if sorted(mesh.group_names) != sorted(reference.group_names):
+            raise ValueError(f"{folder}: its seed makes the panels {mesh.group_names}, the stored drape has "
+                             f"{reference.group_names}; the templates changed since the dataset was made")
+        rows.append((folder.name, entry.get("family", ""), spread_row(mesh, reference)))
+    return {**mean_scores([r for _, _, r in rows]), "garments": float(len(rows))}, rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit code."""
+    from training.recon import markdown_table
+
+    parser = argparse.ArgumentParser(prog="drape_spread", description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, required=True, help="a dataset folder (manifest.json, garments/)")
+    parser.add_argument("--split", choices=["train", "val", "test", "all"], default="test")
+    parser.add_argument("--jitter-mm", type=float, default=1.0, help="noise on the start positions (mm, std)")
+    parser.add_argument("--limit", type=int, default=0, help="the first N garments only (0: all)")
+    parser.add_argument("--seed", type=int, default=1, help="noise seed")
+    parser.add_argument("--out", type=Path, help="also write the table (Markdown) here")
+    args = parser.parse_args(argv)
+    try:
+        means, rows = physics_spread(args.data, args.split, args.jitter_mm, args.limit, args.seed)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"drape_spread: error: {exc}", file=sys.stderr)
+        return 2
+    table = markdown_table([(f"{name} ({family})", row) for name, family, row in rows]
+                           + [(f"mean ({len(rows)} garments, start jittered {args.jitter_mm:g} mm)", means)],
+                           SPREAD_COLUMNS, first="garment")
+    print(table)
+    if args.out is not None:
+        from diffgi.atomic import write_text_atomic
+
+        write_text_atomic(args.out, table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
