@@ -56,6 +56,7 @@ def _build_parser() -> argparse.ArgumentParser:
     drp.add_argument("--no-collide", action="store_true",
                      help="keep the generator's positions where they fall inside the mannequin")
     drp.add_argument("--decoded-boundary", action="store_true", help="use the decoded TSDF, not the pattern's")
+    drp.add_argument("--relax", type=int, help="steps of isometric relax after welding (default: the pipeline's; 0 none)")
     drp.add_argument("--gi", type=Path, help="also write the geometry image (EXR)")
     gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
     what = gen.add_mutually_exclusive_group(required=True)
@@ -90,7 +91,7 @@ def _drape(args: argparse.Namespace) -> int:
     pattern = load_any(args.pattern)
     pipe = DrapePipeline.from_pretrained(args.weights)
     result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
-                  weld=not args.no_weld, collide=not args.no_collide)
+                  weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
     write_obj(args.out, result.mesh, comment=f"diffgi drape {args.pattern.name} seed {args.seed}")
     if args.gi is not None:
         result.gi.save(args.gi)

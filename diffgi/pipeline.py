@@ -3,7 +3,8 @@
 - :class:`DrapePipeline`: a drawn sewing pattern -> its draped garment (UNet-Tiny
   on the pattern's exact TSDF, and its panels' placement on the body). The decoded TSDF is replaced by the pattern's own
   (switchable), so the garment's edges are exactly the drawn edges; sewn edges
-  are welded; local edits re-sample only inside a latent mask.
+  are welded, the edges pulled to their lengths in the pattern (:mod:`diffgi.relax`,
+  ``PipelineConfig.relax``); local edits re-sample only inside a latent mask.
 - :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG).
 - :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens).
 
@@ -32,6 +33,7 @@ from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
+from diffgi.relax import EdgeRelax
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -338,7 +340,7 @@ class DrapePipeline(_Pipeline):
 
     def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
                  weld: bool = True, edit: Edit | None = None, collide: bool = True,
-                 latent: tuple[torch.Tensor, Layout] | None = None) -> GarmentResult:
+                 latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -355,12 +357,19 @@ class DrapePipeline(_Pipeline):
             latent: ``(z, layout)``: decode this normalised ``(1, 4, h, w)`` latent, made in this
                 chart layout of the pattern, instead of sampling one (``seed``, ``steps`` and ``edit``
                 are then unused), e.g. an encoded geometry image, to measure the VAE's share of an error.
+            relax: steps of the isometric relax (:class:`~diffgi.relax.EdgeRelax`, anchor
+                ``config.relax_anchor``) after welding and before the push-out; default ``config.relax``,
+                ``0`` none.
 
         Raises:
-            ValueError: an empty or degenerate pattern, or a latent of the wrong shape or layout.
+            ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, or a
+                negative ``relax``.
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
+        relax = self.config.relax if relax is None else relax
+        if relax < 0:
+            raise ValueError(f"relax must be >= 0 steps, got {relax}")
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
         if latent is not None:
@@ -407,6 +416,11 @@ class DrapePipeline(_Pipeline):
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
+        if relax > 0:
+            relaxer = self._relaxer(pattern, layout, weld, plan.mesh) if exact_boundary else EdgeRelax(
+                plan.mesh, self.config.relax_anchor)
+            mesh = replace(mesh, verts_v3=relaxer(mesh.verts_v3, relax))
+            t = _timed(timings, "relax", t)
         pushed = 0
         if collide:
             verts, moved = self.collider.push_out(mesh.verts_v3, self.clearance)
@@ -439,6 +453,16 @@ class DrapePipeline(_Pipeline):
 
             self.__dict__["_collider"] = BodyCollider(self.body)
         return self.__dict__["_collider"]
+
+    def _relaxer(self, pattern, layout: Layout, weld: bool, mesh: UVMesh) -> EdgeRelax:
+        """The isometric relax of a planned mesh, built once and kept beside its plan."""
+        key = (pattern, layout, weld, self.config.relax_anchor)
+        kept = self.__dict__.setdefault("_relaxers", {})
+        if key not in kept:
+            if len(kept) >= 4:
+                kept.pop(next(iter(kept)))
+            kept[key] = EdgeRelax(mesh, self.config.relax_anchor)
+        return kept[key]
 
     def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPlan:
         """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""

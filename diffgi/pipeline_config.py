@@ -36,6 +36,8 @@ class PipelineConfig:
     frame_scale: float = BODY_FRAME[1]
     vae: str = "vae"  # the VAE folder, relative to the pipeline folder (pipelines may share one)
     ensemble: int = 1  # drape: the latent is the mean of this many samples drawn from one seed (one batch)
+    relax: int = 0  # drape: local-global steps of the isometric relax after welding (diffgi.relax; 0: none)
+    relax_anchor: float = 1e-3  # drape: the relax's pull toward the decoded positions
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -44,6 +46,8 @@ class PipelineConfig:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
         if self.ensemble < 1:
             raise ValueError(f"ensemble must be at least 1 sample, got {self.ensemble}")
+        if self.relax < 0 or not self.relax_anchor > 0:
+            raise ValueError(f"relax must be >= 0 steps and relax_anchor > 0, got {self.relax} and {self.relax_anchor}")
         from diffgi.models.conditioning import CONDITIONS
 
         if self.condition not in CONDITIONS:
@@ -69,7 +73,8 @@ class GarmentResult:
         gi: the decoded geometry image (positions in metres).
         latent: ``(1, 4, h, w)`` the normalised latent (for local edits).
         layout: the chart layout the garment was made in.
-        timings: seconds per stage (``sampling``, ``decode``, ``dms``, ``weld``, ``collide``, ``total``).
+        timings: seconds per stage (``sampling``, ``decode``, ``dms``, ``weld``, ``relax``, ``collide``,
+            ``total``).
         seam_gap: per-seam maximum 3D gap in metres before welding (empty if none).
         pushed_out: vertices moved out of the mannequin (drapes with ``collide``).
     """

@@ -318,14 +318,16 @@ def encoded_drape(pipe, folder: Path, pattern, seed: int = 0):
 def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", limit: int = 0, seed: int = 0,
                    steps: int | None = None, samples: int = 100_000, progress: bool = True,
                    encoded: bool = False,
-                   ensemble: int | None = None) -> tuple[dict[str, float], list[dict[str, float]]]:
+                   ensemble: int | None = None,
+                   relax: int | None = None) -> tuple[dict[str, float], list[dict[str, float]]]:
     """Drape every garment of a split with a pipeline folder; the means and the per-garment rows.
 
     Garment ``i`` uses noise seed ``seed + i``. One drape of a template pattern runs first, untimed,
     so the latency is that of a warm pipeline (it still includes the mesh plan of each new pattern).
     With ``encoded`` every garment is made by :func:`encoded_drape` instead (the VAE's share of the
     error; needs the dataset's ``gi.exr``). ``ensemble`` overrides the pipeline's number of samples
-    averaged per drape (``PipelineConfig.ensemble``).
+    averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
+    (``PipelineConfig.relax``).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -342,6 +344,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     pipe = DrapePipeline.from_pretrained(pipeline)
     if ensemble is not None:
         pipe.config = replace(pipe.config, ensemble=ensemble)
+    if relax is not None:
+        pipe.config = replace(pipe.config, relax=relax)
     garments = held_out(data, split, limit)
     pipe(templates.make("skirt"), seed=seed, steps=steps)  # warm-up
     rows = []

@@ -290,16 +290,21 @@ def _main_drape(args: argparse.Namespace) -> int:
             raise ValueError(f"--steps must be at least 1, got {args.steps}")
         if args.ensemble is not None and args.ensemble < 1:
             raise ValueError(f"--ensemble must be at least 1, got {args.ensemble}")
+        if args.relax is not None and args.relax < 0:
+            raise ValueError(f"--relax must be >= 0 steps, got {args.relax}")
         means, _ = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
-                                             args.samples, ensemble=args.ensemble)
+                                             args.samples, ensemble=args.ensemble, relax=args.relax)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
-                                             args.samples, encoded=True)[0] if args.encoded else None)
+                                             args.samples, encoded=True, relax=args.relax)[0]
+                   if args.encoded else None)
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2
     steps = f"{args.steps} steps" if args.steps else "the pipeline's steps"
     if args.ensemble:
         steps += f", mean of {args.ensemble} samples"
+    if args.relax is not None:
+        steps += f", {args.relax} relax steps"
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
     if ceiling is not None:
@@ -338,6 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     gen.add_argument("--encoded", action="store_true",
                      help="drape: also score the physics drapes encoded and decoded by the pipeline (no sampling)")
     gen.add_argument("--ensemble", type=int, help="drape: samples averaged per garment (default the pipeline's)")
+    gen.add_argument("--relax", type=int, help="drape: steps of isometric relax (default the pipeline's; 0 none)")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")
     gen.add_argument("--dino", type=Path, help="the DINOv2 folder, if not where the generator's checkpoint says")
     args = parser.parse_args(argv)

@@ -32,10 +32,11 @@ PIPELINES = {"occupancy": DrapePipeline, "label": LabelPipeline, "image": ImageP
 
 def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int = 4, method: str = "euler",
            guidance: float = 1.0, vae: str | os.PathLike[str] | None = None,
-           shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1) -> Path:
+           shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1, relax: int = 0) -> Path:
     """Write the pipeline of a generator run to ``out``; returns ``out``.
 
-    ``ensemble``: a drape pipeline's samples averaged per drape (``PipelineConfig.ensemble``).
+    ``ensemble``: a drape pipeline's samples averaged per drape (``PipelineConfig.ensemble``);
+    ``relax``: its steps of isometric relax after welding (``PipelineConfig.relax``).
 
     ``shared_vae``: a VAE folder outside ``out`` that the pipeline records relative to itself.
 
@@ -55,7 +56,7 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
                             latent_shift=tuple(gen.shift.flatten().tolist()),
                             latent_scale=tuple(gen.scale.flatten().tolist()), labels=tuple(gen.labels.names),
                             resolution=int(gen.info["resolution"]), frame_center=tuple(center), frame_scale=scale,
-                            ensemble=ensemble)
+                            ensemble=ensemble, relax=relax)
     cls = PIPELINES[gen.task]
     pipe = cls(gen.vae, gen.model, config, gen.dino) if gen.task == "image" else cls(gen.vae, gen.model, config)
     out = Path(out)
@@ -99,10 +100,11 @@ def main(argv: list[str] | None = None) -> int:
                         "encoder (a decoder trained on with train.freeze = 'encoder')")
     parser.add_argument("--shared-vae", type=Path, help="write the VAE to this folder (shared by several pipelines)")
     parser.add_argument("--ensemble", type=int, default=1, help="drape: samples averaged per drape (one batch)")
+    parser.add_argument("--relax", type=int, default=0, help="drape: steps of isometric relax after welding (0 none)")
     args = parser.parse_args(argv)
     try:
         out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae,
-                     args.ensemble)
+                     args.ensemble, args.relax)
     except (ValueError, FileNotFoundError) as exc:
         print(f"export_pipeline: error: {exc}", file=sys.stderr)
         return 2

@@ -60,6 +60,9 @@ def test_drape_command_writes_an_obj_with_panels_and_uvs(weights, tmp_path, caps
     first = mesh.verts_v3.copy()
     assert cli.main(args) == 0
     assert np.array_equal(read_obj(out).verts_v3, first)  # the same seed, the same garment
+    assert cli.main(args + ["--relax", "4"]) == 0
+    relaxed = read_obj(out)
+    assert np.array_equal(relaxed.faces_f3, mesh.faces_f3) and not np.allclose(relaxed.verts_v3, first)
 
 
 def test_drape_and_generate_errors(weights, tmp_path, capsys):
@@ -71,6 +74,9 @@ def test_drape_and_generate_errors(weights, tmp_path, capsys):
     assert "no such pattern file" in capsys.readouterr().err
     assert cli.main(["drape", str(tmp_path / "p.json"), str(tmp_path / "o.ply")]) == 2
     assert "give an .obj" in capsys.readouterr().err
+    assert cli.main(["drape", str(tmp_path / "p.json"), str(tmp_path / "o.obj"), "--weights", str(weights / "drape"),
+                     "--relax", "-2"]) == 2
+    assert "relax must be >= 0" in capsys.readouterr().err
     assert cli.main(["generate", "--label", "coat", str(tmp_path / "g.obj"), "--weights", str(weights / "label")]) == 2
     assert "unknown label 'coat'" in capsys.readouterr().err
     import OpenImageIO as oiio

@@ -270,3 +270,27 @@ def test_placement_condition_tells_the_generator_where_each_panel_goes(tee, tmp_
     assert np.array_equal(back(pattern, seed=0).mesh.verts_v3, a.mesh.verts_v3)
     with pytest.raises(ValueError, match="choose tsdf, occupancy, tsdf\\+placement"):
         PipelineConfig(task="occupancy", condition="mask")
+
+
+def test_relax_pulls_the_edges_to_their_pattern_lengths(drape_pipe, tee):
+    from diffgi.relax import rest_edges, stretch
+
+    _, _, pattern = tee
+    plain = drape_pipe(pattern, seed=1, collide=False)
+    relaxed = drape_pipe(pattern, seed=1, collide=False, relax=8)
+    again = drape_pipe(pattern, seed=1, collide=False, relax=8)
+    assert np.array_equal(relaxed.mesh.verts_v3, again.mesh.verts_v3) and "relax" in relaxed.timings
+    assert np.array_equal(relaxed.mesh.faces_f3, plain.mesh.faces_f3) and torch.equal(relaxed.latent, plain.latent)
+    edges, rest = rest_edges(plain.mesh)
+    off = [np.median(np.abs(stretch(r.mesh.verts_v3, edges, rest) - 1)) for r in (plain, relaxed)]
+    assert off[1] < 0.5 * off[0]  # random weights: very rough; the relax takes most of it out
+    assert "relax" not in plain.timings and drape_pipe.config.relax == 0
+    # the pipeline's own setting, stored in pipeline.json
+    set_up = dataclasses.replace(drape_pipe.config, relax=8)
+    other = DrapePipeline(drape_pipe.vae, drape_pipe.generator, set_up)
+    assert np.array_equal(other(pattern, seed=1, collide=False).mesh.verts_v3, relaxed.mesh.verts_v3)
+    assert PipelineConfig.from_json(json.dumps(dataclasses.asdict(set_up))).relax == 8
+    with pytest.raises(ValueError, match="relax"):
+        drape_pipe(pattern, relax=-1)
+    with pytest.raises(ValueError, match="relax_anchor"):
+        dataclasses.replace(set_up, relax_anchor=0.0)

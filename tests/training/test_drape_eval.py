@@ -116,6 +116,19 @@ def test_evaluate_task_drape_can_average_samples(pipe_folder, data, capsys):
     assert "--ensemble must be at least 1" in capsys.readouterr().err
 
 
+def test_evaluate_task_drape_can_relax(pipe_folder, data, capsys):
+    """``--relax n`` scores the pipeline with ``PipelineConfig.relax = n``: the same garment, relaxed."""
+    plain, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False)
+    relaxed, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False, relax=4)
+    assert plain["garments"] == relaxed["garments"] == 2
+    assert relaxed["vertex error (cm)"] != plain["vertex error (cm)"]
+    assert relaxed["seam gap after (mm)"] == 0.0  # welded seams stay welded
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--relax", "4", "--samples", "2000"])
+    assert rc == 0 and "4 relax steps" in capsys.readouterr().out
+    assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--relax", "-1"]) == 2
+    assert "--relax must be >= 0" in capsys.readouterr().err
+
+
 def test_encoded_drapes_score_the_vae_alone(pipe_folder, data, capsys):
     """``--encoded``: the physics drape's own geometry image goes through the VAE, no sampling."""
     pipe = DrapePipeline.from_pretrained(pipe_folder)

@@ -294,10 +294,11 @@ def test_export_pipelines(runs, tmp_path, capsys):
     assert train_generator.main(_args("occupancy", data, run, tmp_path / "cache_body", f"data.vae='{body_vae}'",
                                       "train.steps=1")) == 0
     assert latents.load_cache(tmp_path / "cache_body").meta["frame"] == "body"
-    assert export_pipeline.main([str(run), str(tmp_path / "drape"), "--steps", "1"]) == 0
+    assert export_pipeline.main([str(run), str(tmp_path / "drape"), "--steps", "1", "--relax", "3"]) == 0
     drape = DrapePipeline.from_pretrained(tmp_path / "drape")
     result = drape(templates.make("skirt"), seed=0)
     assert result.mesh.group_names == templates.make("skirt").panel_names and len(result.mesh.faces_f3) > 0
+    assert drape.config.relax == 3 and "relax" in result.timings
 
 
 def test_export_shares_one_vae_between_pipelines(runs, tmp_path, capsys):
