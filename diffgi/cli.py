@@ -56,7 +56,7 @@ def _build_parser() -> argparse.ArgumentParser:
     drp.add_argument("--no-collide", action="store_true",
                      help="keep the generator's positions where they fall inside the mannequin")
     drp.add_argument("--decoded-boundary", action="store_true", help="use the decoded TSDF, not the pattern's")
-    drp.add_argument("--relax", type=int, help="steps of isometric relax after welding (default: the pipeline's; 0 none)")
+    drp.add_argument("--relax", type=int, help="steps of isometric relax after welding (default: the pipeline's)")
     drp.add_argument("--gi", type=Path, help="also write the geometry image (EXR)")
     gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
     what = gen.add_mutually_exclusive_group(required=True)
