@@ -9,9 +9,9 @@ ways from the same start:
 
 - ``EdgeRelax`` (what the pipeline runs): each global step a few warm-started
   conjugate-gradient iterations;
-- the reference: the same local-global steps with every global step solved
-  exactly by a SciPy sparse LU factorisation (made once, like the pipeline's
-  kept relax), at the same anchor.
+- the reference: the same local-global steps (``EdgeRelax``'s own) with every
+  global step solved exactly by a SciPy sparse LU factorisation (made once,
+  like the pipeline's kept relax), at the same anchor.
 
 It prints the build and relax times of both, their ratio, how far the two
 results lie apart and the edges' median ``|length / rest - 1|`` before and after.
@@ -31,28 +31,21 @@ from diffgi.garment import templates
 from diffgi.models.unet import unet_from_preset
 from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline import DrapePipeline, PipelineConfig, default_weights
-from diffgi.relax import EdgeRelax, rest_edges, stretch
+from diffgi.relax import EdgeRelax, stretch
 
 
-class ExactRelax:
-    """The reference: local-global steps whose global step is an exact sparse LU solve."""
+class ExactRelax(EdgeRelax):
+    """The reference: :class:`EdgeRelax`'s own local-global steps, each global step an exact sparse LU solve."""
 
     def __init__(self, mesh, anchor: float) -> None:
-        self.edges, self.rest = rest_edges(mesh)
-        n_v, n_e = len(mesh.verts_v3), len(self.edges)
-        a = sp.csr_matrix((np.tile([1.0, -1.0], n_e), (np.repeat(np.arange(n_e), 2), self.edges.ravel())),
+        super().__init__(mesh, anchor)
+        n_v, n_e = self.vertices, len(self.edges_e2)
+        a = sp.csr_matrix((np.tile([1.0, -1.0], n_e), (np.repeat(np.arange(n_e), 2), self.edges_e2.ravel())),
                           shape=(n_e, n_v))
-        self.at = a.T.tocsr()
-        self.weight = anchor * 2.0 * n_e / n_v
-        self.lu = splu((self.at @ a + self.weight * sp.identity(n_v)).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self._lu = splu((a.T @ a + self.weight * sp.identity(n_v)).tocsc(), permc_spec="MMD_AT_PLUS_A")
 
-    def __call__(self, x0: np.ndarray, steps: int) -> np.ndarray:
-        x = x0.copy()
-        for _ in range(steps):
-            d = x[self.edges[:, 0]] - x[self.edges[:, 1]]
-            d *= (self.rest / np.maximum(np.linalg.norm(d, axis=1), 1e-12))[:, None]
-            x = self.lu.solve(self.at @ d + self.weight * x0)
-        return x
+    def _solve(self, b, x):
+        return torch.from_numpy(self._lu.solve(b.double().numpy()).astype(np.float32))
 
 
 def _timed(fn):

@@ -72,6 +72,18 @@ def test_a_shipped_drape_stays_outside_the_mannequin_and_keeps_the_drawn_panels(
         assert to_outline.max() < 0.3 and to_boundary.max() < 0.6, (panel.name, to_outline.max(), to_boundary.max())
 
 
+def test_the_shipped_drape_relaxes_its_edges_to_the_pattern_lengths(drape):
+    from diffgi.relax import rest_edges, stretch
+
+    assert drape.config.relax > 0
+    pattern = load_pattern(REPO / "resources" / "examples" / "patterns" / "tee.json")
+    raw = drape(pattern, seed=0, relax=0, collide=False).mesh
+    shipped = drape(pattern, seed=0, collide=False).mesh
+    edges, rest = rest_edges(raw)
+    off_raw, off = (np.median(np.abs(stretch(m.verts_v3, edges, rest) - 1)) for m in (raw, shipped))
+    assert off_raw > 0.1 and off < 0.5 * off_raw, (off_raw, off)  # the decoded surface is rough; relaxed, less so
+
+
 def test_the_shipped_label_generator_makes_every_template_family():
     pipe = LabelPipeline.from_pretrained()
     assert set(pipe.config.labels) == set(templates.FAMILIES)
