@@ -110,8 +110,9 @@ def describe(pipeline) -> str:
     if config is None or generator is None:
         return f"drape model ready ({type(pipeline).__name__})"
     mean = f", mean of {config.ensemble} samples" if getattr(config, "ensemble", 1) > 1 else ""
+    relax = f", {config.relax} relax steps" if getattr(config, "relax", 0) > 0 else ""
     return (f"drape model ready: {type(generator).__name__}, {config.resolution} px, "
-            f"{config.steps} {config.method} steps{mean}")
+            f"{config.steps} {config.method} steps{mean}{relax}")
 
 
 def nothing_left(pattern: Pattern, skipped: dict[str, str]) -> str:
