@@ -456,20 +456,18 @@ class DrapePipeline(_Pipeline):
 
     def _relaxer(self, pattern, layout: Layout, weld: bool, mesh: UVMesh) -> EdgeRelax:
         """The isometric relax of a planned mesh, built once and kept beside its plan."""
-        key = (pattern, layout, weld, self.config.relax_anchor)
-        kept = self.__dict__.setdefault("_relaxers", {})
-        if key not in kept:
-            if len(kept) >= 4:
-                kept.pop(next(iter(kept)))
-            kept[key] = EdgeRelax(mesh, self.config.relax_anchor)
-        return kept[key]
+        anchor = self.config.relax_anchor
+        return self._kept("_relaxers", (pattern, layout, weld, anchor), lambda: EdgeRelax(mesh, anchor))
 
     def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPlan:
         """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""
-        key = (pattern, layout, weld)
-        plans = self.__dict__.setdefault("_plans", {})
-        if key not in plans:
-            if len(plans) >= 4:
-                plans.pop(next(iter(plans)))
-            plans[key] = mesh_plan(pattern, layout, gi, weld)
-        return plans[key]
+        return self._kept("_plans", (pattern, layout, weld), lambda: mesh_plan(pattern, layout, gi, weld))
+
+    def _kept(self, store: str, key: tuple, make, size: int = 4):
+        """``make()`` once per key, kept in the pipeline's ``store`` for the last ``size`` keys."""
+        kept = self.__dict__.setdefault(store, {})
+        if key not in kept:
+            if len(kept) >= size:
+                kept.pop(next(iter(kept)))
+            kept[key] = make()
+        return kept[key]
