@@ -239,20 +239,26 @@ def _vertex_uvs(mesh: UVMesh, group: int) -> np.ndarray:
     return out
 
 
+def vertex_columns(learned: UVMesh, physics: UVMesh) -> dict[str, float]:
+    """The vertex-error columns of one drape against another (cm): the mean and 95th percentile of
+    :func:`vertex_error` and its split by :func:`panel_shift`."""
+    err = vertex_error(learned, physics)
+    err = err[np.isfinite(err)]
+    shift, rest = panel_shift(learned, physics)
+    return {"vertex error (cm)": float(err.mean()) * 100, "p95 vertex error (cm)": float(np.percentile(err, 95)) * 100,
+            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100}
+
+
 def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, seed: int = 0) -> dict[str, float]:
     """One garment's row: a :class:`~diffgi.pipeline.GarmentResult` against its physics drape.
 
-    Returns (see :data:`COLUMNS`): the mean and 95th percentile of :func:`vertex_error` (cm), and
-    its split by :func:`panel_shift` (cm); CD
+    Returns (see :data:`COLUMNS`): :func:`vertex_columns` (cm); CD
     (x1e-3), HD and BCD of :func:`diffgi.metrics.compare_meshes` on ``samples`` surface points,
     both meshes normalised by the physics drape's box (half its largest extent = 1); the largest
     seam gap before welding (``result.seam_gap``, mm) and after (:func:`seam_gap_after` on
     ``result.mesh``, mm, tolerance a tenth of a GI pixel); the drape's wall time (ms,
     ``result.timings["total"]``). Gaps are ``NaN`` for a pattern without seams.
     """
-    err = vertex_error(result.mesh, physics_mesh)
-    err = err[np.isfinite(err)]
-    shift, rest = panel_shift(result.mesh, physics_mesh)
     m = result.mesh
     s = metrics.compare_meshes(m.verts_v3, m.faces_f3, physics_mesh.verts_v3, physics_mesh.faces_f3, n=samples,
                                seed=seed, with_emd=False)
@@ -265,9 +271,8 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
     def largest(x: np.ndarray) -> float:
         return float(np.nanmax(x)) * 1e3 if len(x) and np.isfinite(x).any() else math.nan
 
-    return {"vertex error (cm)": float(err.mean()) * 100, "p95 vertex error (cm)": float(np.percentile(err, 95)) * 100,
-            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100,
-            "CD (1e-3)": s.cd * 1e3, "HD": s.hd, "BCD": s.bcd, "seam gap before (mm)": largest(before),
+    return {**vertex_columns(m, physics_mesh), "CD (1e-3)": s.cd * 1e3, "HD": s.hd, "BCD": s.bcd,
+            "seam gap before (mm)": largest(before),
             "seam gap after (mm)": largest(after), "latency (ms)": result.timings.get("total", math.nan) * 1e3}
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-SPREAD_COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm)", "within panels (cm)")
+SPREAD_COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm)", "within panels (cm)")  # cm
 
 
 def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
@@ -57,17 +57,6 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
     return drape(pattern, mannequin(body), settings, start_v3=start).to_uvmesh()
 
 
-def spread_row(mesh, reference) -> dict[str, float]:
-    """The vertex error columns (:data:`SPREAD_COLUMNS`, cm) of one drape against another."""
-    from training.drape_eval import panel_shift, vertex_error
-
-    err = vertex_error(mesh, reference)
-    err = err[np.isfinite(err)]
-    shift, rest = panel_shift(mesh, reference)
-    return {"vertex error (cm)": float(err.mean()) * 100, "p95 vertex error (cm)": float(np.percentile(err, 95)) * 100,
-            "panel shift (cm)": shift * 100, "within panels (cm)": rest * 100, "empty": 0.0}
-
-
 def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0, limit: int = 0, seed: int = 1,
                    progress: bool = True) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
     """Drape every garment of a split again from a jittered start; the means and ``(folder, family, row)`` rows.
@@ -82,7 +71,7 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
     from tqdm import tqdm
 
     from diffgi.obj_io import read_obj
-    from training.drape_eval import held_out
+    from training.drape_eval import held_out, vertex_columns
     from training.recon import mean_scores
 
     if not jitter_mm >= 0:
@@ -97,7 +86,7 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
         if sorted(mesh.group_names) != sorted(reference.group_names):
             raise ValueError(f"{folder}: its seed makes the panels {mesh.group_names}, the stored drape has "
                              f"{reference.group_names}; the templates changed since the dataset was made")
-        rows.append((folder.name, entry.get("family", ""), spread_row(mesh, reference)))
+        rows.append((folder.name, entry.get("family", ""), {**vertex_columns(mesh, reference), "empty": 0.0}))
     return {**mean_scores([r for _, _, r in rows]), "garments": float(len(rows))}, rows
 
 
