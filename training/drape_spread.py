@@ -14,12 +14,18 @@ the learned drape (:func:`~training.drape_eval.vertex_error`, the same pattern
 point on both). With ``jitter = 0`` the drape is made again exactly (the
 engine is deterministic), so what a jitter gives is the spread of the physics,
 a floor below which a score against one physics drape says little.
+
+``--mean-of K`` scores the vertex mean of ``K`` such drapes (noise seeds
+``seed .. seed + K - 1``; one cloth mesh, so the vertices correspond) instead:
+what a prediction of the average drape, the best a deterministic predictor can
+aim for, would score against the stored one.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -58,13 +64,17 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
 
 
 def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0, limit: int = 0, seed: int = 1,
-                   progress: bool = True) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
+                   progress: bool = True,
+                   mean_of: int = 1) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
     """Drape every garment of a split again from a jittered start; the means and ``(folder, family, row)`` rows.
+
+    With ``mean_of = K`` each row scores the vertex mean of ``K`` drapes (noise seeds ``seed`` to
+    ``seed + K - 1``).
 
     Raises:
         FileNotFoundError: no dataset there, or a garment without its drape.
-        ValueError: an unknown or empty split, a negative jitter, or a garment whose pattern its seed
-            no longer makes (the templates changed since the dataset was made).
+        ValueError: an unknown or empty split, a negative jitter, ``mean_of < 1``, or a garment whose
+            pattern its seed no longer makes (the templates changed since the dataset was made).
     """
     import json
 
@@ -76,13 +86,16 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
 
     if not jitter_mm >= 0:
         raise ValueError(f"the jitter must be >= 0 mm, got {jitter_mm}")
+    if mean_of < 1:
+        raise ValueError(f"mean_of must be at least 1 drape, got {mean_of}")
     garments = held_out(data, split, limit)  # checks the dataset and the split
     coarse = bool(json.loads((Path(data) / "manifest.json").read_text()).get("coarse", False))
     rows = []
     for folder, entry in tqdm(garments, desc=f"physics spread ({split})", unit="garment",
                               disable=not progress):
         reference = read_obj(folder / "drape.obj")
-        mesh = redrape(entry, coarse, jitter_mm / 1000.0, seed)
+        drapes = [redrape(entry, coarse, jitter_mm / 1000.0, seed + k) for k in range(mean_of)]
+        mesh = replace(drapes[0], verts_v3=np.mean([d.verts_v3 for d in drapes], axis=0))
         if sorted(mesh.group_names) != sorted(reference.group_names):
             raise ValueError(f"{folder}: its seed makes the panels {mesh.group_names}, the stored drape has "
                              f"{reference.group_names}; the templates changed since the dataset was made")
@@ -100,16 +113,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jitter-mm", type=float, default=1.0, help="noise on the start positions (mm, std)")
     parser.add_argument("--limit", type=int, default=0, help="the first N garments only (0: all)")
     parser.add_argument("--seed", type=int, default=1, help="noise seed")
+    parser.add_argument("--mean-of", type=int, default=1, help="score the vertex mean of this many jittered drapes")
     parser.add_argument("--out", type=Path, help="also write the table (Markdown) here")
     args = parser.parse_args(argv)
     try:
-        means, rows = physics_spread(args.data, args.split, args.jitter_mm, args.limit, args.seed)
+        means, rows = physics_spread(args.data, args.split, args.jitter_mm, args.limit, args.seed, mean_of=args.mean_of)
     except (ValueError, FileNotFoundError) as exc:
         print(f"drape_spread: error: {exc}", file=sys.stderr)
         return 2
+    what = f"start jittered {args.jitter_mm:g} mm" + (f", mean of {args.mean_of} drapes" if args.mean_of > 1 else "")
     table = markdown_table([(f"{name} ({family})", row) for name, family, row in rows]
-                           + [(f"mean ({len(rows)} garments, start jittered {args.jitter_mm:g} mm)", means)],
-                           SPREAD_COLUMNS, first="garment")
+                           + [(f"mean ({len(rows)} garments, {what})", means)], SPREAD_COLUMNS, first="garment")
     print(table)
     if args.out is not None:
         from diffgi.atomic import write_text_atomic

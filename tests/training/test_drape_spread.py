@@ -28,6 +28,11 @@ def test_the_same_start_redrapes_exactly_and_a_jitter_moves_the_garment(data):
     moved, _ = drape_spread.physics_spread(data, "test", jitter_mm=1.0, progress=False)
     assert moved["vertex error (cm)"] > 10 * exact["vertex error (cm)"] + 1e-3
     assert moved["p95 vertex error (cm)"] >= moved["vertex error (cm)"]
+    # the vertex mean of two jittered drapes: the first of them (seed 1) and another (seed 2)
+    pair, _ = drape_spread.physics_spread(data, "test", jitter_mm=1.0, progress=False, mean_of=2)
+    assert exact["vertex error (cm)"] < pair["vertex error (cm)"] != moved["vertex error (cm)"]
+    with pytest.raises(ValueError, match="mean_of"):
+        drape_spread.physics_spread(data, "test", mean_of=0, progress=False)
 
 
 def test_cli_prints_the_table_and_refuses_bad_input(data, tmp_path, capsys):
