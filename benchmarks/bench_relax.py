@@ -23,7 +23,6 @@ import argparse
 import time
 
 import numpy as np
-import scipy.sparse as sp
 import torch
 from scipy.sparse.linalg import splu
 
@@ -39,10 +38,7 @@ class ExactRelax(EdgeRelax):
 
     def __init__(self, mesh, anchor: float) -> None:
         super().__init__(mesh, anchor)
-        n_v, n_e = self.vertices, len(self.edges_e2)
-        a = sp.csr_matrix((np.tile([1.0, -1.0], n_e), (np.repeat(np.arange(n_e), 2), self.edges_e2.ravel())),
-                          shape=(n_e, n_v))
-        self._lu = splu((a.T @ a + self.weight * sp.identity(n_v)).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self._lu = splu(self.system.tocsc(), permc_spec="MMD_AT_PLUS_A")
 
     def _solve(self, b, x):
         return torch.from_numpy(self._lu.solve(b.double().numpy()).astype(np.float32))

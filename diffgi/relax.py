@@ -80,11 +80,17 @@ class EdgeRelax:
         uv_scale: metres per UV unit.
         inner: conjugate-gradient iterations per global step.
 
+    Attributes:
+        edges_e2, rest_e: the unique edges and their rest lengths (:func:`rest_edges`).
+        weight: the anchor per vertex, ``a``.
+        system: ``(V, V)`` the global step's matrix ``A^T A + a I`` (SciPy CSR, float64).
+
     Raises:
         ValueError: a mesh without UVs or faces, an anchor that is not positive or ``inner < 1``.
     """
 
     def __init__(self, mesh: UVMesh, anchor: float, uv_scale: float = 0.01, inner: int = 10) -> None:
+        import scipy.sparse as sp
         import torch
 
         if not anchor > 0:
@@ -95,14 +101,12 @@ class EdgeRelax:
         self.vertices, self.inner = len(mesh.verts_v3), inner
         n_v, n_e = self.vertices, len(self.edges_e2)
         self.weight = anchor * 2.0 * n_e / max(n_v, 1)
-        import scipy.sparse as sp
-
         e = self.edges_e2
         self._i, self._j = torch.from_numpy(e[:, 0]), torch.from_numpy(e[:, 1])
         diag = np.bincount(e.ravel(), minlength=n_v) + self.weight
-        system = sp.coo_matrix((np.r_[-np.ones(2 * n_e), diag],
+        self.system = system = sp.coo_matrix((np.r_[-np.ones(2 * n_e), diag],
                                 (np.r_[e[:, 0], e[:, 1], np.arange(n_v)], np.r_[e[:, 1], e[:, 0], np.arange(n_v)])),
-                               shape=(n_v, n_v)).tocsr()  # A^T A + a I
+                               shape=(n_v, n_v)).tocsr()  # A^T A + a I, float64 (SciPy CSR)
         with warnings.catch_warnings():  # torch calls its CSR support beta; the product is all that is used
             warnings.simplefilter("ignore", UserWarning)
             self._system = torch.sparse_csr_tensor(torch.from_numpy(system.indptr.astype(np.int64)),
