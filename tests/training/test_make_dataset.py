@@ -16,7 +16,7 @@ from training import make_dataset
 pytest.importorskip("newton")
 
 
-def test_two_garments_then_resume(tmp_path):
+def test_two_garments_then_resume_then_grow(tmp_path):
     out = tmp_path / "ds"
     assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
@@ -33,6 +33,15 @@ def test_two_garments_then_resume(tmp_path):
     stamp = (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns
     assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
     assert (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns == stamp  # resumed, not redone
+    # a larger set begins with the smaller one: the same garments in the same splits, only the new one draped
+    splits = {g["index"]: (g["seed"], g["split"]) for g in manifest["garments"]}
+    assert make_dataset.main(["--n", "3", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    grown = json.loads((out / "manifest.json").read_text())
+    assert [g["index"] for g in grown["garments"]] == [0, 1, 2]
+    assert all(g["status"] == "done" for g in grown["garments"])
+    assert {g["index"]: (g["seed"], g["split"]) for g in grown["garments"][:2]} == splits
+    assert (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns == stamp
+    assert (out / "garments" / "g000002" / "gi.exr").is_file()
 
 
 def test_seeds_and_splits_are_stable():
