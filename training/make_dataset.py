@@ -118,6 +118,16 @@ def merge_manifests(out: Path) -> dict:
     return merged
 
 
+def _earlier_entries(out: Path) -> dict[int, dict]:
+    """The done entries of the manifests already under ``out``, by garment index."""
+    found: dict[int, dict] = {}
+    for path in sorted(out.glob("manifest*.json")):
+        for g in json.loads(path.read_text()).get("garments", []):
+            if g.get("status") == "done" and "seconds" in g:
+                found[g["index"]] = g
+    return found
+
+
 def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
              coarse: bool = False, resolution: int = 256) -> dict:
     """Make (or resume) this shard's garments; returns the merged manifest."""
@@ -128,6 +138,7 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
     jobs = [(g, seed, str(out), coarse, resolution) for g in range(n) if g % k == i]
     manifest_path = out / f"manifest-{i}-of-{k}.json"
     entries: list[dict] = []
+    made = _earlier_entries(out)
     header = {"seed": seed, "n": n, "shard": [i, k], "coarse": coarse, "resolution": resolution}
 
     def save():
@@ -142,6 +153,9 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
         results = pool.imap_unordered(_make_one, jobs)
     try:
         for entry in results:
+            earlier = made.get(entry["index"], {})
+            if entry["status"] == "done" and "seconds" not in entry and earlier.get("seed") == entry["seed"]:
+                entry = {**earlier, **entry}  # skipped: keep the timings of the run that made it
             entries.append(entry)
             if entry["status"] == "failed":
                 tqdm.write(f"make_dataset: garment {entry['index']} ({entry['family']}) failed: {entry['error']}",

@@ -40,6 +40,7 @@ def test_two_garments_then_resume_then_grow(tmp_path):
     assert [g["index"] for g in grown["garments"]] == [0, 1, 2]
     assert all(g["status"] == "done" for g in grown["garments"])
     assert {g["index"]: (g["seed"], g["split"]) for g in grown["garments"][:2]} == splits
+    assert [g["seconds"] for g in grown["garments"][:2]] == [g["seconds"] for g in manifest["garments"]]
     assert (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns == stamp
     assert (out / "garments" / "g000002" / "gi.exr").is_file()
 
