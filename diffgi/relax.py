@@ -104,9 +104,9 @@ class EdgeRelax:
         e = self.edges_e2
         self._i, self._j = torch.from_numpy(e[:, 0]), torch.from_numpy(e[:, 1])
         diag = np.bincount(e.ravel(), minlength=n_v) + self.weight
-        self.system = system = sp.coo_matrix((np.r_[-np.ones(2 * n_e), diag],
-                                (np.r_[e[:, 0], e[:, 1], np.arange(n_v)], np.r_[e[:, 1], e[:, 0], np.arange(n_v)])),
-                               shape=(n_v, n_v)).tocsr()  # A^T A + a I, float64 (SciPy CSR)
+        rows, cols = np.r_[e[:, 0], e[:, 1], np.arange(n_v)], np.r_[e[:, 1], e[:, 0], np.arange(n_v)]
+        system = sp.coo_matrix((np.r_[-np.ones(2 * n_e), diag], (rows, cols)), shape=(n_v, n_v)).tocsr()
+        self.system = system  # A^T A + a I, float64 (SciPy CSR)
         with warnings.catch_warnings():  # torch calls its CSR support beta; the product is all that is used
             warnings.simplefilter("ignore", UserWarning)
             self._system = torch.sparse_csr_tensor(torch.from_numpy(system.indptr.astype(np.int64)),
