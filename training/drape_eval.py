@@ -320,6 +320,21 @@ def encoded_drape(pipe, folder: Path, pattern, seed: int = 0):
     return pipe(pattern, seed=seed, latent=(pipe.encode(gi), gi.meta.layout))
 
 
+def encoded_mesh(pipe, mesh: UVMesh, pattern, seed: int = 0):
+    """The pipeline's garment made from any drape of ``pattern`` (a :class:`~diffgi.mesh.UVMesh` with
+    pattern-cm UVs, one group per panel in the pattern's order), rasterised at the pipeline's resolution
+    (:func:`~diffgi.garment.drape_gi.drape_to_gi`), encoded and decoded: :func:`encoded_drape` for a drape
+    that is not stored, such as the vertex mean of several physics drapes.
+
+    Raises:
+        ValueError: the mesh's groups are not the pattern's panels.
+    """
+    from diffgi.garment.drape_gi import drape_to_gi
+
+    gi = drape_to_gi(mesh, pattern, pipe.config.resolution)
+    return pipe(pattern, seed=seed, latent=(pipe.encode(gi), gi.meta.layout))
+
+
 def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", limit: int = 0, seed: int = 0,
                    steps: int | None = None, samples: int = 100_000, progress: bool = True,
                    encoded: bool = False,

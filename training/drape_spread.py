@@ -19,6 +19,15 @@ a floor below which a score against one physics drape says little.
 ``seed .. seed + K - 1``; one cloth mesh, so the vertices correspond) instead:
 what a prediction of the average drape, the best a deterministic predictor can
 aim for, would score against the stored one.
+
+``--through PIPELINE`` sends that drape (one jittered drape, or the mean of
+``K``) through a :class:`~diffgi.pipeline.DrapePipeline`'s VAE before it is
+scored: rasterised into a geometry image, encoded, decoded, welded, relaxed and
+pushed out as the pipeline does (:func:`~training.drape_eval.encoded_mesh`), and
+scored with every column of ``evaluate --task drape``. With ``--mean-of K`` that
+is the score of a generator whose latent is exactly that of the average physics
+drape; with ``K = 1``, of one that samples the physics' own spread exactly. What
+the pipeline's generator cannot beat unless its VAE improves.
 """
 
 from __future__ import annotations
@@ -64,15 +73,17 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
 
 
 def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0, limit: int = 0, seed: int = 1,
-                   progress: bool = True,
-                   mean_of: int = 1) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
+                   progress: bool = True, mean_of: int = 1, through: str | Path | None = None,
+                   samples: int = 100_000) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
     """Drape every garment of a split again from a jittered start; the means and ``(folder, family, row)`` rows.
 
     With ``mean_of = K`` each row scores the vertex mean of ``K`` drapes (noise seeds ``seed`` to
-    ``seed + K - 1``).
+    ``seed + K - 1``). With ``through`` (a pipeline folder) that drape is first encoded and decoded
+    by the pipeline (:func:`~training.drape_eval.encoded_mesh`) and the row has every column of
+    :func:`~training.drape_eval.score_drape` (``samples`` surface points for CD, HD and BCD).
 
     Raises:
-        FileNotFoundError: no dataset there, or a garment without its drape.
+        FileNotFoundError: no dataset or pipeline there, or a garment without its drape.
         ValueError: an unknown or empty split, a negative jitter, ``mean_of < 1``, or a garment whose
             pattern its seed no longer makes (the templates changed since the dataset was made).
     """
@@ -80,8 +91,10 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
 
     from tqdm import tqdm
 
+    from diffgi.garment.io.native import load_pattern
     from diffgi.obj_io import read_obj
-    from training.drape_eval import held_out, vertex_columns
+    from diffgi.pipeline import DrapePipeline
+    from training.drape_eval import encoded_mesh, held_out, score_drape, vertex_columns
     from training.recon import mean_scores
 
     if not jitter_mm >= 0:
@@ -90,6 +103,7 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
         raise ValueError(f"mean_of must be at least 1 drape, got {mean_of}")
     garments = held_out(data, split, limit)  # checks the dataset and the split
     coarse = bool(json.loads((Path(data) / "manifest.json").read_text()).get("coarse", False))
+    pipe = None if through is None else DrapePipeline.from_pretrained(through)
     rows = []
     for folder, entry in tqdm(garments, desc=f"physics spread ({split})", unit="garment",
                               disable=not progress):
@@ -99,7 +113,14 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
         if sorted(mesh.group_names) != sorted(reference.group_names):
             raise ValueError(f"{folder}: its seed makes the panels {mesh.group_names}, the stored drape has "
                              f"{reference.group_names}; the templates changed since the dataset was made")
-        rows.append((folder.name, entry.get("family", ""), {**vertex_columns(mesh, reference), "empty": 0.0}))
+        if pipe is None:
+            row = vertex_columns(mesh, reference)
+        else:
+            pattern = load_pattern(folder / "pattern.json")
+            result = encoded_mesh(pipe, mesh, pattern, seed)
+            row = {k: v for k, v in score_drape(result, reference, pattern, samples, seed).items()
+                   if k != "latency (ms)"}
+        rows.append((folder.name, entry.get("family", ""), {**row, "empty": 0.0}))
     return {**mean_scores([r for _, _, r in rows]), "garments": float(len(rows))}, rows
 
 
@@ -114,16 +135,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--limit", type=int, default=0, help="the first N garments only (0: all)")
     parser.add_argument("--seed", type=int, default=1, help="noise seed")
     parser.add_argument("--mean-of", type=int, default=1, help="score the vertex mean of this many jittered drapes")
+    parser.add_argument("--through", type=Path, help="a drape pipeline folder: score the drape encoded and "
+                        "decoded by its VAE (what its generator could reach at best)")
+    parser.add_argument("--samples", type=int, default=100_000, help="surface samples per mesh (--through)")
     parser.add_argument("--out", type=Path, help="also write the table (Markdown) here")
     args = parser.parse_args(argv)
     try:
-        means, rows = physics_spread(args.data, args.split, args.jitter_mm, args.limit, args.seed, mean_of=args.mean_of)
+        means, rows = physics_spread(args.data, args.split, args.jitter_mm, args.limit, args.seed,
+                                     mean_of=args.mean_of, through=args.through, samples=args.samples)
     except (ValueError, FileNotFoundError) as exc:
         print(f"drape_spread: error: {exc}", file=sys.stderr)
         return 2
     what = f"start jittered {args.jitter_mm:g} mm" + (f", mean of {args.mean_of} drapes" if args.mean_of > 1 else "")
+    columns = SPREAD_COLUMNS
+    if args.through is not None:
+        from training.drape_eval import COLUMNS
+
+        what += ", encoded and decoded"
+        columns = tuple(c for c in COLUMNS if c != "latency (ms)")
     table = markdown_table([(f"{name} ({family})", row) for name, family, row in rows]
-                           + [(f"mean ({len(rows)} garments, {what})", means)], SPREAD_COLUMNS, first="garment")
+                           + [(f"mean ({len(rows)} garments, {what})", means)], columns, first="garment")
     print(table)
     if args.out is not None:
         from diffgi.atomic import write_text_atomic

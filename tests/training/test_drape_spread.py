@@ -45,3 +45,47 @@ def test_cli_prints_the_table_and_refuses_bad_input(data, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("drape_spread: error: ") for line in err)
     assert "manifest" in err[0] and "-1" in err[1]
+
+
+@pytest.fixture(scope="module")
+def pipe_folder(tmp_path_factory):
+    import torch
+
+    from diffgi.models.unet import unet_from_preset
+    from diffgi.models.vae import DiffGIVAE
+    from diffgi.pipeline import DrapePipeline, PipelineConfig
+
+    torch.manual_seed(0)
+    pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test", latent_size=8, cond_size=64),
+                         PipelineConfig(task="occupancy", steps=2, resolution=64))
+    folder = tmp_path_factory.mktemp("spread_pipe") / "pipe"
+    pipe.save_pretrained(folder)
+    return folder
+
+
+def test_through_a_pipeline_scores_the_drape_encoded_and_decoded(data, pipe_folder, capsys):
+    """``--through``: the re-drape goes through the pipeline's VAE; unjittered, that is the stored drape's
+    own encoding (``evaluate --task drape --encoded``)."""
+    from diffgi.garment.io.native import load_pattern
+    from diffgi.obj_io import read_obj
+    from diffgi.pipeline import DrapePipeline
+    from training import drape_eval
+
+    exact, rows = drape_spread.physics_spread(data, "test", jitter_mm=0.0, progress=False, through=pipe_folder,
+                                              samples=2000)
+    folder = data / "garments" / rows[0][0]
+    pattern = load_pattern(folder / "pattern.json")
+    stored = drape_eval.encoded_drape(DrapePipeline.from_pretrained(pipe_folder), folder, pattern, seed=1)
+    reference = read_obj(folder / "drape.obj")
+    want = drape_eval.score_drape(stored, reference, pattern, 2000, seed=1)
+    for key in ("vertex error (cm)", "panel shift (cm)", "CD (1e-3)", "BCD"):  # the same image, the same latent
+        assert exact[key] == pytest.approx(want[key], rel=1e-6), key
+    assert exact["vertex error (cm)"] > 0.1  # a random VAE: far from the drape it was given
+    assert {"CD (1e-3)", "BCD", "seam gap after (mm)"} <= set(exact) and "latency (ms)" not in exact
+    plain, _ = drape_spread.physics_spread(data, "test", jitter_mm=0.0, progress=False)
+    assert plain["vertex error (cm)"] < 1e-3 < exact["vertex error (cm)"]
+    assert drape_spread.main(["--data", str(data), "--split", "test", "--mean-of", "2", "--through",
+                              str(pipe_folder), "--samples", "2000"]) == 0
+    printed = capsys.readouterr().out
+    assert "mean of 2 drapes, encoded and decoded" in printed and "| CD (1e-3) |" in printed
+    assert drape_spread.main(["--data", str(data), "--split", "test", "--through", str(data / "nothing")]) == 2
