@@ -1,9 +1,10 @@
-"""``diffgi-studio [FILE] [--screenshot PNG] [--quit]``: start DiffGI Studio.
+"""``diffgi-studio [FILE] [--screenshot PNG] [--quit] [--no-preview]``: start DiffGI Studio.
 
 FILE may be a DiffGI Studio project (``.dgs``), a native pattern, a
 GarmentCode specification or a DXF-AAMA file (told apart by content); with
 no FILE the window starts on the tee template. ``--screenshot`` saves a
-picture of the window once the first drape is shown; ``--quit`` exits then.
+picture of the window once the first full-quality drape is shown; ``--quit`` exits then.
+``--no-preview`` drapes each edit once, in full, without the quick one-sample preview first.
 A crashed session's autosave is offered for recovery at start (not with
 ``--quit``).
 """
@@ -29,6 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--screenshot", type=Path, help="save a PNG of the window once the first drape is shown")
     parser.add_argument("--quit", action="store_true", help="exit after the first drape (and the screenshot)")
     parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
+    parser.add_argument("--no-preview", action="store_true",
+                        help="no quick one-sample preview before each full-quality drape")
     parser.add_argument("--self-test", action="store_true",
                         help="load the weights, drape the example tee without a window, print a line, exit 0")
     args = parser.parse_args(argv)
@@ -59,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         factory = functools.partial(DrapePipeline.from_pretrained, args.weights.resolve())
     # DIFFGI_STUDIO_NATIVE_VIEW=0: the 3D view in the main window's surface (for platforms where a native child
     # window misbehaves; edits then cost the GUI thread about twice as much)
-    window = StudioWindow(factory, native_view=os.environ.get("DIFFGI_STUDIO_NATIVE_VIEW", "1") != "0")
+    window = StudioWindow(factory, native_view=os.environ.get("DIFFGI_STUDIO_NATIVE_VIEW", "1") != "0",
+                          preview=not args.no_preview)
     batch = args.quit or args.screenshot is not None
     if args.file is not None:
         try:

@@ -1,6 +1,7 @@
 """DiffGI Studio under a burst of edits: event-loop stalls, drapes run per edit, drape latency in the app.
 
-    xvfb-run -a python benchmarks/bench_app.py [--edits 200] [--weights DIR]
+    xvfb-run -a python benchmarks/bench_app.py [--edits 200] [--weights DIR] [--only {burst,progressive}]
+        [--progressive-edits 8]
 
 Opens the window on the tee (the shipped weights unless ``--weights``), waits
 for its first drape, then makes one edit (a shoulder point moves 0.1 mm) per
@@ -15,6 +16,14 @@ repaint it causes, median of 40) and the drape latency: first as the app runs
 references in the same run, with the 3D view in the window's own surface and
 with the drape on a worker thread of the GUI process. Latency reference: the
 same pipeline draping the final pattern directly. Target: no stall over 50 ms.
+
+Progressive drapes: first, with the app as it runs (drape process, native 3D view), one edit at a
+time (a shoulder point moves 0.5 mm, the next edit once the full drape is shown), the time from the
+edit to the first drape shown (the one-sample preview) and to the full-quality drape shown, p50
+over ``--progressive-edits`` edits, with the preview on and, as the reference in the same run, off
+(each edit is then draped once, in full): two windows, edited in turn, so that a change in the
+machine's load hits both alike. Both spans include the 120 ms debounce. Target for the
+first drape shown: <= 250 ms of drape (the drape's own time is printed beside it).
 """
 
 from __future__ import annotations
@@ -34,6 +43,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--edits", type=int, default=200)
     parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
+    parser.add_argument("--only", choices=("burst", "progressive"), help="run one of the two parts")
+    parser.add_argument("--progressive-edits", type=int, default=8)
     args = parser.parse_args()
     os.environ.setdefault("DIFFGI_STUDIO_HOME", "/tmp/diffgi-studio-bench")
     os.environ["DIFFGI_STUDIO_NO_PROMPTS"] = "1"
@@ -45,6 +56,12 @@ def main() -> None:
 
     qapp = QApplication.instance() or QApplication(sys.argv[:1])
     weights = args.weights.resolve() if args.weights is not None else None
+    if args.only != "burst":
+        factory = functools.partial(DrapePipeline.from_pretrained, weights)
+        windows = {on: StudioWindow(factory, preview=on) for on in (True, False)}
+        report_progressive(progressive(qapp, windows, args.progressive_edits), args.progressive_edits)
+    if args.only == "progressive":
+        return
     pipe = DrapePipeline.from_pretrained(weights)
     results = {}
     modes = (("drape process", True, True), ("3D view in the window's surface (reference)", True, False),
@@ -126,6 +143,82 @@ def burst(qapp, w, n_edits: int) -> dict:
     w.drapes.shutdown()
     w.close()
     return out
+
+def progressive(qapp, windows: dict[bool, object], n_edits: int) -> dict[bool, dict]:
+    """Edit the tee ``n_edits`` times in each window (keyed by preview on/off), alternating between them, each edit
+    once the last full drape is shown (so a change in the machine's load hits both alike); per window the p50 spans
+    from an edit to the first drape shown and to the full drape shown (ms), and the drapes' own times (ms)."""
+    from app.model import edits
+
+    shown: dict[bool, list[tuple[str, float, dict]]] = {}  # (kind, when shown, the drape's own timings)
+    for on, w in windows.items():
+        w.resize(1400, 800)
+        w.show()
+        w.new_from_template("tee")
+        shown[on] = got = []
+        w.preview_shown.connect(lambda r, got=got: got.append(("preview", time.perf_counter(), r.timings)))
+        w.drape_done.connect(lambda r, got=got: got.append(("full", time.perf_counter(), r.timings)))
+
+    def wait(cond, timeout=300.0):
+        end = time.perf_counter() + timeout
+        while not cond():
+            qapp.processEvents()
+            if time.perf_counter() > end:
+                raise SystemExit("timed out")
+            time.sleep(0.002)
+
+    def settled(on: bool) -> bool:
+        w, got = windows[on], shown[on]
+        return bool(got) and got[-1][0] == "full" and not w.drapes.busy and not w._drape_timer.isActive()
+
+    for on in windows:
+        wait(lambda on=on: settled(on))  # the first drape of the tee (loading the weights, planning the pattern)
+    spans = {on: {"first": [], "full": [], "preview": [], "own": [], "stages": []} for on in windows}
+    for k in range(n_edits):
+        for on, w in windows.items():
+            i = w.project.pattern.panel("front").vertices.index((20.0 + 0.05 * k, 62.0))
+            shown[on].clear()
+            t0 = time.perf_counter()
+            w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.05 * (k + 1), 62.0)), f"edit {k}")
+            wait(lambda on=on: settled(on))
+            got, span = shown[on], spans[on]
+            span["first"].append((got[0][1] - t0) * 1e3)
+            span["full"].append((got[-1][1] - t0) * 1e3)
+            for kind, _, own in got:
+                span["preview" if kind == "preview" else "own"].append(own["total"] * 1e3)
+            span["stages"].append(got[-1][2])
+    out = {}
+    for on, w in windows.items():
+        stages = spans[on].pop("stages")
+        out[on] = {key: float(np.median(v)) if v else float("nan") for key, v in spans[on].items()}
+        out[on]["stages"] = {k: float(np.median([t.get(k, 0.0) for t in stages])) * 1e3 for k in STAGES}
+        out[on]["previews"] = w.drapes.previews
+        w.drapes.shutdown()
+        w.close()
+    return out
+
+
+STAGES = ("condition", "sampling", "decode", "dms", "relax", "collide")
+
+
+def report_progressive(steps: dict[bool, dict], n_edits: int) -> None:
+    """Print the progressive drapes' spans, preview on against off (the reference, same run)."""
+    on, off = steps[True], steps[False]
+    print(f"DiffGI Studio, tee, {n_edits} edits one at a time, drape process (p50; the 120 ms debounce included):")
+    print(f"  preview on:  edit -> first drape shown {on['first']:.0f} ms (the preview's own time "
+          f"{on['preview']:.0f} ms), -> full drape shown {on['full']:.0f} ms (its own time "
+          f"{on['own']:.0f} ms); "
+          f"{on['previews']} previews")
+    print(f"  preview off (reference): edit -> the (full) drape shown {off['full']:.0f} ms (its own time "
+          f"{off['own']:.0f} ms)")
+    print(f"  first drape shown, on / off: {on['first']:.0f} / {off['first']:.0f} ms = "
+          f"{on['first'] / off['first']:.2f}x; "
+          f"full drape shown, on / off: {on['full']:.0f} / {off['full']:.0f} ms = {on['full'] / off['full']:.2f}x; "
+          f"preview drape target <= 250 ms: {'met' if on['preview'] <= 250 else 'missed'}")
+    for on, what in ((True, "after a preview"), (False, "without one")):
+        print(f"  the full drape's stages {what} (p50): "
+              + ", ".join(f"{k} {steps[on]['stages'][k]:.0f}" for k in STAGES) + " ms")
+
 
 if __name__ == "__main__":
     main()

@@ -340,7 +340,8 @@ class DrapePipeline(_Pipeline):
 
     def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
                  weld: bool = True, edit: Edit | None = None, collide: bool = True,
-                 latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None) -> GarmentResult:
+                 latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None,
+                 ensemble: int | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -360,16 +361,23 @@ class DrapePipeline(_Pipeline):
             relax: steps of the isometric relax (:class:`~diffgi.relax.EdgeRelax`, anchor
                 ``config.relax_anchor``) after welding and before the push-out; default ``config.relax``,
                 ``0`` none.
+            ensemble: samples averaged into the latent, ``k`` (default ``config.ensemble``); the
+                samples' noise is the first ``k`` rows of the seed's noise, so ``ensemble=1`` gives the
+                latent of a pipeline configured with ``ensemble = 1`` at the same seed, bit for bit
+                (e.g. a quick preview of a pipeline that averages several). Unused with ``latent``.
 
         Raises:
-            ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, or a
-                negative ``relax``.
+            ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, a
+                negative ``relax`` or an ``ensemble`` below 1.
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
         relax = self.config.relax if relax is None else relax
         if relax < 0:
             raise ValueError(f"relax must be >= 0 steps, got {relax}")
+        k = self.config.ensemble if ensemble is None else int(ensemble)
+        if k < 1:
+            raise ValueError(f"ensemble must be >= 1 sample, got {ensemble}")
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
         if latent is not None:
@@ -385,7 +393,6 @@ class DrapePipeline(_Pipeline):
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
-            k = self.config.ensemble
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels

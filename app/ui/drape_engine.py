@@ -1,7 +1,10 @@
 """What the drape worker does with one request, wherever it runs: on a thread, or in its own process.
 
 :class:`DrapeEngine` holds the pipeline and the last result (for local edits) and turns a
-:class:`DrapeRequest` into ``(request as it ran, GarmentResult)``. :func:`serve` is the loop of the
+:class:`DrapeRequest` into ``(request as it ran, GarmentResult)``. A request marked ``preview`` is
+draped quickly (:data:`PREVIEW_ENSEMBLE` sample, :data:`PREVIEW_RELAX` relax steps) and is never kept
+as the last result: local edits, the preview's and the full drape's after it alike, are held to the
+last *full* drape. :func:`serve` is the loop of the
 drape process (:mod:`app.ui.drape_worker` starts it with ``multiprocessing``'s *spawn*): the GUI
 process then shares no interpreter lock with the drape, so NumPy, SciPy and torch work there never
 holds up the event loop. This module imports no Qt, so the drape process does not load it.
@@ -22,6 +25,10 @@ from dataclasses import dataclass, replace
 from diffgi.garment.pattern import Pattern
 
 DRAPE_NICE = 10  # the drape process's niceness above the GUI's where the idle class is not available (POSIX)
+PREVIEW_ENSEMBLE = 1  # samples in a preview drape (the full drape averages the pipeline's config.ensemble)
+# Relax steps in a preview: none. On the shipped weights the 10 steps are about 40 % of a one-sample drape (1104 vs
+# 660 ms on a loaded 2-core machine, docs/results.md); without them a preview costs what the <= 250 ms target allows.
+PREVIEW_RELAX = 0
 
 
 def process_threads() -> list[int]:
@@ -86,6 +93,11 @@ class DrapeRequest:
         collide: push the garment out of the mannequin.
         local: work out ``edit_panels`` on the worker: the panels that differ from the last
             drape's, when the panels, seams and seed are otherwise the same (else a full drape).
+        preview: make a quick preview of the drape (:data:`PREVIEW_ENSEMBLE` sample,
+            :data:`PREVIEW_RELAX` relax steps) rather than the full-quality one. In the request as it ran
+            (:meth:`DrapeEngine.drape`) it is ``True`` only when a preview was made: a pipeline that
+            averages no more samples than a preview (or a request that changed nothing) gives its full
+            drape at once.
     """
 
     id: int
@@ -94,6 +106,7 @@ class DrapeRequest:
     edit_panels: tuple[str, ...] | None = None
     collide: bool = True
     local: bool = False
+    preview: bool = False
 
 
 def default_factory():
@@ -113,6 +126,14 @@ def describe(pipeline) -> str:
     relax = f", {config.relax} relax steps" if getattr(config, "relax", 0) > 0 else ""
     return (f"drape model ready: {type(generator).__name__}, {config.resolution} px, "
             f"{config.steps} {config.method} steps{mean}{relax}")
+
+
+def previews(pipeline) -> bool:
+    """Whether a preview of ``pipeline``'s drapes is quicker than the drape: it averages more samples than one.
+
+    A pipeline (or stand-in) without a ``config`` is draped at once, without a preview.
+    """
+    return getattr(getattr(pipeline, "config", None), "ensemble", 1) > PREVIEW_ENSEMBLE
 
 
 def nothing_left(pattern: Pattern, skipped: dict[str, str]) -> str:
@@ -157,11 +178,19 @@ class DrapeEngine:
         self.pipeline = pipeline
         return pipeline, True
 
+    @property
+    def last_result(self):
+        """The last full drape (the one local edits are held to); ``None`` before the first. Never a preview."""
+        return self._last_result
+
     def drape(self, request: DrapeRequest) -> tuple[DrapeRequest, object]:
         """Make ``request``'s garment; returns the request as it ran and the :class:`~diffgi.pipeline.GarmentResult`.
 
         In the returned request ``edit_panels`` is the panels that were re-draped (``None``: a full
-        drape; ``()``: nothing the garment depends on changed, the last result is returned).
+        drape; ``()``: nothing the garment depends on changed, the last result is returned) and
+        ``preview`` whether the garment is a preview (see :class:`DrapeRequest`). A preview is held to
+        the last full drape like any local edit and does not replace it, so the full drape that follows
+        re-drapes the same panels.
 
         Raises:
             ValueError: no panel of the pattern can be draped.
@@ -178,12 +207,15 @@ class DrapeEngine:
         if request.local:
             panels = self._changed_panels(pattern, request.seed)
             if panels == ():
-                return replace(request, edit_panels=()), self._last_result
+                return replace(request, edit_panels=(), preview=False), self._last_result
         if panels is not None and self._last_result is not None:
             edit = Edit(self._last_result, tuple(panels))
-        result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide)
-        self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
-        return replace(request, edit_panels=None if edit is None else tuple(panels)), result
+        preview = request.preview and previews(pipeline)
+        quick = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX} if preview else {}
+        result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
+        if not preview:
+            self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
+        return replace(request, edit_panels=None if edit is None else tuple(panels), preview=preview), result
 
     def _changed_panels(self, pattern: Pattern, seed: int) -> tuple[str, ...] | None:
         """The panels that differ from the last drape's (``None``: a full drape is needed)."""

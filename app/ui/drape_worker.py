@@ -16,13 +16,24 @@ Where the drape runs (``isolate``):
         and the next request starts a new one. The factory must be picklable.
     ``False``: on the worker thread itself (any factory; torch is set to one thread process-wide).
 
+Progressive drapes (``preview``, on by default): when the pipeline averages several samples
+(``config.ensemble > 1``) the worker first drapes a request as a quick *preview* (one sample, see
+:data:`~app.ui.drape_engine.PREVIEW_ENSEMBLE`) and emits it by :attr:`~DrapeService.previewed`; then,
+unless a newer request is pending by then (it supersedes the full drape, which is not made), the
+full-quality drape of the same request follows by :attr:`~DrapeService.finished`. A preview is never the
+last result that local edits are held to. A pipeline of one sample is draped once, without a preview.
+
 Results reach the GUI thread by queued signals only: the worker emits private
 signals that are connected, queued, to the public ones, so :attr:`~DrapeService.started`,
-:attr:`~DrapeService.finished`, :attr:`~DrapeService.failed` and
+:attr:`~DrapeService.previewed`, :attr:`~DrapeService.finished`, :attr:`~DrapeService.failed` and
 :attr:`~DrapeService.pipeline_ready` are always emitted on the service's (GUI)
 thread and any slot, plain function or lambda connected to them runs there.
 
-Once idle (nothing pending or running): ``submitted == completed + failed_count + superseded``.
+Each request ends in exactly one of: *completed* (its full drape was made and ``finished`` emitted),
+*failed* (its preview or its full drape failed), *superseded* (a newer request, or shutdown, replaced it
+while it was pending or after its preview, so its full drape was not made). Once idle (nothing pending
+or running): ``submitted == completed + failed_count + superseded``; :attr:`~DrapeService.previews`
+counts the previews emitted besides (each belongs to a request counted once above).
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ import multiprocessing
 import pickle
 import threading
 from collections.abc import Callable
+from dataclasses import replace
 
 from PySide6.QtCore import QCoreApplication, QObject, Qt, QThread, Signal
 
@@ -181,7 +193,9 @@ class DrapeService(QObject):
 
     Signals (all emitted on the service's thread, i.e. the GUI thread):
         started(request): the worker began a request.
-        finished(request, result): a :class:`~diffgi.pipeline.GarmentResult`.
+        previewed(request, result): a quick preview of the request's drape (``request.preview`` is
+            ``True``); its full drape follows by ``finished`` unless a newer request supersedes it.
+        finished(request, result): a :class:`~diffgi.pipeline.GarmentResult`, the full-quality drape.
         failed(request, message): the drape could not be made; the message says why (``request`` is
             ``None`` when loading the pipeline for :meth:`warm_up` failed).
         pipeline_ready(description): the weights are loaded (once).
@@ -193,6 +207,8 @@ class DrapeService(QObject):
         parent: the Qt parent.
         isolate: drape in a process of its own (the factory must be picklable) rather than on the
             worker thread; see the module's docstring.
+        preview: show a quick one-sample preview before each full drape of a pipeline that averages
+            several samples (see the module's docstring); ``False`` drapes each request once, in full.
 
     Raises:
         ValueError: ``isolate`` with a factory that cannot be pickled.
@@ -203,23 +219,27 @@ class DrapeService(QObject):
     """
 
     started = Signal(object)
+    previewed = Signal(object, object)
     finished = Signal(object, object)
     failed = Signal(object, str)
     pipeline_ready = Signal(str)
 
     _began = Signal(object)
+    _previewed = Signal(object, object)
     _done = Signal(object, object)
     _error = Signal(object, str)
     _loaded = Signal(str)
 
     def __init__(self, pipeline_factory: Callable[[], object] | None = None, parent: QObject | None = None,
-                 isolate: bool = False) -> None:
+                 isolate: bool = False, preview: bool = True) -> None:
         super().__init__(parent)
         factory = pipeline_factory or default_factory
         self._engine = ProcessEngine(factory) if isolate else _ThreadEngine(factory)
         self.isolated = bool(isolate)
+        self.preview = bool(preview)
         queued = Qt.ConnectionType.QueuedConnection
         self._began.connect(self.started, queued)
+        self._previewed.connect(self.previewed, queued)
         self._done.connect(self.finished, queued)
         self._error.connect(self.failed, queued)
         self._loaded.connect(self.pipeline_ready, queued)
@@ -230,7 +250,7 @@ class DrapeService(QObject):
         self._warm = False
         self._stopping = False
         self._next_id = 1
-        self._submitted = self._completed = self._superseded = self._failed = 0
+        self._submitted = self._completed = self._superseded = self._failed = self._previews = 0
         self._thread: _DrapeThread | None = None
         app = QCoreApplication.instance()
         if app is not None:
@@ -242,7 +262,8 @@ class DrapeService(QObject):
         """Make ``pattern`` the one pending request and return its id; never blocks.
 
         A pending request that the worker has not started yet is dropped (counted in
-        :attr:`superseded`); a request in progress is not interrupted.
+        :attr:`superseded`); a request in progress is not interrupted, but a request whose preview is
+        in progress or shown gets no full drape (it is counted in :attr:`superseded` instead).
 
         Raises:
             RuntimeError: after :meth:`shutdown`.
@@ -251,7 +272,8 @@ class DrapeService(QObject):
         with self._cond:
             if self._stopping:
                 raise RuntimeError("the drape service is shut down")
-            request = DrapeRequest(self._next_id, pattern, int(seed), panels, bool(collide), bool(local))
+            request = DrapeRequest(self._next_id, pattern, int(seed), panels, bool(collide), bool(local),
+                                   self.preview)
             self._next_id += 1
             self._submitted += 1
             if self._pending is not None:
@@ -313,9 +335,15 @@ class DrapeService(QObject):
 
     @property
     def superseded(self) -> int:
-        """Requests dropped before they started (a newer one replaced them, or shutdown)."""
+        """Requests dropped before their full drape (a newer one replaced them, or shutdown), pending or previewed."""
         with self._cond:
             return self._superseded
+
+    @property
+    def previews(self) -> int:
+        """Previews emitted (``previewed``); not requests: each one's request ends in one of the other counters."""
+        with self._cond:
+            return self._previews
 
     @property
     def failed_count(self) -> int:
@@ -370,15 +398,29 @@ class DrapeService(QObject):
                     self._running = None
                 continue
             self._began.emit(request)
-            try:
-                request, result = self._engine.drape(request, self._loaded.emit)
-            except Exception as exc:  # noqa: BLE001 (any failure is reported; the thread lives on)
+            made = self._drape(request)
+            if made is not None and made[0].preview:
                 with self._cond:
-                    self._failed += 1
-                    self._running = None
-                self._error.emit(request, message(exc))
-            else:
+                    self._previews += 1
+                    go_on = self._pending is None and not self._stopping
+                    if not go_on:  # a newer request (or shutdown) supersedes the full drape
+                        self._superseded += 1
+                        self._running = None
+                self._previewed.emit(*made)
+                made = self._drape(replace(request, preview=False)) if go_on else None
+            if made is not None:
                 with self._cond:
                     self._completed += 1
                     self._running = None
-                self._done.emit(request, result)
+                self._done.emit(*made)
+
+    def _drape(self, request: DrapeRequest) -> tuple[DrapeRequest, object] | None:
+        """``(request as it ran, result)``; ``None`` after a failure (counted and reported: it ends the request)."""
+        try:
+            return self._engine.drape(request, self._loaded.emit)
+        except Exception as exc:  # noqa: BLE001 (any failure is reported; the thread lives on)
+            with self._cond:
+                self._failed += 1
+                self._running = None
+            self._error.emit(request, message(exc))
+            return None

@@ -1,8 +1,9 @@
 """The file side of the DiffGI Studio window: new, open, save, exports, recent files, autosave and recovery.
 
 :class:`FileActions` is mixed into :class:`~app.ui.main_window.StudioWindow`; it uses
-the window's ``project``, ``path``, ``undo``, ``last_result``, ``viewport``, ``canvas``
-and ``set_project``. Every write is atomic; an error is shown in a dialog and changes nothing.
+the window's ``project``, ``path``, ``undo``, ``full_drape``, ``preview_result``, ``viewport``, ``canvas``
+and ``set_project``. Every write is atomic; an error is shown in a dialog and changes nothing. Exports
+write the full-quality drape, never a preview (they wait for it while a preview is shown).
 """
 
 from __future__ import annotations
@@ -102,13 +103,27 @@ class FileActions:
                                               f"DiffGI Studio project (*{SUFFIX})")
         return self.save_as(name) if name else False
 
-    def export_obj(self, path: str | os.PathLike[str], with_body: bool = False) -> bool:
-        """Write the last drape as OBJ (UVs in pattern cm, one group per panel, optionally the mannequin)."""
-        if self.last_result is None:
+    def _drape_to_export(self):
+        """The full drape to export (:meth:`full_drape`); ``None`` once the user is told why (or cancelled the wait)."""
+        try:
+            result = self.full_drape()
+        except RuntimeError as exc:
+            self._error("Cannot export", str(exc))
+            return None
+        if result is None and self.preview_result is None:
             self._error("Nothing to export", "There is no drape yet; draw or open a pattern first")
+        return result
+
+    def export_obj(self, path: str | os.PathLike[str], with_body: bool = False) -> bool:
+        """Write the full-quality drape as OBJ (UVs in pattern cm, one group per panel, optionally the mannequin).
+
+        While a preview is shown the full drape is waited for first (:meth:`full_drape`).
+        """
+        result = self._drape_to_export()
+        if result is None:
             return False
         try:
-            files.export_obj(path, self.last_result.mesh, self.viewport.body if with_body else None,
+            files.export_obj(path, result.mesh, self.viewport.body if with_body else None,
                              comment=f"DiffGI Studio: {self.project.pattern.name}, seed {self.project.seed}")
         except (ValueError, OSError) as exc:
             self._error("Cannot export", str(exc))
@@ -123,13 +138,13 @@ class FileActions:
             self.export_obj(name, body)
 
     def export_gi_dialog(self) -> None:
-        if self.last_result is None:
-            self._error("Nothing to export", "There is no drape yet")
+        result = self._drape_to_export()
+        if result is None:
             return
         name, _ = QFileDialog.getSaveFileName(self, "Export geometry image", "garment.exr", "EXR (*.exr)")
         if name:
             try:
-                self.last_result.gi.save(name)
+                result.gi.save(name)
             except (ValueError, OSError) as exc:
                 self._error("Cannot export", str(exc))
 

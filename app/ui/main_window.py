@@ -5,6 +5,11 @@ Every edit goes through :meth:`StudioWindow.commit`, which pushes a
 undo) redraws the canvas and docks and schedules a drape (debounced). Drapes
 run on the :class:`~app.ui.drape_worker.DrapeService` thread; the result comes
 back by signal and only this (GUI) thread touches the 3D view.
+
+Drapes are progressive (``preview``, on by default): a quick one-sample preview is shown as soon as it
+arrives (``preview_shown``; the latency label says "preview"), then the full-quality drape replaces it
+(``drape_done``). :attr:`StudioWindow.last_result` is always a full drape; export and physics
+refinement use :meth:`StudioWindow.full_drape`, which waits for the full drape while a preview is shown.
 """
 
 from __future__ import annotations
@@ -13,8 +18,9 @@ import gc
 from collections.abc import Callable, Hashable
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtCore import QEventLoop, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (
     QDockWidget,
@@ -30,8 +36,12 @@ from app.ui.commands import ProjectCommand
 from app.ui.docks import PanelList, PanelProperties, SeamList, grain_line
 from app.ui.file_actions import FileActions, empty_project
 
+if TYPE_CHECKING:
+    from diffgi.pipeline_config import GarmentResult
+
 DRAPE_DEBOUNCE_MS = 120
 AUTOSAVE_MS = 30_000
+FULL_WAIT_DIALOG_MS = 400  # a wait for the full drape (export while a preview is shown) shows a dialog after this
 
 
 class StudioWindow(FileActions, QMainWindow):
@@ -41,15 +51,23 @@ class StudioWindow(FileActions, QMainWindow):
     must be picklable (a module-level function or :func:`functools.partial`); ``isolate=False``
     drapes on a worker thread of this process (:class:`~app.ui.drape_worker.DrapeService`).
     ``native_view=False`` keeps the 3D view in the main window's surface instead of a native child window of
-    its own (slower edits; for platforms where native child windows misbehave).
+    its own (slower edits; for platforms where native child windows misbehave). ``preview=False`` turns the
+    quick one-sample preview before each full drape off (see the module's docstring).
+
+    Attributes:
+        last_result: the last full-quality drape shown (:class:`~diffgi.pipeline.GarmentResult`), never a
+            preview; ``None`` before the first.
+        preview_result: the preview now shown in the 3D view, ``None`` while the view shows a full drape.
     """
 
-    drape_done = Signal(object)  # the GarmentResult now shown
+    drape_done = Signal(object)  # the full-quality GarmentResult now shown
+    preview_shown = Signal(object)  # a quick preview GarmentResult now shown (its full drape follows)
     drape_failed = Signal(str)
     project_applied = Signal()
 
     def __init__(self, pipeline_factory: Callable | None = None, autosave_ms: int = AUTOSAVE_MS,
-                 parent: QWidget | None = None, isolate: bool = True, native_view: bool = True) -> None:
+                 parent: QWidget | None = None, isolate: bool = True, native_view: bool = True,
+                 preview: bool = True) -> None:
         super().__init__(parent)
         from app.ui.canvas import PatternCanvas
         from app.ui.drape_worker import DrapeService
@@ -58,6 +76,7 @@ class StudioWindow(FileActions, QMainWindow):
         self.project = empty_project()
         self.path: Path | None = None
         self.last_result = None
+        self.preview_result = None
         self.errors: list[str] = []  # every error shown in a dialog (tests read it)
         self.display_log: list[tuple[float, float]] = []  # perf_counter spans of showing each drape
         self.undo = QUndoStack(self)
@@ -90,7 +109,8 @@ class StudioWindow(FileActions, QMainWindow):
         docks["Panels"].raise_()
         self.latency = QLabel("no drape yet")
         self.statusBar().addPermanentWidget(self.latency)
-        self.drapes = DrapeService(pipeline_factory, parent=self, isolate=isolate)
+        self.drapes = DrapeService(pipeline_factory, parent=self, isolate=isolate, preview=preview)
+        self.drapes.previewed.connect(self._on_preview)
         self.drapes.finished.connect(self._on_drape)
         self.drapes.failed.connect(self._on_drape_failed)
         self.drapes.pipeline_ready.connect(lambda text: self.statusBar().showMessage(f"Drape model: {text}", 5000))
@@ -99,6 +119,7 @@ class StudioWindow(FileActions, QMainWindow):
         self._autosave_timer.start()
         self._dirty_since_autosave = False
         self._sleeve_dialog = None
+        self._stop_full_wait: Callable[[], None] | None = None  # ends full_drape's wait while it runs
         self._sleeve_session = 0
         self._shown = False
         self._connect()
@@ -250,7 +271,7 @@ class StudioWindow(FileActions, QMainWindow):
         """Start afresh on ``project`` (a new or opened file): the undo history is cleared."""
         self.undo.clear()
         self.path = path
-        self.last_result = None
+        self.last_result = self.preview_result = None
         self._apply(project)
         self.undo.setClean()
         self._title()
@@ -275,10 +296,21 @@ class StudioWindow(FileActions, QMainWindow):
             return None
         return self.drapes.submit(self.project.pattern, seed=self.project.seed, local=True)
 
+    def _on_preview(self, request, result) -> None:
+        self.preview_result = result
+        self._show(request, result, "preview, 1 sample", "; the full drape follows")
+        self.preview_shown.emit(result)
+
     def _on_drape(self, request, result) -> None:
+        after_preview = self.preview_result is not None
+        self.last_result, self.preview_result = result, None
+        self._show(request, result, "full quality" if after_preview else "", "")
+        self.drape_done.emit(result)
+
+    def _show(self, request, result, quality: str, tail: str) -> None:
+        """Put a drape in the 3D view and say in the latency label what it was and what it cost."""
         import time
 
-        self.last_result = result
         t0 = time.perf_counter()
         self.viewport.show_garment(result.mesh, result.mesh.group_names)
         t1 = time.perf_counter()
@@ -286,9 +318,73 @@ class StudioWindow(FileActions, QMainWindow):
         ms = result.timings.get("total", 0.0) * 1e3
         panels = getattr(request, "edit_panels", None)
         mode = f"local re-drape of {', '.join(panels)}" if panels else "drape"
-        self.latency.setText(f"{mode}: {ms:.0f} ms (shown in {(t1 - t0) * 1e3:.0f} ms), "
-                             f"{len(result.mesh.verts_v3)} vertices")
-        self.drape_done.emit(result)
+        self.latency.setText(f"{mode}{f' ({quality})' if quality else ''}: {ms:.0f} ms (shown in "
+                             f"{(t1 - t0) * 1e3:.0f} ms), {len(result.mesh.verts_v3)} vertices{tail}")
+
+    def _drape_on_its_way(self) -> bool:
+        return self.drapes.busy or self._drape_timer.isActive()
+
+    def full_drape(self) -> GarmentResult | None:
+        """The full-quality drape of the garment shown, for export and refinement: never a preview.
+
+        While a preview is shown, its full drape is waited for (the event loop runs; after
+        :data:`FULL_WAIT_DIALOG_MS` a modal dialog offers Cancel), and asked for if none is on its way.
+
+        Returns:
+            The :class:`~diffgi.pipeline.GarmentResult` (:attr:`last_result`); ``None`` when there is no
+            drape yet, or the wait was cancelled (by the user, by closing the window, or because another
+            caller is waiting already).
+
+        Raises:
+            RuntimeError: the full drape could not be made (the message says why).
+        """
+        from PySide6.QtWidgets import QProgressDialog
+
+        if self.preview_result is None:
+            return self.last_result
+        if self._stop_full_wait is not None:
+            self.statusBar().showMessage("Still waiting for the full-quality drape", 5000)
+            return None
+        if not self._drape_on_its_way() and self.request_drape() is None:
+            raise RuntimeError("the full-quality drape could not be made: the pattern has nothing to drape")
+        loop, failures, cancelled = QEventLoop(self), [], []
+        dialog = QProgressDialog("Waiting for the full-quality drape (a preview is shown)...", "Cancel", 0, 0, self)
+        dialog.setWindowTitle("Full drape")
+        dialog.setWindowModality(Qt.WindowModality.WindowModal)
+        dialog.setMinimumDuration(FULL_WAIT_DIALOG_MS)
+
+        def check(*_) -> None:
+            if self.preview_result is None or not self._drape_on_its_way():
+                loop.quit()
+
+        def failed(message: str) -> None:
+            failures.append(message)
+            check()
+
+        def cancel() -> None:
+            cancelled.append(True)
+            loop.quit()
+
+        self.drape_done.connect(check)
+        self.drape_failed.connect(failed)
+        dialog.canceled.connect(cancel)
+        self._stop_full_wait = cancel
+        try:
+            loop.exec()
+        finally:
+            self._stop_full_wait = None
+            self.drape_done.disconnect(check)
+            self.drape_failed.disconnect(failed)
+            dialog.canceled.disconnect(cancel)
+            dialog.reset()
+            dialog.deleteLater()
+        if self.preview_result is None:
+            return self.last_result
+        if cancelled:
+            self.statusBar().showMessage("Stopped waiting for the full-quality drape", 5000)
+            return None
+        raise RuntimeError("the full-quality drape could not be made: "
+                           + (failures[-1] if failures else "the drape worker stopped"))
 
     def _on_drape_failed(self, request, message: str) -> None:
         self.latency.setText("drape failed")
@@ -332,11 +428,17 @@ class StudioWindow(FileActions, QMainWindow):
 
         from app.ui.physics import RefineJob
 
-        if self.last_result is None:
-            self.statusBar().showMessage("Drape first: there is nothing to refine yet", 5000)
+        try:
+            learned = self.full_drape()
+        except RuntimeError as exc:
+            self.statusBar().showMessage(f"Cannot refine: {exc}", 8000)
+            return None
+        if learned is None:
+            if self.preview_result is None:
+                self.statusBar().showMessage("Drape first: there is nothing to refine yet", 5000)
             return None
         pattern, _ = self.project.pattern.without_problems()
-        job = RefineJob(pattern, self.viewport.body, self.last_result.mesh, settings)
+        job = RefineJob(pattern, self.viewport.body, learned.mesh, settings)
         dialog = QProgressDialog("Refining with physics (the first run compiles the engine)...", "Cancel", 0, 100,
                                  self)
         dialog.setWindowTitle("Refine with physics")
@@ -346,7 +448,7 @@ class StudioWindow(FileActions, QMainWindow):
 
         def done(mesh) -> None:
             dialog.reset()
-            self.last_result = replace(self.last_result, mesh=mesh)
+            self.last_result, self.preview_result = replace(learned, mesh=mesh), None
             self.viewport.show_garment(mesh, mesh.group_names)
             self.latency.setText(f"refined with physics, {len(mesh.verts_v3)} vertices")
             self.refined.emit(mesh)
@@ -366,6 +468,8 @@ class StudioWindow(FileActions, QMainWindow):
         if not self._may_discard():
             event.ignore()
             return
+        if self._stop_full_wait is not None:
+            self._stop_full_wait()
         self._autosave_timer.stop()
         self._drape_timer.stop()
         for job in getattr(self, "_jobs", []):

@@ -127,6 +127,24 @@ def test_an_ensemble_drape_is_the_mean_of_its_samples(drape_pipe, tee):
         PipelineConfig(task="occupancy", ensemble=0)
 
 
+def test_a_per_call_ensemble_overrides_the_config(drape_pipe, tee):
+    """``ensemble=1`` on a pipeline that averages 3 samples gives the one-sample pipeline's latent at the same seed,
+    bit for bit (the app's quick preview), and ``ensemble=3`` on the one-sample pipeline the 3-sample one's."""
+    from diffgi.pipeline import _with
+
+    _, _, pattern = tee
+    three = _with(drape_pipe, ensemble=3)
+    one = drape_pipe(pattern, seed=7, weld=False)
+    quick = three(pattern, seed=7, weld=False, ensemble=1)
+    assert torch.equal(quick.latent, one.latent) and np.array_equal(quick.mesh.verts_v3, one.mesh.verts_v3)
+    mean = three(pattern, seed=7, weld=False)
+    assert torch.equal(drape_pipe(pattern, seed=7, weld=False, ensemble=3).latent, mean.latent)
+    assert not torch.allclose(quick.latent, mean.latent, atol=1e-3)
+    assert three.config.ensemble == 3  # the call changed nothing
+    with pytest.raises(ValueError, match="ensemble must be >= 1"):
+        three(pattern, ensemble=0)
+
+
 def test_layout_kept_only_when_the_edit_fits(tee):
     body, design, pattern = tee
     layout = pattern_layout(pattern, 1024)

@@ -1,11 +1,14 @@
 """The DiffGI Studio window end to end under a real X server: draw, sew, drape, undo, files, exports, bad input,
-responsiveness under a burst of edits."""
+responsiveness under a burst of edits, progressive drapes (a preview, then the full drape)."""
 
 from __future__ import annotations
 
 import functools
 import os
+import threading
 import time
+from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,8 +16,9 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pyvistaqt")
 
+import torch  # noqa: E402
 from helpers import tiny_drape_pipeline  # noqa: E402
-from PySide6.QtCore import Qt, QTimer  # noqa: E402
+from PySide6.QtCore import QObject, Qt, QTimer, Signal  # noqa: E402
 from PySide6.QtWidgets import QMessageBox  # noqa: E402
 
 from app.model import edits  # noqa: E402
@@ -37,12 +41,12 @@ def pipe_folder(tmp_path_factory, pipe):
     return folder
 
 
-def _window(qtbot, tmp_path, monkeypatch, factory, isolate: bool):
+def _window(qtbot, tmp_path, monkeypatch, factory, isolate: bool, preview: bool = True):
     monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
     monkeypatch.setenv("DIFFGI_STUDIO_NO_PROMPTS", "1")
     shown: list[str] = []
     monkeypatch.setattr(QMessageBox, "critical", lambda parent, title, text, *a, **k: shown.append(text))
-    w = StudioWindow(factory, isolate=isolate)
+    w = StudioWindow(factory, isolate=isolate, preview=preview)
     w.dialogs = shown
     qtbot.addWidget(w)
     w.resize(1400, 800)
@@ -332,3 +336,142 @@ def test_panel_actions_edit_the_selected_panel_once(qtbot, studio):
     assert w.undo.text(w.undo.index() - 1) == "Mirror back" and w.project != before
     w._on_selected(lambda n: edits.delete_vertex(w.project, n, 0) and edits.remove_panel(w.project, "nope"), "Bad")
     assert "no panel 'nope'" in w.statusBar().currentMessage() and w.undo.text(w.undo.index() - 1) == "Mirror back"
+
+
+# -- progressive drapes: a one-sample preview first, then the full drape -------------------------------------------
+class _Counted:
+    """Forwards to the pipeline ``inner`` and records each call's per-call ensemble (``None``: the full drape); once
+    ``hold_full`` is set, a full drape waits for ``gate``."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.calls = inner, []
+        self.hold_full, self.gate = False, threading.Event()
+
+    def __call__(self, pattern, **kwargs):
+        self.calls.append(kwargs.get("ensemble"))
+        if self.hold_full and kwargs.get("ensemble") is None:
+            assert self.gate.wait(30)
+        return self.inner(pattern, **kwargs)
+
+    def __getattr__(self, name: str):  # config, edit_mask... of the pipeline
+        inner = self.__dict__.get("inner")
+        if inner is None:
+            raise AttributeError(name)
+        return getattr(inner, name)
+
+
+@pytest.fixture(scope="module")
+def three(pipe):
+    """The tiny pipeline averaging 3 samples (the shipped one averages 8)."""
+    from diffgi.pipeline import _with
+
+    return _with(pipe, ensemble=3)
+
+
+def _shown(w) -> list[tuple]:
+    """``(kind, result, latency label)`` of every drape the window shows, in order."""
+    got: list[tuple] = []
+    w.preview_shown.connect(lambda r: got.append(("preview", r, w.latency.text())))
+    w.drape_done.connect(lambda r: got.append(("full", r, w.latency.text())))
+    return got
+
+
+def test_an_edit_shows_a_preview_then_the_full_drape_and_local_edits_still_work(qtbot, tmp_path, monkeypatch, pipe,
+                                                                               three):
+    w = _window(qtbot, tmp_path, monkeypatch, lambda: three, isolate=False)
+    got = _shown(w)
+    with qtbot.waitSignal(w.drape_done, timeout=DRAPE_MS):
+        w.new_from_template("skirt")
+    assert [kind for kind, _, _ in got] == ["preview", "full"]
+    (_, preview, said_first), (_, full, said_then) = got
+    assert said_first.startswith("drape (preview, 1 sample): ") and said_first.endswith("; the full drape follows")
+    assert said_then.startswith("drape (full quality): ") and "preview" not in said_then
+    assert w.last_result is full and w.preview_result is None and w.viewport.garment_faces == len(full.mesh.faces_f3)
+    pattern, seed = w.project.pattern, w.project.seed
+    # independent references, here on the test's thread (its torch threads may differ from the worker's: not bitwise)
+    close = functools.partial(torch.testing.assert_close, atol=1e-5, rtol=0)
+    close(preview.latent, pipe(pattern, seed=seed).latent)  # one sample of the same seed
+    close(full.latent, three(pattern, seed=seed).latent)  # the mean of 3
+    assert not torch.allclose(preview.latent, full.latent, atol=1e-3)
+    # a local edit: its preview and its full drape re-drape the front alone, both held to the last full drape
+    i = pattern.panel("front").vertices.index(max(pattern.panel("front").vertices))
+    x, y = pattern.panel("front").vertices[i]
+    with qtbot.waitSignal(w.drape_done, timeout=DRAPE_MS):
+        w.commit(edits.move_vertex(w.project, "front", i, (x + 0.5, y)), "Move a point")
+    assert [kind for kind, _, _ in got[2:]] == ["preview", "full"]
+    (_, quick, said_quick), (_, edited, said_edited) = got[2:]
+    assert said_quick.startswith("local re-drape of front (preview, 1 sample): ")
+    assert said_edited.startswith("local re-drape of front (full quality): ")
+    keep = three.edit_mask([edited.gi.chart, full.gi.chart], [0])[0, 0] == 0
+    assert keep.any() and (~keep).any()
+    for result in (quick, edited):
+        assert torch.equal(result.latent[0][:, keep], full.latent[0][:, keep])
+    assert not torch.equal(quick.latent, edited.latent) and w.last_result is edited
+    assert (w.drapes.completed, w.drapes.previews) == (2, 2)
+    w.close()
+
+
+def test_export_and_refine_wait_for_the_full_drape_while_a_preview_is_shown(qtbot, tmp_path, monkeypatch, three):
+    import app.ui.physics
+    from diffgi.obj_io import read_obj
+
+    counted = _Counted(three)
+    counted.hold_full = True
+    w = _window(qtbot, tmp_path, monkeypatch, lambda: counted, isolate=False)
+    with qtbot.waitSignal(w.preview_shown, timeout=DRAPE_MS) as blocker:
+        w.new_from_template("skirt")
+    preview = blocker.args[0]
+    assert w.preview_result is preview and w.last_result is None and counted.calls == [1, None]  # the full is held
+    QTimer.singleShot(0, counted.gate.set)  # runs once the export waits
+    assert w.export_obj(tmp_path / "skirt.obj")
+    full = w.last_result
+    assert full is not None and w.preview_result is None and not w.dialogs
+    written = read_obj(tmp_path / "skirt.obj")
+    np.testing.assert_allclose(written.verts_v3, full.mesh.verts_v3, atol=1e-5)
+    assert not np.allclose(written.verts_v3, preview.mesh.verts_v3, atol=1e-3)  # not the preview
+    # the same for "refine with physics": the job is given the full drape (a stand-in job records it)
+    jobs = []
+
+    class Job(QObject):
+        progress, finished, failed = Signal(float), Signal(object), Signal(str)
+
+        def __init__(self, pattern, body, learned, settings=None) -> None:
+            super().__init__()
+            self.learned, self.thread = learned, SimpleNamespace(isRunning=lambda: False)
+            jobs.append(self)
+
+        def start(self) -> None:
+            self.finished.emit(self.learned)
+
+        def cancel(self) -> None:
+            pass
+
+        def wait(self, ms: int = 0) -> bool:
+            return True
+
+    monkeypatch.setattr(app.ui.physics, "RefineJob", Job)
+    counted.gate.clear()
+    with qtbot.waitSignal(w.preview_shown, timeout=DRAPE_MS) as blocker:
+        w.commit(replace(w.project, seed=w.project.seed + 1), "New seed")
+    assert w.preview_result is blocker.args[0] and w.last_result is full
+    QTimer.singleShot(0, counted.gate.set)
+    with qtbot.waitSignal(w.refined, timeout=DRAPE_MS):
+        w.refine()
+    assert len(jobs) == 1 and jobs[0].learned is w.last_result.mesh is not full.mesh
+    torch.testing.assert_close(w.last_result.latent, three(w.project.pattern, seed=w.project.seed).latent, atol=1e-5,
+                               rtol=0)
+    w.close()
+
+
+@pytest.mark.parametrize("samples, preview", [(1, True), (3, False)])
+def test_no_preview_for_a_one_sample_pipeline_or_when_turned_off(qtbot, tmp_path, monkeypatch, pipe, three, samples,
+                                                                  preview):
+    counted = _Counted(pipe if samples == 1 else three)
+    w = _window(qtbot, tmp_path, monkeypatch, lambda: counted, isolate=False, preview=preview)
+    got = _shown(w)
+    with qtbot.waitSignal(w.drape_done, timeout=DRAPE_MS):
+        w.new_from_template("skirt")
+    _draped(qtbot, w)
+    assert [kind for kind, _, _ in got] == ["full"] and counted.calls == [None]  # one drape, in full
+    assert got[0][2].startswith("drape: ") and w.drapes.previews == 0
+    w.close()

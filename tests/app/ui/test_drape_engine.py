@@ -1,0 +1,75 @@
+"""What the drape worker does with one request: previews are quick, held to the last full drape, and never kept."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+from helpers import tiny_drape_pipeline
+
+from app.ui.drape_engine import PREVIEW_ENSEMBLE, PREVIEW_RELAX, DrapeEngine, DrapeRequest, previews
+from diffgi.garment import templates
+from diffgi.pipeline import Edit, _with
+
+
+@pytest.fixture(scope="module")
+def one():
+    """The tiny random pipeline: one sample, no relax."""
+    return tiny_drape_pipeline()
+
+
+@pytest.fixture(scope="module")
+def three(one):
+    """The same weights averaging 3 samples and relaxing 4 steps, as the shipped pipeline averages 8 and relaxes 10."""
+    return _with(one, ensemble=3, relax=4)
+
+
+@pytest.fixture(scope="module")
+def tees():
+    """The tee and the tee with shorter sleeves (a local edit of the sleeves), and the sleeves' names."""
+    design = templates.Design()
+    tee = templates.make("tee", design=design)
+    shorter = templates.make("tee", design=dataclasses.replace(design, sleeve_length=design.sleeve_length - 6))
+    return tee, shorter, tuple(n for n in tee.panel_names if "sleeve" in n)
+
+
+def _held(pipe, after, before, panels: tuple[str, ...], names: list[str]) -> torch.Tensor:
+    """``(h, w)`` the latent cells a local edit of ``panels`` holds to ``before``."""
+    return pipe.edit_mask([after.gi.chart, before.gi.chart], [names.index(p) for p in panels])[0, 0] == 0
+
+
+def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, tees):
+    tee, shorter, sleeves = tees
+    engine = DrapeEngine(lambda: three)
+    ran, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True, preview=True))
+    assert ran.preview and ran.edit_panels is None and engine.last_result is None  # the first drape's preview
+    ran, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
+    assert not ran.preview and ran.edit_panels is None and engine.last_result is first
+    # the sleeve edit: its preview re-drapes the sleeves alone, one sample, held to the full drape, and is not kept
+    ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
+    assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first
+    reference = three(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
+                      relax=PREVIEW_RELAX)
+    assert torch.equal(quick.latent, reference.latent) and "relax" not in quick.timings
+    keep = _held(three, quick, first, sleeves, shorter.panel_names)
+    assert keep.any() and (~keep).any() and torch.equal(quick.latent[0][:, keep], first.latent[0][:, keep])
+    # the full drape that follows still sees the sleeves changed (the preview did not become the last drape)
+    ran, full = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True))
+    assert not ran.preview and ran.edit_panels == sleeves and engine.last_result is full
+    assert torch.equal(full.latent, three(shorter, seed=5, collide=False, edit=Edit(first, sleeves)).latent)
+    assert torch.equal(full.latent[0][:, keep], first.latent[0][:, keep]) and "relax" in full.timings
+    assert not torch.equal(full.latent, quick.latent)
+    # nothing changed since the full drape: a preview asked for gives that drape, as the full one
+    ran, same = engine.drape(DrapeRequest(3, shorter, 5, collide=False, local=True, preview=True))
+    assert same is full and ran.edit_panels == () and not ran.preview
+
+
+def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):
+    """No preview is quicker than a pipeline of one sample: the drape asked for as a preview is the full one."""
+    tee = tees[0]
+    engine = DrapeEngine(lambda: one)
+    assert not previews(one) and previews(_with(one, ensemble=2)) and not previews(object())
+    ran, result = engine.drape(DrapeRequest(1, tee, 2, collide=False, preview=True))
+    assert not ran.preview and engine.last_result is result
+    assert torch.equal(result.latent, one(tee, seed=2, collide=False).latent)
