@@ -90,6 +90,16 @@ def main() -> None:
               f"{app_run['edit'] / ref['edit']:.2f}x")
 
 
+def wait_for(qapp, cond, timeout: float) -> None:
+    """Run the event loop until ``cond()`` holds; exit after ``timeout`` seconds."""
+    end = time.perf_counter() + timeout
+    while not cond():
+        qapp.processEvents()
+        if time.perf_counter() > end:
+            raise SystemExit("timed out")
+        time.sleep(0.002)
+
+
 def burst(qapp, w, n_edits: int) -> dict:
     """Edit the tee ``n_edits`` times in bursts; the stalls, drapes and latencies measured."""
     from PySide6.QtCore import QTimer
@@ -100,13 +110,7 @@ def burst(qapp, w, n_edits: int) -> dict:
     w.show()
     w.new_from_template("tee")
 
-    def wait(cond, timeout=180.0):
-        end = time.perf_counter() + timeout
-        while not cond():
-            qapp.processEvents()
-            if time.perf_counter() > end:
-                raise SystemExit("timed out")
-            time.sleep(0.002)
+    wait = functools.partial(wait_for, qapp, timeout=180.0)
 
     wait(lambda: w.last_result is not None and not w.drapes.busy)
     first_ms = w.last_result.timings["total"] * 1e3
@@ -159,13 +163,7 @@ def progressive(qapp, windows: dict[bool, object], n_edits: int) -> dict[bool, d
         w.preview_shown.connect(lambda r, got=got: got.append(("preview", time.perf_counter(), r.timings)))
         w.drape_done.connect(lambda r, got=got: got.append(("full", time.perf_counter(), r.timings)))
 
-    def wait(cond, timeout=300.0):
-        end = time.perf_counter() + timeout
-        while not cond():
-            qapp.processEvents()
-            if time.perf_counter() > end:
-                raise SystemExit("timed out")
-            time.sleep(0.002)
+    wait = functools.partial(wait_for, qapp, timeout=300.0)
 
     def settled(on: bool) -> bool:
         w, got = windows[on], shown[on]
