@@ -62,3 +62,22 @@ def tiny_vae(factory) -> Path:
         return folder / "vae"
 
     return _memo(factory, "gen_vae", make)
+
+
+def tiny_drape_pipeline(factory, resolution: int = 64) -> Path:
+    """A randomly initialised (seeded) ``resolution``-px occupancy DrapePipeline folder: the tiny VAE and UNet-Test."""
+    import torch
+
+    from diffgi.models.unet import unet_from_preset
+    from diffgi.pipeline import DrapePipeline, PipelineConfig
+
+    def make(folder: Path) -> Path:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(0)
+            pipe = DrapePipeline(DiffGIVAE("tiny"),
+                                 unet_from_preset("UNet-Test", latent_size=resolution // 8, cond_size=resolution),
+                                 PipelineConfig(task="occupancy", steps=2, resolution=resolution))
+        pipe.save_pretrained(folder / "pipe")
+        return folder / "pipe"
+
+    return _memo(factory, f"drape_pipe_{resolution}", make)

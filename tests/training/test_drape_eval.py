@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from gen_fixtures import pattern_dataset
+from gen_fixtures import pattern_dataset, tiny_drape_pipeline
 
 from diffgi.garment.io.native import load_pattern
 from diffgi.garment.layout import flat_mesh
@@ -28,12 +28,7 @@ def data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def pipe_folder(tmp_path_factory):
-    torch.manual_seed(0)
-    pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test", latent_size=RES // 8, cond_size=RES),
-                         PipelineConfig(task="occupancy", steps=2, resolution=RES))
-    folder = tmp_path_factory.mktemp("drape_pipe") / "pipe"
-    pipe.save_pretrained(folder)
-    return folder
+    return tiny_drape_pipeline(tmp_path_factory, RES)
 
 
 @pytest.fixture(scope="module")
@@ -192,9 +187,7 @@ def test_rounded_corner_vertices_of_a_neighbouring_seam_are_not_gaps():
     import torch
 
     from diffgi.garment import templates
-    from diffgi.models.unet import unet_from_preset
-    from diffgi.models.vae import DiffGIVAE
-    from diffgi.pipeline import DrapePipeline, PipelineConfig
+    from diffgi.pipeline import DrapePipeline
     from training.drape_eval import seam_gap_after
     from training.make_dataset import garment_seed
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from gen_fixtures import tiny_drape_pipeline
 
 from training import drape_spread, make_dataset
 
@@ -49,18 +50,7 @@ def test_cli_prints_the_table_and_refuses_bad_input(data, tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def pipe_folder(tmp_path_factory):
-    import torch
-
-    from diffgi.models.unet import unet_from_preset
-    from diffgi.models.vae import DiffGIVAE
-    from diffgi.pipeline import DrapePipeline, PipelineConfig
-
-    torch.manual_seed(0)
-    pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test", latent_size=8, cond_size=64),
-                         PipelineConfig(task="occupancy", steps=2, resolution=64))
-    folder = tmp_path_factory.mktemp("spread_pipe") / "pipe"
-    pipe.save_pretrained(folder)
-    return folder
+    return tiny_drape_pipeline(tmp_path_factory, 64)
 
 
 def test_through_a_pipeline_scores_the_drape_encoded_and_decoded(data, pipe_folder, capsys):
