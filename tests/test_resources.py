@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from helpers import REPO
+import pytest
+from helpers import REPO, distance_to_mesh, sample_surface
 
 from diffgi.obj_io import read_obj
 from diffgi.shapes import skirt_mesh
@@ -13,9 +14,22 @@ def test_shipped_skirt_matches_its_generator():
     shipped = read_obj(REPO / "resources" / "examples" / "skirt.obj")
     made = skirt_mesh()
     assert shipped.group_names == made.group_names
-    assert np.array_equal(shipped.faces_f3, made.faces_f3)
-    assert np.abs(shipped.verts_v3 - made.verts_v3).max() < 1e-6
-    assert np.abs(shipped.uvs_t2 - made.uvs_t2).max() < 1e-6
+    # the same surface and UV layout; the exact triangulation is pinned by tests/test_fingerprints.py
+    assert len(made.faces_f3) == pytest.approx(len(shipped.faces_f3), rel=0.01)
+    for g in range(len(made.group_names)):
+        a, b = (_group_area_and_uv_box(m, g) for m in (shipped, made))
+        assert b[0] == pytest.approx(a[0], rel=1e-3) and np.abs(b[1] - a[1]).max() < 1e-6, made.group_names[g]
+    assert distance_to_mesh(sample_surface(shipped, 5000), made).max() < 1e-6
+    assert distance_to_mesh(sample_surface(made, 5000, seed=1), shipped).max() < 1e-6
+
+
+def _group_area_and_uv_box(mesh, g: int) -> tuple[float, np.ndarray]:
+    """Surface area of a group (m^2) and the ``(2, 2)`` box of its UVs."""
+    sel = mesh.face_groups_f == g
+    tri = mesh.verts_v3[mesh.faces_f3[sel]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    uv = mesh.uvs_t2[mesh.face_uvs_f3[sel]].reshape(-1, 2)
+    return float(area), np.stack([uv.min(axis=0), uv.max(axis=0)])
 
 
 def test_shipped_patterns_match_the_templates():

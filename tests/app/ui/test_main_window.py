@@ -4,6 +4,7 @@ responsiveness under a burst of edits, progressive drapes (a preview, then the f
 from __future__ import annotations
 
 import functools
+import logging
 import os
 import threading
 import time
@@ -24,6 +25,8 @@ from PySide6.QtWidgets import QMessageBox  # noqa: E402
 from app.model import edits  # noqa: E402
 from app.model.project import load_project  # noqa: E402
 from app.ui.main_window import StudioWindow  # noqa: E402
+
+log = logging.getLogger(__name__)
 
 LEFT = Qt.MouseButton.LeftButton
 DRAPE_MS = 60_000
@@ -238,7 +241,7 @@ def _burst(qtbot, w, first: int, n: int = 200) -> dict:
             "shows": [(b - a) * 1e3 for a, b in shows], "latency": w.last_result.timings["total"] * 1e3}
 
 
-def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studio, capsys):
+def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studio):
     """200 edits in bursts, one per 5 ms timer tick: the longest gap between ticks, until the last drape is shown, is
     the event loop's longest stall while editing and draping."""
     w = isolated_studio
@@ -252,11 +255,10 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studi
     # second one, and that one must meet it: an app that stalls by itself fails both.
     if runs[0]["stall"] >= 50.0:
         runs.append(_burst(qtbot, w, 200))
-    with capsys.disabled():
-        for n, r in enumerate(runs):
-            print(f"\nburst {n + 1}: 200 edits -> {r['requests']} drape requests, {r['drapes']} drapes run; longest "
-                  f"event-loop stall while editing and draping {r['stall']:.1f} ms (p99 {r['p99']:.1f} ms); showing "
-                  f"a drape {', '.join(f'{x:.0f}' for x in r['shows'])} ms; last drape {r['latency']:.0f} ms")
+    for n, r in enumerate(runs):  # shown with a failure, or live with `-o log_cli=true --log-cli-level=INFO`
+        log.info("burst %d: 200 edits -> %d drape requests, %d drapes run; longest event-loop stall while editing and "
+                 "draping %.1f ms (p99 %.1f ms); showing a drape %s ms; last drape %.0f ms", n + 1, r["requests"],
+                 r["drapes"], r["stall"], r["p99"], ", ".join(f"{x:.0f}" for x in r["shows"]), r["latency"])
     last = runs[-1]
     assert w.project == last["final"] and w.undo.count() == 1 + 200 * len(runs)
     assert all(r["drapes"] <= 20 for r in runs)  # coalesced: far fewer drapes than edits

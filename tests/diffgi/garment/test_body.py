@@ -9,6 +9,7 @@ from helpers import REPO
 
 from diffgi.garment.body import mannequin, torso_circumference
 from diffgi.garment.templates import Body
+from diffgi.metrics import point_to_surface
 from diffgi.obj_io import read_obj
 
 
@@ -33,9 +34,28 @@ def test_faces_forward_with_arms_out():
     assert len(hands) and np.abs(v[:, 0]).max() > 0.5  # arms held out from the sides
 
 
+def _same_surface(a, b, tol: float = 1e-3) -> None:
+    """``a`` and ``b`` are the same surface within ``tol`` metres: area, volume, box and both one-sided distances.
+
+    The face arrays themselves depend on the meshing kernel's tie-breaking; that exact output is pinned and checked
+    by ``tests/test_fingerprints.py``.
+    """
+    ta = trimesh.Trimesh(a.verts_v3, a.faces_f3, process=False)
+    tb = trimesh.Trimesh(b.verts_v3, b.faces_f3, process=False)
+    assert tb.is_watertight
+    assert tb.area == pytest.approx(ta.area, rel=1e-3) and tb.volume == pytest.approx(ta.volume, rel=1e-3)
+    assert np.abs(ta.bounds - tb.bounds).max() < tol
+    for x, y in ((a, b), (b, a)):  # every vertex of one lies on the other (split finely: long faces slow the search)
+        v, f = trimesh.remesh.subdivide_to_size(y.verts_v3, y.faces_f3, max_edge=0.02)
+        assert point_to_surface(x.verts_v3, v, f).max() < tol
+
+
 def test_shipped_default_body_matches_its_generator():
     shipped = read_obj(REPO / "resources" / "body" / "default_body.obj")
-    made = mannequin(Body())
-    assert np.array_equal(shipped.faces_f3, made.faces_f3)
-    assert np.abs(shipped.verts_v3 - made.verts_v3).max() < 1e-6
+    _same_surface(shipped, mannequin(Body()))
 
+
+def test_the_surface_comparison_sees_a_changed_body():
+    shipped = read_obj(REPO / "resources" / "body" / "default_body.obj")
+    with pytest.raises(AssertionError):
+        _same_surface(shipped, mannequin(Body(waist=72)))
