@@ -26,7 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     multiprocessing.freeze_support()  # a frozen bundle starts its drape process through this entry point
     parser = argparse.ArgumentParser(prog="diffgi-studio", description="DiffGI Studio: garment patterns with "
                                      "learned 3D drapes")
-    parser.add_argument("file", nargs="?", type=Path, help="project, pattern (native/GarmentCode JSON) or DXF-AAMA")
+    parser.add_argument("file", nargs="?", type=Path,
+                        help="project, pattern (native, GarmentCode or NeurIPS'21 JSON) or DXF-AAMA/ASTM")
+    parser.add_argument("--size", help="the size to open from a graded DXF file (default: its sample size)")
     parser.add_argument("--screenshot", type=Path, help="save a PNG of the window once the first drape is shown")
     parser.add_argument("--quit", action="store_true", help="exit after the first drape (and the screenshot)")
     parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
@@ -67,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     batch = args.quit or args.screenshot is not None
     if args.file is not None:
         try:
-            project, kind = open_any(args.file)
+            project, kind = open_any(args.file, args.size)
         except (ValueError, FileNotFoundError, OSError) as exc:
             print(f"diffgi-studio: error: {exc}", file=sys.stderr)
             return 2

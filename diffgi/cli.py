@@ -5,6 +5,7 @@
     diffgi extract GI.exr OUT.obj [--eps 1e-5]              (differentiable marching squares)
     diffgi drape PATTERN OUT.obj [--weights DIR] [--steps N] [--seed S] [--gi OUT.exr]
     diffgi generate --label NAME OUT.obj   |   diffgi generate --image NORMALS.png OUT.obj
+    diffgi info PATTERN [--json] [--size S]                 (what a pattern file holds; no model is loaded)
 
 ``drape`` reads a native pattern, a GarmentCode specification or a DXF-AAMA
 file (told apart by content) and drapes it with the shipped weights (or
@@ -58,6 +59,7 @@ def _build_parser() -> argparse.ArgumentParser:
     drp.add_argument("--decoded-boundary", action="store_true", help="use the decoded TSDF, not the pattern's")
     drp.add_argument("--relax", type=int, help="steps of isometric relax after welding (default: the pipeline's)")
     drp.add_argument("--gi", type=Path, help="also write the geometry image (EXR)")
+    drp.add_argument("--size", help="the size to drape from a graded DXF file (default: its sample size)")
     gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
     what = gen.add_mutually_exclusive_group(required=True)
     what.add_argument("--label", help="a garment family (tee, shirt, dress, skirt, trousers)")
@@ -67,7 +69,21 @@ def _build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--steps", type=int)
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--guidance", type=float, help="classifier-free guidance scale")
+    inf = sub.add_parser("info", help="what a pattern file holds: format, units, sizes, panels, seams, warnings")
+    inf.add_argument("pattern", type=Path, help="native pattern, project (.dgs), GarmentCode/NeurIPS'21 or DXF")
+    inf.add_argument("--json", action="store_true", help="one JSON object instead of text")
+    inf.add_argument("--size", help="the size to read from a graded DXF file (default: its sample size)")
     return parser
+
+
+def _info(args: argparse.Namespace) -> int:
+    import json
+
+    from diffgi.garment.io.info import info, text_lines
+
+    d = info(args.pattern, args.size)
+    print(json.dumps(d) if args.json else "\n".join(text_lines(args.pattern.name, d)))
+    return 0
 
 
 def _check_obj(out: Path) -> None:
@@ -88,7 +104,7 @@ def _drape(args: argparse.Namespace) -> int:
     from diffgi.pipeline import DrapePipeline
 
     _check_obj(args.out)
-    pattern = load_any(args.pattern)
+    pattern = load_any(args.pattern, args.size)
     pipe = DrapePipeline.from_pretrained(args.weights)
     result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
                   weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
@@ -228,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
             return _drape(args)
         if args.command == "generate":
             return _generate(args)
+        if args.command == "info":
+            return _info(args)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"diffgi: error: {exc}", file=sys.stderr)
         return 2

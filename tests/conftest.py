@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
+import gc
+import os
 import sys
 from pathlib import Path
 
@@ -27,3 +30,34 @@ def garmentcode_dir() -> Path:
     if not folder.is_dir():
         pytest.skip(f"GarmentCode fixtures not found at {folder}")
     return folder
+
+
+
+_SESSION_DONE = []
+
+
+def _quiet_teardown() -> None:
+    """After the session and every other atexit handler: standard error to /dev/null for the interpreter's own
+    teardown (see :func:`pytest_unconfigure`)."""
+    if _SESSION_DONE:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 2)
+
+
+atexit.register(_quiet_teardown)  # registered before the libraries' handlers, so it runs after them
+
+
+def pytest_unconfigure(config):
+    """Keep pytest's summary the last line of the run.
+
+    OpenImageIO and manifold3d (nanobind bindings) print "nanobind: leaked N instances!" and a list of their
+    module-level objects when the interpreter tears their modules down after the session, which says nothing
+    about the tests. Garbage is collected here (so real cycles are released) and the interpreter's teardown
+    that follows writes nothing to standard error.
+    """
+    for name in ("last_type", "last_value", "last_traceback", "last_exc"):
+        if hasattr(sys, name):
+            setattr(sys, name, None)
+    gc.collect()
+    _SESSION_DONE.append(True)

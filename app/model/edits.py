@@ -281,12 +281,14 @@ def move_panel(project: Project, name: str, dx: float, dy: float) -> Project:
 
 
 def _transformed(panel: Panel, f) -> Panel:
-    """The panel with every 2D point (vertices, controls, grain line, internal lines) mapped by ``f``."""
+    """The panel with every 2D point (vertices, controls, grain and mirror lines, internal lines, drill holes)
+    mapped by ``f``."""
     edges = tuple(replace(e, controls=tuple(_pt(f(c)) for c in e.controls)) for e in panel.edges)
     grain = None if panel.grain_line is None else tuple(_pt(f(p)) for p in panel.grain_line)
+    fold = None if panel.mirror_line is None else tuple(_pt(f(p)) for p in panel.mirror_line)
     lines = tuple(tuple(_pt(f(p)) for p in line) for line in panel.internal_lines)
     return replace(panel, vertices=tuple(_pt(f(v)) for v in panel.vertices), edges=edges, grain_line=grain,
-                   internal_lines=lines)
+                   internal_lines=lines, mirror_line=fold, drill_holes=tuple(_pt(f(q)) for q in panel.drill_holes))
 
 
 def rotate_panel(project: Project, name: str, degrees: float) -> Project:

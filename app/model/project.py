@@ -172,25 +172,32 @@ def sniff_project(path: str | os.PathLike[str]) -> bool:
     return f'"{FORMAT}"' in head
 
 
-def open_any(path: str | os.PathLike[str]) -> tuple[Project, str]:
-    """A project from a project file, a native pattern, a GarmentCode specification or a DXF-AAMA file.
+def open_any(path: str | os.PathLike[str], size: str | None = None) -> tuple[Project, str]:
+    """A project from a project file, a native pattern, a GarmentCode or NeurIPS'21 specification or a DXF-AAMA
+    file (``size``: the size of a graded DXF file, default its sample size).
 
     Returns:
-        ``(project, kind)`` with kind ``project``, ``native``, ``garmentcode`` or ``dxf``.
+        ``(project, kind)`` with kind ``project``, ``native``, ``garmentcode``, ``neurips21`` or ``dxf``.
 
     Raises:
         FileNotFoundError: no such file.
         ValueError: none of these formats, or a malformed file (the message says what is wrong).
     """
-    from diffgi.garment.io import load_any, sniff
-
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     if sniff_project(path):
         return load_project(path), "project"
-    kind = sniff(path)
-    return Project(load_any(path)), kind
+    got = import_pattern(path, size)
+    return Project(got.pattern), got.format
+
+
+def import_pattern(path: str | os.PathLike[str], size: str | None = None):
+    """Read a pattern file of any format but a project: a :class:`diffgi.garment.io.PatternFile` (its pattern,
+    units, sizes, the size read and warnings)."""
+    from diffgi.garment.io import read_any
+
+    return read_any(path, size)
 
 
 def from_template(family: str, body: Body = Body(), design: Design = Design(), seed: int = 0) -> Project:

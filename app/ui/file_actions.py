@@ -15,11 +15,12 @@ from pathlib import Path
 from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from app.model import files
-from app.model.project import SUFFIX, Project, from_template, open_any, save_project
+from app.model.project import SUFFIX, Project, from_template, import_pattern, load_project, save_project, sniff_project
 from diffgi.garment.pattern import Pattern
 
 RECENT_MAX = 8
-OPEN_FILTER = "Patterns (*.dgs *.json *.dxf);;DiffGI Studio project (*.dgs);;GarmentCode or native JSON (*.json);;" \
+OPEN_FILTER = "Patterns (*.dgs *.json *.dxf);;DiffGI Studio project (*.dgs);;GarmentCode, NeurIPS'21 or native JSON " \
+              "(*.json);;" \
               "DXF-AAMA (*.dxf);;All files (*)"
 
 
@@ -30,6 +31,8 @@ def empty_project() -> Project:
 
 class FileActions:
     """New, open, save, export, recent files and autosave (a mixin of the main window)."""
+
+    import_report = None  # the PatternFile of the last import (units, sizes, warnings)
 
     # -- files -------------------------------------------------------------------------------------------------
     def _error(self, title: str, message: str) -> None:
@@ -56,11 +59,22 @@ class FileActions:
         if dialog.exec():
             self.new_from_template(*dialog.values())
 
-    def open_path(self, path: str | os.PathLike[str]) -> bool:
-        """Open a project, native pattern, GarmentCode or DXF-AAMA file; on error show it and change nothing."""
+    def open_path(self, path: str | os.PathLike[str], size: str | None = None) -> bool:
+        """Open a project, native pattern, GarmentCode/NeurIPS'21 or DXF-AAMA file; on error show it and change
+        nothing. A graded DXF file asks which size to open (:meth:`choose_size`) unless ``size`` is given."""
         path = Path(path)
         try:
-            project, kind = open_any(path)
+            if sniff_project(path):
+                project, kind, got = load_project(path), "project", None
+            else:
+                got = import_pattern(path, size)
+                if got.sizes and size is None:
+                    size = self.choose_size(got.sizes, got.size, path.name)
+                    if size is None:
+                        return False
+                    if size != got.size:
+                        got = import_pattern(path, size)
+                project, kind = Project(got.pattern), got.format
         except (ValueError, FileNotFoundError, OSError) as exc:
             self._error("Cannot open", str(exc))
             return False
@@ -68,9 +82,23 @@ class FileActions:
             return False
         self.set_project(project, path if kind == "project" else None)
         self._add_recent(path)
-        if kind != "project":
-            self.statusBar().showMessage(f"Imported {path.name} ({kind}); Save as to keep it as a project", 6000)
+        if got is not None:
+            self.import_report = got
+            what = f"{kind}, units {got.units}" + (f", size {got.size} of {len(got.sizes)}" if got.sizes else "")
+            warned = f"; {len(got.warnings)} warnings: {got.warnings[0]}" if got.warnings else ""
+            self.statusBar().showMessage(f"Imported {path.name} ({what}){warned}; Save as to keep it as a project",
+                                         10000)
         return True
+
+    def choose_size(self, sizes: list[str], default: str | None, name: str) -> str | None:
+        """Ask which size of a graded file to open (``None``: cancelled). Tests replace it."""
+        from PySide6.QtWidgets import QInputDialog
+
+        current = sizes.index(default) if default in sizes else 0
+        size, ok = QInputDialog.getItem(self, "Open a graded pattern",
+                                        f"{name} holds {len(sizes)} sizes. Size to open (the file's sample size "
+                                        f"is {default}):", sizes, current, False)
+        return size if ok else None
 
     def open_dialog(self) -> None:
         name, _ = QFileDialog.getOpenFileName(self, "Open", str(self.path.parent if self.path else Path.cwd()),

@@ -1,4 +1,5 @@
-"""Sampling of pattern edge curves: straight, quadratic and cubic Bezier, circular arc, polyline.
+"""Sampling of pattern edge curves: straight, quadratic and cubic Bezier, circular arc, polyline, and a smooth
+spline through given points (how CAD files give curves: the curve points between two turn points).
 
 Coordinates are 2D pattern centimetres with ``y`` up.
 """
@@ -9,7 +10,7 @@ from math import comb
 
 import numpy as np
 
-KINDS = ("line", "quadratic", "cubic", "arc", "polyline")
+KINDS = ("line", "quadratic", "cubic", "arc", "polyline", "spline")
 
 
 def bezier(ctrl_k2: np.ndarray, t_n: np.ndarray) -> np.ndarray:
@@ -48,6 +49,37 @@ def arc(a: np.ndarray, b: np.ndarray, radius: float, large: bool, right: bool, t
     return centre + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
 
 
+def catmull_rom(points_k2: np.ndarray, step: float) -> np.ndarray:
+    """``(n, 2)`` points of the centripetal Catmull-Rom spline through ``points_k2`` (all of them, in order).
+
+    The centripetal form never forms cusps or loops within a segment; the ends continue the first and last
+    segments straight. Each segment is sampled about ``step`` apart.
+    """
+    p = np.asarray(points_k2, dtype=np.float64)
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-12])
+    p = p[keep]
+    if len(p) < 3:
+        return p
+    ext = np.concatenate([2 * p[:1] - p[1:2], p, 2 * p[-1:] - p[-2:-1]])
+    p0, p1, p2, p3 = ext[:-3], ext[1:-2], ext[2:-1], ext[3:]  # (S, 2) for the S segments p1 -> p2
+    d01, d12, d23 = (np.linalg.norm(b - a, axis=1) for a, b in ((p0, p1), (p1, p2), (p2, p3)))
+    t1 = np.sqrt(d01)
+    t2 = t1 + np.sqrt(d12)
+    t3 = t2 + np.sqrt(d23)
+    n = np.maximum(np.ceil(d12 / step).astype(np.int64), 1)  # samples per segment, its start left out
+    seg = np.repeat(np.arange(len(n)), n)
+    frac = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 1) / n[seg]
+    t1, t2, t3 = t1[seg, None], t2[seg, None], t3[seg, None]
+    t = t1 + frac[:, None] * (t2 - t1)
+    p0, p1, p2, p3 = p0[seg], p1[seg], p2[seg], p3[seg]
+    a1 = ((t1 - t) * p0 + t * p1) / t1
+    a2 = ((t2 - t) * p1 + (t - t1) * p2) / (t2 - t1)
+    a3 = ((t3 - t) * p2 + (t - t2) * p3) / (t3 - t2)
+    b1 = ((t2 - t) * a1 + t * a2) / t2
+    b2 = ((t3 - t) * a2 + (t - t1) * a3) / (t3 - t1)
+    return np.concatenate([p[:1], ((t2 - t) * b1 + (t - t1) * b2) / (t2 - t1)])
+
+
 def sample(
     kind: str, a: np.ndarray, b: np.ndarray, controls: np.ndarray, arc_params: tuple | None, step: float
 ) -> np.ndarray:
@@ -63,6 +95,8 @@ def sample(
         return np.stack([a, b])
     if kind == "polyline":
         return np.concatenate([a[None], controls, b[None]])
+    if kind == "spline":
+        return catmull_rom(np.concatenate([a[None], controls, b[None]]), step)
     if kind in ("quadratic", "cubic"):
         need = 1 if kind == "quadratic" else 2
         if len(controls) != need:

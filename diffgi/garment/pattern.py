@@ -51,6 +51,13 @@ class Panel:
         notches: ``(edge index, fraction along it)`` pairs.
         internal_lines: polylines inside the panel (darts, placement marks).
         label: free text (cut instructions).
+        drill_holes: punch marks ``(x, y)`` cm inside the panel.
+        mirror_line: ``((x0, y0), (x1, y1))``, the fold line of a piece cut on the fold (the panel is the whole,
+            unfolded piece, symmetric about this line), or ``None``.
+        quantity: how many of this piece are cut (a mirrored copy counts as one).
+        mirror_of: for the mirrored copy of a piece cut as a pair, the name of the piece it mirrors; ``""``
+            otherwise.
+        annotation: the piece's other annotation lines as a CAD file gives them (``"Category: SHELL"``, ...).
     """
 
     name: str
@@ -62,6 +69,11 @@ class Panel:
     notches: tuple[tuple[int, float], ...] = ()
     internal_lines: tuple[tuple[tuple[float, float], ...], ...] = ()
     label: str = ""
+    drill_holes: tuple[tuple[float, float], ...] = ()
+    mirror_line: tuple[tuple[float, float], tuple[float, float]] | None = None
+    quantity: int = 1
+    mirror_of: str = ""
+    annotation: tuple[str, ...] = ()
 
     def edge_points(self, k: int, step: float = SAMPLE_STEP_CM) -> np.ndarray:
         """``(n, 2)`` points along edge ``k``, both ends included."""

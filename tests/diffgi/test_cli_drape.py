@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
+from helpers import REPO
 
 from diffgi import cli
 from diffgi.garment import templates
 from diffgi.garment.io import load_any, sniff
 from diffgi.garment.io.dxf import save_dxf
-from diffgi.garment.io.native import save_pattern
+from diffgi.garment.io.native import pattern_to_dict, save_pattern
 from diffgi.image_io import write_image
 from diffgi.models.dit import LabelDiT
 from diffgi.models.unet import unet_from_preset
@@ -38,8 +41,14 @@ def test_formats_are_told_apart_by_content(tmp_path, garmentcode_dir):
     assert [sniff(tmp_path / "a.txt"), sniff(tmp_path / "b.dat"), sniff(spec)] == ["native", "dxf", "garmentcode"]
     assert load_any(tmp_path / "a.txt").panel_names == pattern.panel_names
     assert len(load_any(tmp_path / "b.dat").panels) == len(pattern.panels)
+    neurips = REPO / "tests" / "data" / "patterns" / "neurips21_tee_specification.json"
+    project = tmp_path / "e.dgs"
+    project.write_text(json.dumps({"format": "diffgi-studio-project", "version": 1,
+                                   "pattern": pattern_to_dict(pattern)}))
+    assert [sniff(neurips), sniff(project)] == ["neurips21", "project"]
+    assert load_any(project) == pattern and len(load_any(neurips).panels) == 6
     (tmp_path / "c.json").write_text('{"hello": 1}')
-    with pytest.raises(ValueError, match="neither a native pattern nor a GarmentCode"):
+    with pytest.raises(ValueError, match="neither a native pattern, a project nor a GarmentCode"):
         sniff(tmp_path / "c.json")
     (tmp_path / "d.bin").write_bytes(b"\x00\x01garbage")
     with pytest.raises(ValueError, match="not a pattern file"):

@@ -3,7 +3,8 @@
     {"format": "diffgi-pattern", "version": 1, "name": ..., "labels": [...],
      "panels": [{"name", "vertices", "edges": [{"kind", "controls", "arc"}],
                  "translation", "rotation", "grain_line", "notches",
-                 "internal_lines", "label"}],
+                 "internal_lines", "label", and for CAD pieces "drill_holes", "mirror_line",
+                 "quantity", "mirror_of", "annotation"}],
      "seams": [{"panel_a", "edge_a", "panel_b", "edge_b", "reverse", "range_a", "range_b"}]}
 
 Lengths are centimetres. ``load_pattern(save_pattern(p)) == p``.
@@ -44,6 +45,7 @@ def pattern_to_dict(pattern: Pattern) -> dict:
                 "notches": [list(n) for n in p.notches],
                 "internal_lines": [[list(q) for q in line] for line in p.internal_lines],
                 "label": p.label,
+                **_cad_marks(p),
             }
             for p in pattern.panels
         ],
@@ -53,6 +55,22 @@ def pattern_to_dict(pattern: Pattern) -> dict:
             for s in pattern.seams
         ],
     }
+
+
+def _cad_marks(p: Panel) -> dict:
+    """The entries that only imported CAD pieces carry (left out when they hold their defaults)."""
+    out: dict = {}
+    if p.drill_holes:
+        out["drill_holes"] = [list(q) for q in p.drill_holes]
+    if p.mirror_line is not None:
+        out["mirror_line"] = [list(x) for x in p.mirror_line]
+    if p.quantity != 1:
+        out["quantity"] = p.quantity
+    if p.mirror_of:
+        out["mirror_of"] = p.mirror_of
+    if p.annotation:
+        out["annotation"] = list(p.annotation)
+    return out
 
 
 def _panel(d: dict) -> Panel:
@@ -72,6 +90,11 @@ def _panel(d: dict) -> Panel:
         notches=tuple((int(k), float(t)) for k, t in d.get("notches", ())),
         internal_lines=tuple(tuple(_pt(q) for q in line) for line in d.get("internal_lines", ())),
         label=str(d.get("label", "")),
+        drill_holes=tuple(_pt(q) for q in d.get("drill_holes", ())),
+        mirror_line=None if d.get("mirror_line") is None else (_pt(d["mirror_line"][0]), _pt(d["mirror_line"][1])),
+        quantity=int(d.get("quantity", 1)),
+        mirror_of=str(d.get("mirror_of", "")),
+        annotation=tuple(str(x) for x in d.get("annotation", ())),
     )
 
 

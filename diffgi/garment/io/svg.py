@@ -30,6 +30,8 @@ def _edge_path(panel, k: int, dx: float) -> str:
         return f"A {r:.4f} {r:.4f} 0 {int(large)} {int(not right)} {pt(bx, by)}"
     if e.kind == "polyline":
         return " ".join(f"L {pt(*c)}" for c in e.controls) + f" L {pt(bx, by)}"
+    if e.kind == "spline":  # SVG has no interpolating spline: its samples
+        return " ".join(f"L {pt(*c)}" for c in panel.edge_points(k, 0.2)[1:])
     return f"L {pt(bx, by)}"
 
 

@@ -57,7 +57,7 @@ def test_native_round_trip(tmp_path):
          "at least three vertices"),
         (lambda d: d["seams"][0].update(panel_b="nope"), "no panel 'nope'"),
         (lambda d: d["seams"][0].update(edge_b=9), "has edges 0..3"),
-        (lambda d: d["panels"][0]["edges"][0].update(kind="spline"), "unknown edge kind"),
+        (lambda d: d["panels"][0]["edges"][0].update(kind="nurbs"), "unknown edge kind"),
         (lambda d: d["panels"][0].update(vertices=[[0, 0], [10, 10], [10, 0], [0, 10]], edges=[{"kind": "line"}] * 4),
          "not simple"),
         (lambda d: d.update(version=7), "newer"),
