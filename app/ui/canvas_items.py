@@ -190,6 +190,7 @@ class PanelItem(QGraphicsPathItem):
         edges_cm: per edge, ``(m, 2)`` canvas cm points along it.
         controls_cm: ``{(edge, j): (x, y)}`` curve controls in canvas cm.
         layer: the item holding the handles (add it to the scene with :meth:`add_to`).
+        marks: the CAD marks drawn on it (see :func:`app.ui.canvas_marks.mark_items`).
     """
 
     def __init__(self, panel: Panel, offset, rgb, problem: str | None) -> None:
@@ -236,6 +237,9 @@ class PanelItem(QGraphicsPathItem):
                     line.setPen(dash)
                     self._controls.append(line)
                 self._controls.append(handle(c, (60, 60, 60), self.layer, round_=True))
+        from app.ui.canvas_marks import mark_items
+
+        self.marks = mark_items(panel, self.edges_cm, self.offset, self)
         self._selected_vertex: int | None = None
         self.set_selected(False)
 

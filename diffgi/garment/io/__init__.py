@@ -26,8 +26,8 @@ class PatternFile:
         format: one of :data:`KINDS`.
         pattern: its panels (cm) and seams.
         units: the file's length unit (``"cm"``, ``"mm"``, ``"in"``, ...).
-        units_source: where the unit came from (``"format"``: the format fixes it; for DXF ``"annotation"``,
-            ``"header"``, ``"annotation+header"`` or ``"dimensions"``).
+        units_source: where the unit came from (``"format"``: the format fixes it; ``"units_in_meter"`` for
+            specifications; for DXF ``"annotation"``, ``"header"``, ``"annotation+header"`` or ``"dimensions"``).
         sizes: the sizes of a graded file (empty when not graded).
         size: the size read (``None`` when not graded).
         warnings: what was guessed, mended or left out, one line each.
@@ -117,7 +117,11 @@ def read_any(path: str | os.PathLike[str], size: str | None = None) -> PatternFi
     with w.catch_warnings(record=True) as caught:
         w.simplefilter("always")
         pattern = load_garmentcode(path)
-    return PatternFile(kind, pattern, warnings=[str(c.message) for c in caught])
+    props = _json(Path(path)).get("properties")
+    per_m = props.get("units_in_meter", 100) if isinstance(props, dict) else 100
+    units = {1: "m", 100: "cm", 1000: "mm"}.get(per_m, "in" if abs(float(per_m) - 39.37) < 0.01 else
+                                                 f"1/{per_m:g} m")
+    return PatternFile(kind, pattern, units, "units_in_meter", warnings=[str(c.message) for c in caught])
 
 
 def load_any(path: str | os.PathLike[str], size: str | None = None) -> Pattern:

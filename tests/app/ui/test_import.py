@@ -83,3 +83,13 @@ def test_a_size_given_up_front_is_not_asked_for(qtbot, window, graded):
     window.choose_size = lambda *a: pytest.fail("asked")
     assert window.open_path(graded, size="34")
     assert window.import_report.size == "34"
+
+
+def test_the_pieces_marks_are_drawn(qtbot, window, tmp_path):
+    path = dxf_corpus.build(tmp_path)["lines_arcs_no_turn_points"][0]
+    assert window.open_path(path)
+    marks = window.canvas.panel_item("SKIRT").marks
+    assert len(marks["notch"]) == 1 and len(marks["hole"]) == 3 and len(marks["grain"]) == 5
+    tick = marks["notch"][0].line()
+    assert (tick.x1(), -tick.y1()) == pytest.approx((25.0, 0.0), abs=1e-6)  # on the hem, mid-way
+    assert -tick.y2() == pytest.approx(1.0)  # into the panel
