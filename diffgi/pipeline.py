@@ -82,10 +82,15 @@ class _Pipeline:
         path = folder / CONFIG
         if not path.is_file():
             raise FileNotFoundError(f"{folder}: no {CONFIG}; not a pipeline folder")
-        d = json.loads(path.read_text())
-        if d.get("pipeline") != cls.__name__:
-            raise ValueError(f"{folder}: a {d.get('pipeline')!r} folder, but a {cls.__name__} was asked for")
-        config = PipelineConfig.from_json(path.read_text())
+        try:
+            text = path.read_text(encoding="utf-8")
+            d = json.loads(text)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise ValueError(f"{path}: not a readable pipeline config ({exc})") from exc
+        kind = d.get("pipeline") if isinstance(d, dict) else None
+        if kind != cls.__name__:
+            raise ValueError(f"{folder}: a {str(kind)[:40]!r} folder, but a {cls.__name__} was asked for")
+        config = PipelineConfig.from_json(text, str(path))
         vae = DiffGIVAE.from_pretrained(folder / config.vae)
         generator = cls._generator_class().from_pretrained(folder / "generator")
         return cls._assemble(folder, vae, generator, config)

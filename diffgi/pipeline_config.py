@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+import math
+import os
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import torch
@@ -40,6 +42,8 @@ class PipelineConfig:
     relax_anchor: float = 1e-3  # drape: the relax's pull toward the decoded positions
 
     def __post_init__(self) -> None:
+        if self.method not in ("euler", "heun"):
+            raise ValueError(f"unknown sampler method {self.method!r}; choose euler or heun")
         if self.task not in TASKS:
             raise ValueError(f"unknown pipeline task {self.task!r}; choose {', '.join(TASKS)}")
         if self.steps < 1:
@@ -54,13 +58,68 @@ class PipelineConfig:
             raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
 
     @classmethod
-    def from_json(cls, text: str) -> PipelineConfig:
-        d = json.loads(text)
+    def from_json(cls, text: str, source: str = "pipeline.json") -> PipelineConfig:
+        """Parse and check ``pipeline.json``: every entry of the right type and within bounds.
+
+        Raises:
+            ValueError: not a JSON object, an unknown entry, or an entry of the wrong type or out of bounds (named,
+                with ``source``).
+        """
+        try:
+            d = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise ValueError(f"{source}: not valid JSON ({exc})") from exc
+        if not isinstance(d, dict):
+            raise ValueError(f"{source}: expected a JSON object, got {type(d).__name__}")
         d.pop("pipeline", None)
-        for key in ("latent_shift", "latent_scale", "labels", "frame_center"):
-            if key in d:
-                d[key] = tuple(d[key])
-        return cls(**d)
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(d) - set(known))
+        if unknown:
+            raise ValueError(f"{source}: unknown entries {unknown}")
+        try:
+            values = {k: _checked(k, v) for k, v in d.items()}
+            return cls(**values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{source}: {exc}") from exc
+
+
+_INT_RANGE = {"steps": (1, 1000), "resolution": (16, 4096), "base_resolution": (16, 16384), "ensemble": (1, 256),
+              "relax": (0, 10_000)}
+_FLOAT_RANGE = {"guidance": (0.0, 1000.0), "truncation": (1e-3, 1e4), "frame_scale": (1e-6, 1e6),
+                "relax_anchor": (1e-12, 1e6)}
+_VECTORS = {"latent_shift": 4, "latent_scale": 4, "frame_center": 3}
+
+
+def _checked(key: str, v):
+    """A ``pipeline.json`` entry as the config holds it, or ``ValueError`` saying what is wrong."""
+    def number(x, lo: float, hi: float, what: str) -> float:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not lo <= x <= hi:
+            raise ValueError(f"{what} must be a number in [{lo:g}, {hi:g}], got {str(x)[:40]}")
+        return float(x)
+
+    if key in _INT_RANGE:
+        lo, hi = _INT_RANGE[key]
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ValueError(f"{key} must be a whole number in [{lo}, {hi}], got {str(v)[:40]}")
+        return v
+    if key in _FLOAT_RANGE:
+        return number(v, *_FLOAT_RANGE[key], key)
+    if key in _VECTORS:
+        n = _VECTORS[key]
+        if not isinstance(v, list) or len(v) != n:
+            raise ValueError(f"{key} must be a list of {n} numbers, got {str(v)[:40]}")
+        return tuple(number(x, -1e6, 1e6, key) for x in v)
+    if key == "labels":
+        if not isinstance(v, list) or len(v) > 10_000 or not all(isinstance(x, str) for x in v):
+            raise ValueError(f"labels must be a list of names, got {str(v)[:40]}")
+        return tuple(v)
+    if key == "vae":
+        if not isinstance(v, str) or not v or os.path.isabs(v) or os.path.normpath(v).startswith(("../..", "..\\..")):
+            raise ValueError(f"vae must be a folder inside the pipeline folder or beside it, got {str(v)[:60]!r}")
+        return v
+    if not isinstance(v, str):
+        raise ValueError(f"{key} must be a string, got {str(v)[:40]}")
+    return v
 
 
 @dataclass

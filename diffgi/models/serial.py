@@ -45,7 +45,7 @@ def read_config(folder: str | os.PathLike[str], model: str) -> dict[str, Any]:
         raise FileNotFoundError(f"{folder}: no {CONFIG}; not a {model} folder")
     try:
         cfg = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(f"{path}: not a readable JSON config ({exc})") from exc
     if not isinstance(cfg, dict):
         raise ValueError(f"{path}: expected a JSON object, got {type(cfg).__name__}")
@@ -119,10 +119,25 @@ class SerialMixin:
         weights = Path(folder) / WEIGHTS
         if not weights.is_file():
             raise FileNotFoundError(f"{folder}: no {WEIGHTS}; the {name} folder is incomplete")
+        shapes = _weight_shapes(weights)
+        # the architecture first on the meta device (nothing allocated): a config that does not match the weights
+        # (e.g. 65536 channels) is refused before any memory is spent on it
+        try:
+            with torch.device("meta"):
+                probe = cls(**cfg)
+        except Exception as exc:  # noqa: BLE001 - any failure to build from the file's config is a bad folder
+            raise ValueError(f"{folder}: the config does not describe a {name} ({type(exc).__name__}: {exc})") \
+                from exc
+        wanted = {k: tuple(v.shape) for k, v in probe.state_dict().items()}  # type: ignore[attr-defined]
+        if wanted != shapes:
+            differ = sorted(set(wanted) ^ set(shapes)) or [k for k in wanted if wanted[k] != shapes[k]]
+            raise ValueError(f"{folder}: the weights do not fit this {name} config ({len(differ)} tensors differ, "
+                             f"e.g. {differ[0]})")
         try:
             model = cls(**cfg)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{folder}: the config does not describe a {name} ({exc})") from exc
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"{folder}: the config does not describe a {name} ({type(exc).__name__}: {exc})") \
+                from exc
         try:
             state = load_file(str(weights))
         except (SafetensorError, OSError) as exc:
@@ -132,6 +147,17 @@ class SerialMixin:
         except RuntimeError as exc:
             raise ValueError(f"{folder}: the weights do not fit this {name} config ({exc})") from exc
         return model
+
+
+def _weight_shapes(path: Path) -> dict[str, tuple[int, ...]]:
+    """The tensor shapes a safetensors file holds, from its header alone."""
+    from safetensors import SafetensorError, safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from exc
 
 
 def count_parameters(module: torch.nn.Module) -> int:

@@ -78,3 +78,20 @@ def test_random_bytes_are_refused_cleanly(data):
         path.write_bytes(b"  0\nSECTION\n" + data)
         with pytest.raises((ValueError, FileNotFoundError)):
             read_dxf(path)
+
+
+def test_a_piece_with_thousands_of_turn_points_is_refused_with_a_message(tmp_path):
+    import ezdxf
+    import numpy as np
+
+    doc = ezdxf.new("R2000", units=5)
+    block = doc.blocks.new("BOMB")
+    t = np.linspace(0, 2 * np.pi, 3000, endpoint=False)
+    pts = np.stack([50 * np.cos(t), 30 * np.sin(t)], axis=1)
+    block.add_lwpolyline([tuple(p) for p in pts], format="xy", close=True, dxfattribs={"layer": "1"})
+    for p in pts:
+        block.add_point(tuple(p), dxfattribs={"layer": "2"})
+    doc.modelspace().add_blockref("BOMB", (0, 0))
+    doc.saveas(tmp_path / "bomb.dxf")
+    with pytest.raises(ValueError, match="piece 'BOMB': 3000 corners on the outline"):
+        read_dxf(tmp_path / "bomb.dxf")

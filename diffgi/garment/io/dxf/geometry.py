@@ -112,6 +112,41 @@ def geometric_corners(loop_n2: np.ndarray, exclude: np.ndarray | None = None) ->
     return np.unique(np.concatenate([idx, extra])).astype(np.int64)
 
 
+def nearest_segments(loop_n2: np.ndarray, points_q2: np.ndarray, within: float) -> tuple[np.ndarray, ...]:
+    """For each point, the nearest segment of the closed loop (segment ``i`` runs from vertex ``i`` to ``i + 1``)
+    among those closer than ``within``: ``(segment, fraction along it, distance)``, segment ``-1`` (distance
+    ``inf``) where none is.
+
+    A point within ``within`` of a segment lies within (half its length + ``within``) of its midpoint: the few
+    long segments are checked for every point, the others through a ball search, so the cost grows with the
+    points and segments, not their product.
+    """
+    from scipy.spatial import cKDTree
+
+    a = loop_n2
+    ab = np.roll(loop_n2, -1, axis=0) - a
+    seg_len = np.linalg.norm(ab, axis=1)
+    long_seg = seg_len > 4.0 * max(float(np.percentile(seg_len, 95)), 1e-12)
+    short = np.flatnonzero(~long_seg)
+    always = np.flatnonzero(long_seg)
+    reach = (float(seg_len[short].max()) / 2 if len(short) else 0.0) + within
+    tree = cKDTree(a[short] + 0.5 * ab[short]) if len(short) else None
+    seg = np.full(len(points_q2), -1, dtype=np.int64)
+    frac = np.zeros(len(points_q2))
+    dist = np.full(len(points_q2), np.inf)
+    for m, q in enumerate(points_q2):
+        cand = always if tree is None else np.concatenate([always, short[tree.query_ball_point(q, reach)]])
+        if len(cand) == 0:
+            continue
+        sa, sab = a[cand], ab[cand]
+        t = np.clip(((q - sa) * sab).sum(axis=1) / np.maximum((sab * sab).sum(axis=1), 1e-300), 0.0, 1.0)
+        d = np.linalg.norm(sa + t[:, None] * sab - q, axis=1)
+        j = int(d.argmin())
+        if d[j] <= within:
+            seg[m], frac[m], dist[m] = cand[j], t[j], d[j]
+    return seg, frac, dist
+
+
 def snap_marks(loop_n2: np.ndarray, marks_m2: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Put marks (turn or curve points) onto the loop: the loop with a vertex at every mark within ``tol`` of it.
 
@@ -124,23 +159,16 @@ def snap_marks(loop_n2: np.ndarray, marks_m2: np.ndarray, tol: float) -> tuple[n
     if len(marks_m2) == 0 or len(loop_n2) == 0:
         return loop_n2, np.full(len(marks_m2), -1, dtype=np.int64)
     a = loop_n2
-    b = np.roll(loop_n2, -1, axis=0)
-    ab = b - a
-    inserts: list[tuple[int, float, np.ndarray]] = []
+    ab = np.roll(loop_n2, -1, axis=0) - a
     hit = np.full(len(marks_m2), -1, dtype=np.int64)
-    tree = cKDTree(loop_n2)
-    near_d, near_i = tree.query(marks_m2, k=1)
-    # segment candidates: the segments at the nearest vertex (a mark on a long segment may be far from both
-    # ends, so also search every segment for those not on a vertex)
-    for m, q in enumerate(marks_m2):
-        if near_d[m] <= tol:
-            hit[m] = near_i[m]
-            continue
-        t = np.clip(((q - a) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
-        dist = np.linalg.norm(a + t[:, None] * ab - q, axis=1)
-        k = int(dist.argmin())
-        if dist[k] <= tol:
-            inserts.append((k, float(t[k]), m))
+    near_d, near_i = cKDTree(loop_n2).query(marks_m2, k=1)
+    on_vertex = near_d <= tol
+    hit[on_vertex] = near_i[on_vertex]
+    off = np.flatnonzero(~on_vertex)
+    inserts: list[tuple[int, float, int]] = []
+    if len(off):
+        seg, frac, _ = nearest_segments(loop_n2, marks_m2[off], tol)
+        inserts = [(int(k), float(t), int(m)) for k, t, m in zip(seg, frac, off, strict=True) if k >= 0]
     if not inserts:
         return loop_n2, hit
     out, index_of = [], {}
@@ -160,20 +188,24 @@ def snap_marks(loop_n2: np.ndarray, marks_m2: np.ndarray, tol: float) -> tuple[n
     return np.asarray(out), hit
 
 
-def nearest_on_loop(loop_n2: np.ndarray, corners: np.ndarray, q: np.ndarray) -> tuple[int, float, float]:
-    """``(edge, fraction along it, distance)`` of the point of the loop nearest ``q``; edge ``k`` runs from
-    corner ``k`` to corner ``k + 1``."""
-    a = loop_n2
-    ab = np.roll(loop_n2, -1, axis=0) - a
-    t = np.clip(((q - a) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
-    dist = np.linalg.norm(a + t[:, None] * ab - q, axis=1)
-    i = int(dist.argmin())
+def nearest_on_loop(loop_n2: np.ndarray, corners: np.ndarray, points_q2: np.ndarray,
+                    within: float) -> list[tuple[int, float, float]]:
+    """For each point, ``(edge, fraction along it, distance)`` of the nearest point of the loop closer than
+    ``within`` (edge ``-1`` where there is none); edge ``k`` runs from corner ``k`` to corner ``k + 1``."""
+    seg_i, t_i, d_i = nearest_segments(loop_n2, points_q2, within)
+    ab = np.roll(loop_n2, -1, axis=0) - loop_n2
     seg = np.linalg.norm(ab, axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each vertex (and the closing one)
-    at = s[i] + t[i] * seg[i]
     cs = s[corners]
-    k = int(np.searchsorted(cs, at, side="right") - 1) % len(corners)
-    start = cs[k]
-    end = cs[k + 1] if k + 1 < len(corners) else s[-1] + cs[0]
-    at = at if at >= start else at + s[-1]
-    return k, float(np.clip((at - start) / max(end - start, 1e-300), 0.0, 1.0)), float(dist[i])
+    out = []
+    for i, t, d in zip(seg_i, t_i, d_i, strict=True):
+        if i < 0:
+            out.append((-1, 0.0, float("inf")))
+            continue
+        at = s[i] + t * seg[i]
+        k = int(np.searchsorted(cs, at, side="right") - 1) % len(corners)
+        start = cs[k]
+        end = cs[k + 1] if k + 1 < len(corners) else s[-1] + cs[0]
+        at = at if at >= start else at + s[-1]
+        out.append((k, float(np.clip((at - start) / max(end - start, 1e-300), 0.0, 1.0)), float(d)))
+    return out

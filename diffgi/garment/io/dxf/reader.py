@@ -31,6 +31,7 @@ MAX_FILE_BYTES = 256 * 1024 * 1024
 FAST_BYTES = 2 * 1024 * 1024  # a graded file larger than this is scanned first and only one size read
 MAX_MARKS = 20_000  # turn, curve, notch points of one piece
 MAX_PIECES = 5000
+MAX_CORNERS = 1000  # corners (edges) of one piece
 L_BOUNDARY, L_TURN, L_CURVE, L_NOTCH, L_MIRROR, L_GRAIN, L_INTERNAL, L_CUTOUT, L_DRILL = (
     1, 2, 3, 4, 6, 7, 8, 11, 13)
 
@@ -303,13 +304,14 @@ def _panel(piece: _Piece, scale: float, warn) -> Panel:
         warn(f"only {len(corners)} of {len(turns)} turn points lie on the outline; corners found from its shape")
     if len(corners) < 3:
         corners = geometry.geometric_corners(loop, exclude=is_curve)
+    if len(corners) > MAX_CORNERS:
+        what = "turn points" if len(turns) else "sharp turns"
+        raise ValueError(f"{len(corners)} corners on the outline (at most {MAX_CORNERS} are read): {what} "
+                         f"every {np.ptp(loop, axis=0).max() / len(corners):.2g} cm")
     is_curve[corners] = False
     verts, edges = _edges(loop, corners, is_curve)
-    notches = []
-    for q in _notch_points(piece.entities, flatness, loop / scale) * scale:
-        k, t, d = geometry.nearest_on_loop(loop, corners, q)
-        if d <= max(1.0, 20 * tol):
-            notches.append((k, t))
+    marks = _notch_points(piece.entities, flatness, outline) * scale
+    notches = [(k, t) for k, t, _ in geometry.nearest_on_loop(loop, corners, marks, max(1.0, 20 * tol)) if k >= 0]
     internal = [r * scale for r in _runs_of(piece.entities, L_INTERNAL, flatness)]
     internal += [r * scale for r in _runs_of(piece.entities, L_CUTOUT, flatness)] + [lp * scale for lp in others]
     if others:
@@ -328,11 +330,14 @@ def _panel(piece: _Piece, scale: float, warn) -> Panel:
 
 def _notch_points(ents, flatness: float, outline: np.ndarray) -> np.ndarray:
     """Notch positions (file units): POINTs on layer 4, and the outline end of notch lines drawn there."""
+    from scipy.spatial import cKDTree
+
     pts = [_points_of(ents, L_NOTCH)]
-    for r in _runs_of(ents, L_NOTCH, flatness):
-        ends = np.stack([r[0], r[-1]])
-        d = np.linalg.norm(outline[None] - ends[:, None], axis=2).min(axis=1) if len(outline) < 50_000 else [0, 1]
-        pts.append(ends[int(np.argmin(d))][None])
+    runs = _runs_of(ents, L_NOTCH, flatness)[:MAX_MARKS]
+    if runs:
+        ends = np.stack([np.stack([r[0], r[-1]]) for r in runs])  # (R, 2, 2)
+        d, _ = cKDTree(outline).query(ends.reshape(-1, 2))
+        pts.append(ends[np.arange(len(runs)), d.reshape(-1, 2).argmin(axis=1)])
     return np.concatenate(pts).reshape(-1, 2)
 
 
