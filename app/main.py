@@ -5,8 +5,8 @@ GarmentCode specification or a DXF-AAMA file (told apart by content); with
 no FILE the window starts on the tee template. ``--screenshot`` saves a
 picture of the window once the first full-quality drape is shown; ``--quit`` exits then.
 ``--no-preview`` drapes each edit once, in full, without the quick one-sample preview first.
-A crashed session's autosave is offered for recovery at start (not with
-``--quit``).
+Every crashed session's autosave is offered for recovery at start, newest first, once the window is
+up (not with ``--quit``); one that cannot be read is moved to the autosave folder's ``quarantine/``.
 """
 
 from __future__ import annotations
@@ -44,9 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     from PySide6.QtCore import QTimer
-    from PySide6.QtWidgets import QApplication, QMessageBox
+    from PySide6.QtWidgets import QApplication
 
-    from app.model import files
     from app.model.project import open_any
     from app.ui.main_window import StudioWindow
 
@@ -79,11 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         window.undo.clear()
         window.undo.setClean()
     window.show()
-    if not batch:
-        found = files.recoverable()
-        if found and QMessageBox.question(window, "Recover", "DiffGI Studio did not close properly last time. "
-                                          "Recover the unsaved work?") == QMessageBox.StandardButton.Yes:
-            window.recover(found[0])
+    if not batch:  # from the event loop: whatever an autosave holds, the window is up and the error is shown in it
+        QTimer.singleShot(0, window.offer_recovery)
     status = {"code": 0, "done": False}
 
     def finish(message: str | None = None) -> None:

@@ -8,6 +8,7 @@ write the full-quality drape, never a preview (they wait for it while a preview 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -110,7 +111,8 @@ class FileActions:
         return self.save_as(self.path) if self.path else self.save_as_dialog()
 
     def save_as(self, path: str | os.PathLike[str]) -> bool:
-        """Write the project (atomically); the file becomes the window's."""
+        """Write the project (atomically); the file becomes the window's and this session's autosave is removed
+        (the saved file holds the work now: a crash after the save offers nothing older)."""
         path = Path(path)
         if path.suffix.lower() != SUFFIX:
             path = path.with_name(path.name + SUFFIX)
@@ -119,6 +121,11 @@ class FileActions:
         except OSError as exc:
             self._error("Cannot save", f"{path}: {exc}")
             return False
+        try:
+            files.remove_autosave()
+        except OSError as exc:  # the save itself worked; a stale autosave is only offered again after a crash
+            self.statusBar().showMessage(f"Saved {path}, but could not remove the autosave: {exc}", 8000)
+        self._dirty_since_autosave = False
         self.path = path
         self.undo.setClean()
         self._add_recent(path)
@@ -216,22 +223,117 @@ class FileActions:
 
     # -- autosave ----------------------------------------------------------------------------------------------
     def autosave(self) -> Path | None:
-        """Write the autosave if anything changed since the last one; returns its path."""
+        """Write the autosave if anything changed since the last one; returns its path (``None``: nothing to write,
+        or the write failed, which the status bar says: the next change tries again)."""
         if not self._dirty_since_autosave or self.undo.isClean():
             return None
         self._dirty_since_autosave = False
-        return files.write_autosave(self.project, self.path)
+        try:
+            return files.write_autosave(self.project, self.path)
+        except (OSError, ValueError) as exc:
+            self._dirty_since_autosave = True
+            self.statusBar().showMessage(f"Autosave failed: {exc}", 10000)
+            return None
 
     def recover(self, path: str | os.PathLike[str]) -> bool:
-        """Open a crashed session's autosave (as unsaved changes to the file it came from)."""
+        """Open a crashed session's autosave (as unsaved changes to the file it came from), then remove it (the work
+        is in this session's autosave first). A file that cannot be read: the error is shown, nothing changes."""
         try:
             project, source, _ = files.recover(path)
         except (ValueError, FileNotFoundError) as exc:
             self._error("Cannot recover", str(exc))
             return False
-        self.set_project(project, Path(source) if source else None)
+        return self._open_recovered(Path(path), project, source)
+
+    def _open_recovered(self, path: Path, project: Project, source: str | None) -> bool:
+        """Make a recovered project the window's and remove its autosave once this session's autosave holds the
+        work (if that write fails, the old one stays and is offered again). A project the window cannot show is
+        refused (``False``: the previous project back, the autosave quarantined, the reason shown)."""
+        before, before_path = self.project, self.path
+        try:
+            self.set_project(project, Path(source) if source else None)
+        except Exception as exc:  # a project that read but cannot be shown: still never a raw exception
+            with contextlib.suppress(Exception):
+                self.set_project(before, before_path)
+            self._set_aside(path, f"{path}: the recovered project cannot be shown ({type(exc).__name__}: {exc})")
+            return False
         self.undo.resetClean()
         self._title()
-        Path(path).unlink(missing_ok=True)
+        self._dirty_since_autosave = True
+        if self.autosave() is not None:
+            path.unlink(missing_ok=True)
         return True
 
+    def offer_recovery(self) -> int:
+        """Offer the autosave of every crashed session, newest first (at start-up, from the event loop).
+
+        One question per autosave: *Yes* opens it (it is then removed, and the older ones wait for the next
+        start, as the window holds one project), *No* deletes it (declined work is removed after asking, so it
+        is not offered again) and goes on to the next, *Cancel* (or closing the question) keeps this one and the
+        rest for the next start. Every autosave is read before the first question: one that cannot be read,
+        whatever it holds, is moved to the ``quarantine/`` subfolder (:func:`app.model.files.quarantine`) and
+        the reason shown.
+
+        Returns:
+            How many autosaves were opened (0 or 1).
+        """
+        try:
+            found = files.recoverable()
+        except OSError as exc:
+            self._error("Cannot recover", f"{files.autosave_dir()}: {exc}")
+            return 0
+        readable = []
+        for orphan in found:  # all read first: the questions count only what can be recovered
+            try:
+                readable.append((orphan, *files.recover(orphan)))
+            except Exception as exc:  # whatever the file holds, the window starts and the file is set aside
+                self._set_aside(orphan, str(exc) if isinstance(exc, ValueError | OSError) else
+                                f"{orphan}: {type(exc).__name__}: {exc}")
+        for k, (orphan, project, source, when) in enumerate(readable):
+            answer = self._ask_recover(source, when, k, len(readable))
+            if answer == QMessageBox.StandardButton.Yes:
+                if not self._may_discard() or not self._open_recovered(orphan, project, source):
+                    return 0
+                rest = len(readable) - k - 1
+                if rest:
+                    self.statusBar().showMessage(f"Recovered the autosave of {when_text(when)}; {rest} older "
+                                                 f"autosave{'s' if rest > 1 else ''} will be offered at the next "
+                                                 f"start", 10000)
+                return 1
+            if answer != QMessageBox.StandardButton.No:
+                return 0
+            orphan.unlink(missing_ok=True)
+        return 0
+
+    def _ask_recover(self, source: str | None, when: float, index: int, count: int) -> QMessageBox.StandardButton:
+        """Yes (open), No (delete) or Cancel (ask at the next start) for one autosave."""
+        of = f" (autosave {index + 1} of {count}, newest first)" if count > 1 else ""
+        what = Path(source).name if source else "an unsaved project"
+        return QMessageBox.question(
+            self, "Recover", f"DiffGI Studio did not close properly{of}. Recover the unsaved work on {what} from "
+            f"{when_text(when)}?\n\nYes opens it; No deletes this autosave; Cancel asks again at the next start.",
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No | QMessageBox.StandardButton.Cancel,
+            QMessageBox.StandardButton.Yes)
+
+    def _set_aside(self, path: Path, reason: str) -> None:
+        """Quarantine an autosave that cannot be recovered (removed if even that fails) and say why."""
+        try:
+            where = f"it was moved to {files.quarantine(path)}"
+        except OSError as move_exc:
+            try:
+                path.unlink(missing_ok=True)
+                where = f"it could not be moved aside ({move_exc}) and was deleted"
+            except OSError:
+                where = f"it could not be moved aside nor deleted ({move_exc}): remove it by hand"
+        reason = reason if len(reason) <= 600 else reason[:600] + "..."
+        self._error("Cannot recover", f"{reason}\n\nThe autosave cannot be recovered; {where}.")
+
+
+def when_text(when: float) -> str:
+    """A time (seconds since the epoch) as ``2024-05-01 14:03`` in local time."""
+    import time
+
+    try:
+        return time.strftime("%Y-%m-%d %H:%M", time.localtime(when))
+    except (OverflowError, OSError, ValueError):
+        return f"{when:.0f} s after 1970"
