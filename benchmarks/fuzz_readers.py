@@ -327,12 +327,33 @@ def _signature(exc: BaseException) -> str:
     return f"{type(exc).__name__} at {where}"
 
 
-def worker(reader: str, first: int, last: int, memory_gb: float) -> None:
-    """Read mutations ``first .. last - 1``; one JSON line each on stdout."""
+def _drape_outcome(pattern, pipe) -> str:
+    """``ok``, ``named`` (a clean error naming a panel, edge or seam), ``vague`` (a clean error that does not) or
+    ``raw: TYPE`` for the shipped drape of an accepted pattern."""
+    try:
+        pipe(pattern, seed=0)
+        return "ok"
+    except CLEAN as exc:
+        text = str(exc)
+        names = [p.name for p in pattern.panels]
+        return "named" if any(n and n in text for n in names) or any(w in text for w in ("panel", "edge", "seam")) \
+            else f"vague: {text[:80]}"
+    except BaseException as exc:  # noqa: BLE001
+        return f"raw: {_signature(exc)}"
+
+
+def worker(reader: str, first: int, last: int, memory_gb: float, drape: bool = False) -> None:
+    """Read mutations ``first .. last - 1``; one JSON line each on stdout (with ``drape``: the accepted patterns'
+    drape outcome too)."""
     import resource
 
     cap = int(memory_gb * 2**30)
     resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+    pipe = None
+    if drape:
+        from diffgi.pipeline import DrapePipeline
+
+        pipe = DrapePipeline.from_pretrained()
     with tempfile.TemporaryDirectory() as tmp:
         seed = _seed(reader, Path(tmp))
         for k in range(first, last):
@@ -349,17 +370,21 @@ def worker(reader: str, first: int, last: int, memory_gb: float) -> None:
             except BaseException as exc:  # noqa: BLE001 - what the fuzzer looks for
                 status, sig = "raw", _signature(exc)
             ms = (time.perf_counter() - t) * 1e3
+            outcome = _drape_outcome(got, pipe) if pipe is not None and status == "ok" else ""
             rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-            print(json.dumps({"k": k, "status": status, "sig": sig, "ms": ms, "rss_mb": rss}), flush=True)
+            print(json.dumps({"k": k, "status": status, "sig": sig, "ms": ms, "rss_mb": rss, "drape": outcome}),
+                  flush=True)
             shutil.rmtree(work, ignore_errors=True)
 
 
-def run(reader: str, n: int, timeout: float, memory_gb: float) -> dict:
+def run(reader: str, n: int, timeout: float, memory_gb: float, drape: bool = False) -> dict:
     counts: Counter = Counter()
+    drapes: Counter = Counter()
     sigs: dict[str, int] = {}
     peak, k, slowest = 0.0, 0, 0.0
     while k < n:
-        proc = subprocess.Popen([sys.executable, __file__, "--worker", reader, str(k), str(n), str(memory_gb)],
+        proc = subprocess.Popen([sys.executable, __file__, "--worker", reader, str(k), str(n), str(memory_gb),
+                                 str(int(drape))],
                                 stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, bufsize=1)
         current, started = None, time.monotonic()
         while True:
@@ -376,6 +401,10 @@ def run(reader: str, n: int, timeout: float, memory_gb: float) -> dict:
                 peak, slowest = max(peak, r["rss_mb"]), max(slowest, r["ms"])
                 if r["sig"]:
                     sigs.setdefault(r["sig"], r["k"])
+                if r.get("drape"):
+                    drapes[r["drape"].split(":")[0]] += 1
+                    if r["drape"] not in ("ok", "named"):
+                        sigs.setdefault(f"drape {r['drape']}", r["k"])
                 k, current = r["k"] + 1, None
             elif current is not None and time.monotonic() - started > timeout:
                 proc.kill()
@@ -389,7 +418,7 @@ def run(reader: str, n: int, timeout: float, memory_gb: float) -> dict:
             sigs.setdefault("worker died (memory cap?)", current)
             k = current + 1
         print(f"  {reader}: {k}/{n}", file=sys.stderr, end="\r")
-    return {"counts": counts, "sigs": sigs, "peak_mb": peak, "slowest_ms": slowest}
+    return {"counts": counts, "sigs": sigs, "peak_mb": peak, "slowest_ms": slowest, "drapes": drapes}
 
 
 def replay(reader: str, k: int) -> None:
@@ -404,13 +433,15 @@ def replay(reader: str, k: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--worker"]:
-        worker(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
+        worker(argv[1], int(argv[2]), int(argv[3]), float(argv[4]), bool(int(argv[5])))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=10000, help="mutations per reader")
     ap.add_argument("--readers", default=",".join(READERS))
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds an input may take")
     ap.add_argument("--memory-gb", type=float, default=4.0, help="address-space cap of the worker")
+    ap.add_argument("--drape", action="store_true", help="drape every accepted pattern with the shipped weights "
+                    "(its outcome: ok, a clean error naming the element, or not)")
     ap.add_argument("--replay", nargs=2, metavar=("READER", "SEED"), help="read one input again, with traceback")
     args = ap.parse_args(argv)
     if args.replay:
@@ -420,13 +451,19 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for reader in readers:
         t = time.perf_counter()
-        rows.append((reader, run(reader, args.n, args.timeout, args.memory_gb), time.perf_counter() - t))
+        rows.append((reader, run(reader, args.n, args.timeout, args.memory_gb, args.drape), time.perf_counter() - t))
     print("\n| reader | inputs | ok | clean | accepted bad | anything else | time-outs | died | peak MB | slowest ms |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for reader, r, _ in rows:
         c = r["counts"]
         print(f"| {reader} | {sum(c.values())} | {c['ok']} | {c['clean']} | {c['bad']} | {c['raw']} | {c['timeout']} | "
               f"{c['crashed']} | {r['peak_mb']:.0f} | {r['slowest_ms']:.0f} |")
+    if args.drape:
+        print("\n| reader | accepted patterns draped | drape ok | clean error naming the element | vague error | raw |")
+        print("|---|---|---|---|---|---|")
+        for reader, r, _ in rows:
+            d = r["drapes"]
+            print(f"| {reader} | {sum(d.values())} | {d['ok']} | {d['named']} | {d['vague']} | {d['raw']} |")
     for reader, r, secs in rows:
         print(f"\n{reader} ({secs:.0f} s):" + ("" if r["sigs"] else " no raw exception"))
         for sig, k in sorted(r["sigs"].items()):

@@ -7,7 +7,9 @@ what trimesh's loader merges away: UVs indexed apart from positions and one
 
 from __future__ import annotations
 
+import math
 import os
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -15,93 +17,123 @@ import numpy as np
 from diffgi.atomic import atomic_path
 from diffgi.mesh import UVMesh
 
+MAX_OBJ_BYTES = 2 * 2**30  # a larger OBJ file is refused before it is read
+MAX_ELEMENTS = 20_000_000  # vertices, texture coordinates, triangles or stitch lines of one file
+COORD_LIMIT = 1e9  # |coordinate|: beyond it float32 arithmetic downstream loses the mesh
+
+
+def _index(token: str, count: int, what: str) -> int:
+    """The 0-based index of a 1-based (or negative, relative) OBJ index ``token`` into ``count`` elements read
+    so far; ``ValueError`` naming ``what`` for zero, a non-integer or an index beyond ``MAX_ELEMENTS``."""
+    try:
+        i = int(token)
+    except ValueError:
+        raise ValueError(f"{what} index {token[:20]!r} is not a whole number") from None
+    if i == 0 or abs(i) > MAX_ELEMENTS:
+        raise ValueError(f"{what} index {token[:20]} is out of range (OBJ indices start at 1)")
+    if i < 0:
+        if count + i < 0:
+            raise ValueError(f"{what} index {i} reaches before the first of the {count} read so far")
+        return count + i
+    return i - 1
+
+
+def _coords(parts: list[str], n: int, what: str, index: int) -> list[float]:
+    """The first ``n`` numbers of a ``v``/``vt`` line, finite and within ``COORD_LIMIT``."""
+    if len(parts) < n:
+        raise ValueError(f"a {what} needs {('two', 'three')[n - 2]} {'values' if n == 2 else 'coordinates'}")
+    xs = [float(x) for x in parts[:n]]
+    if not all(math.isfinite(x) and abs(x) <= COORD_LIMIT for x in xs):
+        raise ValueError(f"{what} {index} has a NaN or infinite coordinate, or one beyond ±{COORD_LIMIT:g}")
+    return xs
+
 
 def read_obj(path: str | os.PathLike[str]) -> UVMesh:
     """Read an OBJ file: ``v``, ``vt``, ``f`` (polygons are fan-triangulated), ``g``/``o``, ``l``.
 
+    The file is read line by line into compact arrays; it may hold at most ``MAX_OBJ_BYTES`` bytes and
+    ``MAX_ELEMENTS`` of each kind of element, coordinates finite within ``±COORD_LIMIT``.
+
     Raises:
         FileNotFoundError: no such file.
-        ValueError: a malformed line (with its number) or no faces.
+        ValueError: a malformed line (with its number), an index out of range, too large a file, or no faces.
+        OSError: the file cannot be read.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such mesh file")
-    verts: list[list[float]] = []
-    uvs: list[list[float]] = []
-    faces: list[tuple[int, int, int]] = []
-    face_uvs: list[tuple[int, int, int]] = []
-    face_groups: list[int] = []
-    lines: list[tuple[int, int]] = []
+    size = path.stat().st_size
+    if size > MAX_OBJ_BYTES:
+        raise ValueError(f"{path}: {size / 2**30:.1f} GiB is larger than the {MAX_OBJ_BYTES / 2**30:g} GiB "
+                         "an OBJ file may be")
+    verts, uvs = array("d"), array("d")
+    faces, face_uvs, face_groups, lines = array("q"), array("q"), array("q"), array("q")
     group_names: list[str] = []
     group_index: dict[str, int] = {}
     current = -1
     any_uv_missing = False
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the file ({exc})") from exc
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        parts = line.split()
-        if not parts or parts[0].startswith("#"):
-            continue
-        tag = parts[0]
-        try:
-            if tag == "v":
-                verts.append([float(x) for x in parts[1:4]])
-                if len(verts[-1]) != 3:
-                    raise ValueError("a vertex needs three coordinates")
-            elif tag == "vt":
-                uvs.append([float(x) for x in parts[1:3]])
-                if len(uvs[-1]) != 2:
-                    raise ValueError("a texture coordinate needs two values")
-            elif tag == "l":
-                idx = [int(c.split("/")[0]) for c in parts[1:]]
-                idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
-                if len(idx) < 2:
-                    raise ValueError("a line needs at least two vertices")
-                lines += list(zip(idx[:-1], idx[1:], strict=True))
-            elif tag in ("g", "o"):
-                name = " ".join(parts[1:]) or f"group_{len(group_names)}"
-                if name not in group_index:
-                    group_index[name] = len(group_names)
-                    group_names.append(name)
-                current = group_index[name]
-            elif tag == "f":
-                if len(parts) < 4:
-                    raise ValueError("a face needs at least three corners")
-                vi, ti = [], []
-                for corner in parts[1:]:
-                    fields = corner.split("/")
-                    v = int(fields[0])
-                    vi.append(v - 1 if v > 0 else len(verts) + v)
-                    if len(fields) > 1 and fields[1]:
-                        t = int(fields[1])
-                        ti.append(t - 1 if t > 0 else len(uvs) + t)
-                if ti and len(ti) != len(vi):
-                    raise ValueError("some corners of a face have UVs and others not")
-                if not ti:
-                    any_uv_missing = True
-                if current < 0:
-                    group_index["default"] = 0
-                    group_names.append("default")
-                    current = 0
-                for k in range(1, len(vi) - 1):
-                    faces.append((vi[0], vi[k], vi[k + 1]))
-                    face_uvs.append((ti[0], ti[k], ti[k + 1]) if ti else (0, 0, 0))
-                    face_groups.append(current)
-        except ValueError as exc:
-            raise ValueError(f"{path}:{lineno}: malformed '{tag}' line: {exc}") from exc
-    if not faces:
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for lineno, line in enumerate(f, start=1):
+            parts = line.split()
+            if not parts or parts[0].startswith("#"):
+                continue
+            tag = parts[0]
+            try:
+                if tag == "v":
+                    verts.extend(_coords(parts[1:], 3, "vertex", len(verts) // 3))
+                elif tag == "vt":
+                    uvs.extend(_coords(parts[1:], 2, "texture coordinate", len(uvs) // 2))
+                elif tag == "l":
+                    idx = [_index(c.split("/")[0], len(verts) // 3, "vertex") for c in parts[1:]]
+                    if len(idx) < 2:
+                        raise ValueError("a line needs at least two vertices")
+                    for a, b in zip(idx[:-1], idx[1:], strict=True):
+                        lines.extend((a, b))
+                elif tag in ("g", "o"):
+                    name = " ".join(parts[1:]) or f"group_{len(group_names)}"
+                    if name not in group_index:
+                        group_index[name] = len(group_names)
+                        group_names.append(name)
+                    current = group_index[name]
+                elif tag == "f":
+                    if len(parts) < 4:
+                        raise ValueError("a face needs at least three corners")
+                    vi, ti = [], []
+                    for corner in parts[1:]:
+                        fields = corner.split("/")
+                        vi.append(_index(fields[0], len(verts) // 3, "vertex"))
+                        if len(fields) > 1 and fields[1]:
+                            ti.append(_index(fields[1], len(uvs) // 2, "texture coordinate"))
+                    if ti and len(ti) != len(vi):
+                        raise ValueError("some corners of a face have UVs and others not")
+                    if not ti:
+                        any_uv_missing = True
+                    if current < 0:
+                        group_index["default"] = 0
+                        group_names.append("default")
+                        current = 0
+                    for k in range(1, len(vi) - 1):
+                        faces.extend((vi[0], vi[k], vi[k + 1]))
+                        face_uvs.extend((ti[0], ti[k], ti[k + 1]) if ti else (0, 0, 0))
+                        face_groups.append(current)
+                else:
+                    continue
+                if max(len(verts) // 3, len(uvs) // 2, len(face_groups), len(lines) // 2) > MAX_ELEMENTS:
+                    raise ValueError(f"more than {MAX_ELEMENTS} vertices, texture coordinates, triangles or "
+                                     "lines; the mesh is too large")
+            except ValueError as exc:
+                raise ValueError(f"{path}:{lineno}: malformed '{tag[:20]}' line: {exc}") from exc
+    if not face_groups:
         raise ValueError(f"{path}: the mesh is empty (no faces)")
     has_uv = bool(uvs) and not any_uv_missing
     mesh = UVMesh(
-        verts_v3=np.array(verts, dtype=np.float64).reshape(-1, 3),
-        faces_f3=np.array(faces, dtype=np.int64),
-        uvs_t2=np.array(uvs, dtype=np.float64) if has_uv else None,
-        face_uvs_f3=np.array(face_uvs, dtype=np.int64) if has_uv else None,
-        face_groups_f=np.array(face_groups, dtype=np.int64),
+        verts_v3=np.frombuffer(verts, dtype=np.float64).reshape(-1, 3).copy(),
+        faces_f3=np.frombuffer(faces, dtype=np.int64).reshape(-1, 3).copy(),
+        uvs_t2=np.frombuffer(uvs, dtype=np.float64).reshape(-1, 2).copy() if has_uv else None,
+        face_uvs_f3=np.frombuffer(face_uvs, dtype=np.int64).reshape(-1, 3).copy() if has_uv else None,
+        face_groups_f=np.frombuffer(face_groups, dtype=np.int64).copy(),
         group_names=group_names,
-        lines_e2=np.array(lines, dtype=np.int64).reshape(-1, 2) if lines else None,
+        lines_e2=np.frombuffer(lines, dtype=np.int64).reshape(-1, 2).copy() if lines else None,
     )
     mesh.validate(str(path))
     if mesh.lines_e2 is not None and (mesh.lines_e2.min() < 0 or mesh.lines_e2.max() >= len(mesh.verts_v3)):

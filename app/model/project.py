@@ -115,34 +115,74 @@ def project_to_dict(project: Project) -> dict:
     }
 
 
-def _dataclass(cls, d: dict, what: str):
+def _dataclass(cls, d: object, what: str):
+    """A :class:`Body` or :class:`Design` from its JSON object: known entries only, each a finite number within
+    ``±LIMIT_CM`` (``ValueError`` naming ``what`` and the entry otherwise)."""
+    from diffgi.garment.io.native import LIMIT_CM, finite, show
+
+    if not isinstance(d, dict):
+        raise ValueError(f"{what} must be an object, got {show(d)}")
     known = {f.name for f in fields(cls)}
     unknown = set(d) - known
     if unknown:
         raise ValueError(f"{what}: unknown entries {sorted(unknown)}")
-    return cls(**{k: float(v) for k, v in d.items()})
+    return cls(**{k: finite(v, f"{what} {k}", LIMIT_CM) for k, v in d.items()})
 
 
 def project_from_dict(d: dict, source: str = "project") -> Project:
     """Inverse of :func:`project_to_dict`.
 
+    The pattern is read by :func:`diffgi.garment.io.native.pattern_from_dict` (structure checked, not
+    validated); offsets must be finite ``[x, y]`` within ``±1e6`` cm, panel name lists lists of strings, the
+    seed a whole number in ``0 .. 2**63 - 1``.
+
     Raises:
-        ValueError: not a project, a newer version, or a malformed entry (named).
+        ValueError: not a project, a newer version, or a malformed entry (named, with ``source``).
     """
-    from diffgi.garment.io.native import pattern_from_dict
+    from diffgi.garment.io.native import finite, pattern_from_dict, show
+    from diffgi.garment.templates import FAMILIES
 
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"{source}: not a DiffGI Studio project (no \"format\": \"{FORMAT}\")")
-    if int(d.get("version", 0)) > VERSION:
-        raise ValueError(f"{source}: project version {d['version']} is newer than this DiffGI Studio reads")
-    pattern = pattern_from_dict(d.get("pattern"), source, validate=False)
+    version = d.get("version", VERSION)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 0:
+        raise ValueError(f"{source}: the project version must be a whole number, got {show(version)}")
+    if version > VERSION:
+        raise ValueError(f"{source}: project version {version} is newer than this DiffGI Studio reads")
+    if not isinstance(d.get("pattern"), dict):
+        raise ValueError(f"{source}: the project has no \"pattern\" object")
+    pattern = pattern_from_dict(d["pattern"], source, validate=False)
+    for p in pattern.panels:  # the canvas draws every outline: one that cannot be sampled is refused here, named
+        try:
+            if len(p.outline()) == 0:
+                raise ValueError("the outline has no points")
+        except (ValueError, IndexError) as exc:
+            raise ValueError(f"{source}: panel {p.name!r}: cannot draw its outline ({exc})") from exc
     try:
-        offsets = {str(n): (float(xy[0]), float(xy[1])) for n, xy in dict(d.get("offsets", {})).items()}
+        raw = d.get("offsets", {})
+        if not isinstance(raw, dict):
+            raise ValueError(f"offsets must be an object {{panel name: [x, y]}}, got {show(raw)}")
+        offsets = {}
+        for n, xy in raw.items():
+            if not isinstance(xy, list) or len(xy) != 2:
+                raise ValueError(f"offset of {show(n)} must be [x, y], got {show(xy)}")
+            offsets[n] = (finite(xy[0], f"offset of {show(n)} x", 1e6), finite(xy[1], f"offset of {show(n)} y", 1e6))
+        names = {}
+        for key in ("symmetric", "wrong_side"):
+            got = d.get(key, [])
+            if not isinstance(got, list) or not all(isinstance(n, str) for n in got):
+                raise ValueError(f"{key} must be a list of panel names, got {show(got)}")
+            names[key] = frozenset(got)
         t = d.get("template")
-        template = None if t is None else Template(str(t["family"]), _dataclass(Body, t.get("body", {}), "body"),
-                                                   _dataclass(Design, t.get("design", {}), "design"))
-        return Project(pattern, offsets, frozenset(map(str, d.get("symmetric", ()))), template, int(d.get("seed", 0)),
-                       frozenset(map(str, d.get("wrong_side", ()))))
+        if t is not None and not (isinstance(t, dict) and t.get("family") in FAMILIES):
+            raise ValueError(f"template must be null or an object with a \"family\" of {', '.join(FAMILIES)}, "
+                             f"got {show(t)}")
+        template = None if t is None else Template(t["family"], _dataclass(Body, t.get("body", {}), "template body"),
+                                                   _dataclass(Design, t.get("design", {}), "template design"))
+        seed = d.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+            raise ValueError(f"seed must be a whole number in 0..2**63 - 1, got {show(seed)}")
+        return Project(pattern, offsets, names["symmetric"], template, seed, names["wrong_side"])
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ValueError(f"{source}: malformed project ({exc})") from exc
 
@@ -159,7 +199,9 @@ def load_project(path: str | os.PathLike[str]) -> Project:
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not JSON, or not a valid project.
+        ValueError: not JSON (or too large, or nested too deeply), or not a valid project; the message names
+            the file and the element.
+        OSError: the file cannot be read.
     """
     from diffgi.atomic import read_json
 
