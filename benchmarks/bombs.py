@@ -53,14 +53,16 @@ def bombs(folder: Path) -> list[tuple[str, object]]:
                        ("vertex at y = 1e8 cm", _vertex)):
         sub = folder / name.replace(" ", "_")
         sub.mkdir()
-        out.append((f"native: {name}", lambda p=_native(sub, edit): load_any(p)))
+        path = _native(sub, edit)
+        out.append((f"native: {name}", lambda p=path: load_any(p)))
     spec = json.loads((REPO / "tests" / "data" / "patterns" / "neurips21_tee_specification.json").read_text())
     spec["properties"]["units_in_meter"] = 1e-7
     (folder / "units.json").write_text(json.dumps(spec))
     out.append(("GarmentCode/NeurIPS'21: units_in_meter 1e-7", lambda: load_any(folder / "units.json")))
-    out.append(("DXF: 20,000 boundary and 20,000 turn points", lambda p=_dxf(folder): load_any(p)))
-    out.append(("EXR: metadata claims 16384^2 pixels", lambda p=_exr(folder): _load_gi(p)))
-    out.append(("pipeline: generator config of 65536 channels", lambda p=_pipeline(folder): _load_pipeline(p)))
+    dxf, exr, pipe = _dxf(folder), _exr(folder), _pipeline(folder)
+    out.append(("DXF: 20,000 boundary and 20,000 turn points", lambda: load_any(dxf)))
+    out.append(("EXR: metadata claims 16384^2 pixels", lambda: _load_gi(exr)))
+    out.append(("pipeline: generator config of 65536 channels", lambda: _load_pipeline(pipe)))
     (folder / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
     out.append(("JSON nested 100,000 deep", lambda: load_any(folder / "deep.json")))
     return out
