@@ -119,6 +119,7 @@ class SerialMixin:
         weights = Path(folder) / WEIGHTS
         if not weights.is_file():
             raise FileNotFoundError(f"{folder}: no {WEIGHTS}; the {name} folder is incomplete")
+        _check_sizes(cfg, f"{folder}/{CONFIG}")
         shapes = _weight_shapes(weights)
         # the architecture first on the meta device (nothing allocated): a config that does not match the weights
         # (e.g. 65536 channels) is refused before any memory is spent on it
@@ -147,6 +148,33 @@ class SerialMixin:
         except RuntimeError as exc:
             raise ValueError(f"{folder}: the weights do not fit this {name} config ({exc})") from exc
         return model
+
+
+MAX_CONFIG_INT = 65536  # channels, sizes, widths
+MAX_CONFIG_COUNT = 256  # layers, blocks, heads, depth: building even an empty model takes time per layer
+_COUNTS = {"layers_per_block", "depth", "num_heads", "num_layers", "layers", "heads", "num_blocks", "n_layers"}
+
+
+def _check_sizes(cfg: Mapping[str, Any], where: str) -> None:
+    """Refuse a config whose numbers would take a model of absurd size to build (before building anything)."""
+    def walk(key: str, v: Any) -> None:
+        if isinstance(v, bool):
+            return
+        if isinstance(v, (int, float)):
+            cap = MAX_CONFIG_COUNT if key in _COUNTS else MAX_CONFIG_INT
+            if not (-cap <= v <= cap):
+                raise ValueError(f"{where}: {key} = {str(v)[:30]} is out of range (at most {cap})")
+        elif isinstance(v, list):
+            if len(v) > MAX_CONFIG_COUNT:
+                raise ValueError(f"{where}: {key} lists {len(v)} entries (at most {MAX_CONFIG_COUNT})")
+            for x in v:
+                walk(key, x)
+        elif isinstance(v, dict):
+            for k, x in v.items():
+                walk(str(k), x)
+
+    for k, v in cfg.items():
+        walk(str(k), v)
 
 
 def _weight_shapes(path: Path) -> dict[str, tuple[int, ...]]:

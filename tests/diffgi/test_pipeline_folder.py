@@ -86,3 +86,15 @@ def test_a_mutated_folder_loads_or_fails_cleanly(folder, tmp_path_factory, which
         DrapePipeline.from_pretrained(copy)
     except (ValueError, FileNotFoundError):
         pass
+
+
+@pytest.mark.parametrize(("entry", "value", "message"), [
+    ("layers_per_block", 2**64, "layers_per_block = 18446744073709551616 is out of range"),
+    ("layers_per_block", 100_000, "is out of range \\(at most 256\\)"),
+    ("cond_size", 2**64, "cond_size = 18446744073709551616 is out of range"),
+    ("channels", [8] * 1000, "channels lists 1000 entries"),
+])
+def test_a_config_that_would_take_ages_to_build_is_refused_first(folder, tmp_path, entry, value, message):
+    copy = _edited(folder, tmp_path, "generator/config.json", lambda d: d.update({entry: value}))
+    with pytest.raises(ValueError, match=message):
+        DrapePipeline.from_pretrained(copy)
