@@ -289,6 +289,8 @@ def _panel(name: str, d: object, to_cm: float, relative: bool, centre: bool) -> 
     for key, default in (("translation", [0, 0, 0]), ("rotation", [0, 0, 0])):
         placement[key] = _numbers(d.get(key, default), 3, key)
     translation = _within(placement["translation"] * to_cm, LIMIT_CM, "the translation")
+    if np.abs(placement["rotation"]).max() > 3600:
+        raise ValueError(f"the rotation {np.round(placement['rotation'], 3).tolist()} lies beyond +-3600 degrees")
     outline = verts[starts]
     if centre:  # as Garment-Pattern-Generator reads it: origin at the vertex mean, shifted in x and y only
         offset = verts.mean(axis=0)

@@ -95,3 +95,12 @@ def test_a_piece_with_thousands_of_turn_points_is_refused_with_a_message(tmp_pat
     doc.saveas(tmp_path / "bomb.dxf")
     with pytest.raises(ValueError, match="piece 'BOMB': 3000 corners on the outline"):
         read_dxf(tmp_path / "bomb.dxf")
+
+
+def test_a_coordinate_far_out_is_refused_naming_the_piece(tmp_path):
+    doc = dxf_corpus._doc(5, "METRIC")
+    dxf_corpus._skirt_block(doc, "SKIRT", "closed")
+    doc.blocks.get("SKIRT").add_point((1e9, 0.0), dxfattribs={"layer": "13"})  # a drill hole 10,000 km out
+    doc.saveas(tmp_path / "far.dxf")
+    with pytest.raises(ValueError, match="piece 'SKIRT': a drill hole lies beyond"):
+        read_dxf(tmp_path / "far.dxf")

@@ -451,3 +451,13 @@ def test_random_mutations_load_cleanly_or_raise_value_errors(tmp_path_factory, s
         pattern.validate()
         for panel in pattern.panels:
             assert _signed_area(panel.outline()) > 0  # counter-clockwise
+
+
+def test_a_rotation_far_beyond_a_turn_is_refused(tmp_path):
+    spec = json.loads(TEE.read_text())
+    first = next(iter(spec["pattern"]["panels"]))
+    spec["pattern"]["panels"][first]["rotation"] = [0.0, 1e9, 0.0]
+    path = tmp_path / "spun.json"
+    path.write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match="spun.json.*3600 degrees"):
+        load_garmentcode(path)

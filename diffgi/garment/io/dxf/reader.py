@@ -312,20 +312,36 @@ def _panel(piece: _Piece, scale: float, warn) -> Panel:
     verts, edges = _edges(loop, corners, is_curve)
     marks = _notch_points(piece.entities, flatness, outline) * scale
     notches = [(k, t) for k, t, _ in geometry.nearest_on_loop(loop, corners, marks, max(1.0, 20 * tol)) if k >= 0]
+    grain = _line_ends(piece.entities, L_GRAIN, flatness, scale)
+    fold = _line_ends(piece.entities, L_MIRROR, flatness, scale)
+    holes = _points_of(piece.entities, L_DRILL) * scale
     internal = [r * scale for r in _runs_of(piece.entities, L_INTERNAL, flatness)]
     internal += [r * scale for r in _runs_of(piece.entities, L_CUTOUT, flatness)] + [lp * scale for lp in others]
     if others:
         warn(f"{len(others)} closed loops on layer 1 inside the outline kept as internal lines")
     note = piece.note
+    _bounded(loop, "the outline")
+    for what, pts in (("a notch", marks), ("the grain line", grain), ("the mirror line", fold), ("a drill hole", holes),
+                      *(("an internal line", r) for r in internal)):
+        if pts is not None:
+            _bounded(np.asarray(pts, dtype=np.float64).reshape(-1, 2), what)
     return Panel(
         name=piece.name, vertices=tuple(verts), edges=tuple(edges), notches=tuple(notches),
-        grain_line=_line_ends(piece.entities, L_GRAIN, flatness, scale),
+        grain_line=grain,
         internal_lines=tuple(tuple((float(x), float(y)) for x, y in r) for r in internal if len(r) >= 2),
         label=note.get("annotation") or "",
-        drill_holes=tuple((float(x), float(y)) for x, y in _points_of(piece.entities, L_DRILL) * scale),
-        mirror_line=_line_ends(piece.entities, L_MIRROR, flatness, scale),
+        drill_holes=tuple((float(x), float(y)) for x, y in holes),
+        mirror_line=fold,
         quantity=note.quantity, annotation=note.other_lines(),
     )
+
+
+LIMIT_CM = 10_000.0  # no pattern piece, nor any mark on it, lies farther than 100 m out
+
+
+def _bounded(points_n2: np.ndarray, what: str) -> None:
+    if len(points_n2) and (not np.isfinite(points_n2).all() or np.abs(points_n2).max() > LIMIT_CM):
+        raise ValueError(f"{what} lies beyond +-{LIMIT_CM / 100:g} m (a broken coordinate or unit)")
 
 
 def _notch_points(ents, flatness: float, outline: np.ndarray) -> np.ndarray:
