@@ -94,3 +94,23 @@ class PidPipeline:
 def pid_pipeline() -> PidPipeline:
     """A picklable factory of :class:`PidPipeline`."""
     return PidPipeline()
+
+
+def studio_window(qtbot, tmp_path, monkeypatch, factory, **kwargs):
+    """A DiffGI Studio window for a GUI test: its data folder under ``tmp_path``, no prompts, error dialogs
+    recorded in ``window.dialogs`` instead of shown; ``kwargs`` go to :class:`~app.ui.main_window.StudioWindow`."""
+    from PySide6.QtWidgets import QMessageBox
+
+    from app.ui.main_window import StudioWindow
+
+    monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("DIFFGI_STUDIO_NO_PROMPTS", "1")
+    shown: list[str] = []
+    monkeypatch.setattr(QMessageBox, "critical", lambda parent, title, text, *a, **k: shown.append(text))
+    w = StudioWindow(factory, **kwargs)
+    w.dialogs = shown
+    qtbot.addWidget(w)
+    w.resize(1400, 800)
+    w.show()
+    qtbot.waitExposed(w)
+    return w

@@ -12,10 +12,7 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pyvistaqt")
 
-from helpers import REPO, tiny_drape_pipeline  # noqa: E402
-from PySide6.QtWidgets import QMessageBox  # noqa: E402
-
-from app.ui.main_window import StudioWindow  # noqa: E402
+from helpers import REPO, studio_window, tiny_drape_pipeline  # noqa: E402
 
 sys.path.insert(0, str(REPO / "tests" / "diffgi" / "garment"))
 import dxf_corpus  # noqa: E402
@@ -30,16 +27,7 @@ def graded(tmp_path_factory) -> Path:
 @pytest.fixture
 def window(qtbot, tmp_path, monkeypatch):
     pipe = tiny_drape_pipeline()
-    monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
-    monkeypatch.setenv("DIFFGI_STUDIO_NO_PROMPTS", "1")
-    shown: list[str] = []
-    monkeypatch.setattr(QMessageBox, "critical", lambda parent, title, text, *a, **k: shown.append(text))
-    w = StudioWindow(lambda: pipe, isolate=False)
-    w.dialogs = shown
-    qtbot.addWidget(w)
-    w.resize(1400, 800)
-    w.show()
-    qtbot.waitExposed(w)
+    w = studio_window(qtbot, tmp_path, monkeypatch, lambda: pipe, isolate=False)
     yield w
     w.close()
 

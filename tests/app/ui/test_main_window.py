@@ -18,9 +18,8 @@ pytest.importorskip("PySide6")
 pytest.importorskip("pyvistaqt")
 
 import torch  # noqa: E402
-from helpers import tiny_drape_pipeline  # noqa: E402
+from helpers import studio_window, tiny_drape_pipeline  # noqa: E402
 from PySide6.QtCore import QObject, Qt, QTimer, Signal  # noqa: E402
-from PySide6.QtWidgets import QMessageBox  # noqa: E402
 
 from app.model import edits  # noqa: E402
 from app.model.project import load_project  # noqa: E402
@@ -45,17 +44,7 @@ def pipe_folder(tmp_path_factory, pipe):
 
 
 def _window(qtbot, tmp_path, monkeypatch, factory, isolate: bool, preview: bool = True):
-    monkeypatch.setenv("DIFFGI_STUDIO_HOME", str(tmp_path / "home"))
-    monkeypatch.setenv("DIFFGI_STUDIO_NO_PROMPTS", "1")
-    shown: list[str] = []
-    monkeypatch.setattr(QMessageBox, "critical", lambda parent, title, text, *a, **k: shown.append(text))
-    w = StudioWindow(factory, isolate=isolate, preview=preview)
-    w.dialogs = shown
-    qtbot.addWidget(w)
-    w.resize(1400, 800)
-    w.show()
-    qtbot.waitExposed(w)
-    return w
+    return studio_window(qtbot, tmp_path, monkeypatch, factory, isolate=isolate, preview=preview)
 
 
 @pytest.fixture
