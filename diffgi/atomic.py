@@ -143,13 +143,7 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
         fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     except OSError:
         return  # the platform does not open folders (Windows)
-    try:
-        os.fsync(fd)
-    except OSError as exc:
-        if exc.errno not in _UNSUPPORTED:
-            raise
-    finally:
-        os.close(fd)
+    _fsync_fd(fd)
 
 
 def fsync_file(path: str | os.PathLike[str]) -> None:
@@ -158,7 +152,11 @@ def fsync_file(path: str | os.PathLike[str]) -> None:
     Raises:
         OSError: the file cannot be opened, or the disk reported an error.
     """
-    fd = os.open(path, os.O_RDWR if os.name == "nt" else os.O_RDONLY)  # Windows flushes writable handles only
+    _fsync_fd(os.open(path, os.O_RDWR if os.name == "nt" else os.O_RDONLY))  # Windows flushes writable handles only
+
+
+def _fsync_fd(fd: int) -> None:
+    """fsync and close ``fd``; a platform that cannot fsync it is not an error, a disk error is."""
     try:
         os.fsync(fd)
     except OSError as exc:

@@ -71,3 +71,13 @@ def mutate_json(d, ops, rng: random.Random):
         else:
             parent[key] = value
     return d
+
+
+def setter(path, value):
+    """A mutation that sets the node at ``path`` (keys and indices from the root) to ``value``."""
+    def mutate(d):
+        node = d
+        for k in path[:-1]:
+            node = node[k]
+        node[path[-1]] = value
+    return mutate

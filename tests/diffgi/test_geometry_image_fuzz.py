@@ -14,7 +14,7 @@ import OpenImageIO as oiio
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from json_mutation import mutate_json, mutation_ops
+from json_mutation import mutate_json, mutation_ops, setter
 
 from diffgi import geometry_image
 from diffgi.charts import ChartPlacement
@@ -61,14 +61,7 @@ def _write(path: Path, meta: object = None, channels=CHANNELS, pixels: np.ndarra
 
 
 def _set(*path_value):
-    *path, value = path_value
-
-    def mutate(d):
-        node = d
-        for k in path[:-1]:
-            node = node[k]
-        node[path[-1]] = value
-    return mutate
+    return setter(path_value[:-1], path_value[-1])
 
 
 META_CASES = [

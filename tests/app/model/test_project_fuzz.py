@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from json_mutation import mutate_json, mutation_ops
+from json_mutation import mutate_json, mutation_ops, setter
 
 from app.model.project import from_template, load_project, project_to_dict
 from diffgi.garment.io.native import LIMIT_CM, RADIUS_LIMIT_CM, ROTATION_LIMIT_DEG
@@ -30,14 +30,7 @@ def _write(tmp: Path, d: object, name: str = "bad.dgs") -> Path:
 
 
 def _set(*path_value):
-    *path, value = path_value
-
-    def mutate(d):
-        node = d
-        for k in path[:-1]:
-            node = node[k]
-        node[path[-1]] = value
-    return mutate
+    return setter(path_value[:-1], path_value[-1])
 
 
 PANEL = ["pattern", "panels", 0]

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from json_mutation import mutate_json, mutation_ops
+from json_mutation import mutate_json, mutation_ops, setter
 
 from diffgi.garment.io.native import (
     LIMIT_CM,
@@ -84,13 +84,7 @@ def _assert_sound(p: Pattern) -> None:
         assert isinstance(s.reverse, bool) and isinstance(s.edge_a, int) and isinstance(s.edge_b, int)
 
 
-def _edit(path: list, value):
-    def mutate(d):
-        node = d
-        for k in path[:-1]:
-            node = node[k]
-        node[path[-1]] = value
-    return mutate
+_edit = setter
 
 
 def _drop(path: list):

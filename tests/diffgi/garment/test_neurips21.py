@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from json_mutation import setter
 
 from diffgi.garment import curves
 from diffgi.garment.io import garmentcode
@@ -317,13 +318,7 @@ def test_early_from_to_stitches(tmp_path):
 HUGE = 12345.678  # written as 1e400 into the text
 
 
-def _set(path: tuple, value):
-    def edit(d):
-        node = d
-        for key in path[:-1]:
-            node = node[key]
-        node[path[-1]] = value
-    return edit
+_set = setter
 
 
 P = ("pattern", "panels")
