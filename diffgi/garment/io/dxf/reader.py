@@ -293,10 +293,8 @@ def _panel(piece: _Piece, scale: float, warn) -> Panel:
     tol = max(0.01, 1e-4 * float(np.ptp(loop, axis=0).max()))  # cm
     turns = _points_of(piece.entities, L_TURN) * scale
     curves = _points_of(piece.entities, L_CURVE) * scale
-    loop, curve_at = geometry.snap_marks(loop, curves, tol)
-    loop, turn_at = geometry.snap_marks(loop, turns, tol)
-    # snapping turn points after curve points may shift the curve points' indices: match them again
-    _, curve_at = geometry.snap_marks(loop, curves, tol)
+    loop, at = geometry.snap_marks(loop, np.concatenate([curves, turns]), tol)  # one pass: indices stay valid
+    curve_at, turn_at = at[:len(curves)], at[len(curves):]
     is_curve = np.zeros(len(loop), dtype=bool)
     is_curve[curve_at[curve_at >= 0]] = True
     corners = np.unique(turn_at[turn_at >= 0])
