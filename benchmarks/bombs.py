@@ -69,19 +69,10 @@ def bombs(folder: Path) -> list[tuple[str, object]]:
 
 
 def _dxf(folder: Path) -> Path:
-    import ezdxf
-    import numpy as np
+    sys.path.insert(0, str(REPO / "tests" / "diffgi" / "garment"))
+    from dxf_corpus import crowded_piece
 
-    doc = ezdxf.new("R2000", units=5)
-    block = doc.blocks.new("BOMB")
-    t = np.linspace(0, 2 * np.pi, 20_000, endpoint=False)
-    pts = np.stack([50 * np.cos(t), 30 * np.sin(t)], axis=1)
-    block.add_lwpolyline([tuple(p) for p in pts], format="xy", close=True, dxfattribs={"layer": "1"})
-    for p in pts:
-        block.add_point(tuple(p), dxfattribs={"layer": "2"})
-    doc.modelspace().add_blockref("BOMB", (0, 0))
-    doc.saveas(folder / "bomb.dxf")
-    return folder / "bomb.dxf"
+    return crowded_piece(folder / "bomb.dxf", 20_000)
 
 
 def _exr(folder: Path) -> Path:

@@ -139,6 +139,22 @@ def _polygon_block(doc, name: str, pts: np.ndarray, texts: list[str], mirror: bo
     doc.modelspace().add_blockref(name, (0, 0))
 
 
+def crowded_piece(path: Path, n: int) -> Path:
+    """A DXF file of one piece (block ``BOMB``): an ellipse of ``n`` outline vertices with a turn point on each."""
+    import ezdxf
+
+    doc = ezdxf.new("R2000", units=5)
+    block = doc.blocks.new("BOMB")
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = np.stack([50 * np.cos(t), 30 * np.sin(t)], axis=1)
+    block.add_lwpolyline([tuple(p) for p in pts], format="xy", close=True, dxfattribs={"layer": "1"})
+    for p in pts:
+        block.add_point(tuple(p), dxfattribs={"layer": "2"})
+    doc.modelspace().add_blockref("BOMB", (0, 0))
+    doc.saveas(path)
+    return path
+
+
 def build(folder: Path) -> dict[str, tuple[Path, Truth]]:
     """Write every corpus file into ``folder``; ``{structure: (file, truth)}``."""
     folder.mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,7 @@ from diffgi.garment.io.dxf import read_dxf
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import dxf_corpus  # noqa: E402
+from dxf_corpus import crowded_piece  # noqa: E402
 
 
 def _seed_pairs() -> tuple[list[str], list[list[str]]]:
@@ -81,20 +82,20 @@ def test_random_bytes_are_refused_cleanly(data):
 
 
 def test_a_piece_with_thousands_of_turn_points_is_refused_with_a_message(tmp_path):
-    import ezdxf
-    import numpy as np
-
-    doc = ezdxf.new("R2000", units=5)
-    block = doc.blocks.new("BOMB")
-    t = np.linspace(0, 2 * np.pi, 3000, endpoint=False)
-    pts = np.stack([50 * np.cos(t), 30 * np.sin(t)], axis=1)
-    block.add_lwpolyline([tuple(p) for p in pts], format="xy", close=True, dxfattribs={"layer": "1"})
-    for p in pts:
-        block.add_point(tuple(p), dxfattribs={"layer": "2"})
-    doc.modelspace().add_blockref("BOMB", (0, 0))
-    doc.saveas(tmp_path / "bomb.dxf")
     with pytest.raises(ValueError, match="piece 'BOMB': 3000 corners on the outline"):
-        read_dxf(tmp_path / "bomb.dxf")
+        read_dxf(crowded_piece(tmp_path / "bomb.dxf", 3000))
+
+
+def test_a_large_file_with_a_crowded_piece_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
+    from diffgi.garment.io.dxf import reader
+
+    parsed = []
+    monkeypatch.setattr(reader, "_read_doc", lambda *a: parsed.append(a))
+    monkeypatch.setattr(reader, "FAST_BYTES", 0)  # the pre-scan of large files, on a small one
+    with pytest.raises(ValueError, match=r"piece 'BOMB' has 1200 points .* at most 1000"):
+        monkeypatch.setattr(reader, "MAX_MARKS", 1000)
+        read_dxf(crowded_piece(tmp_path / "bomb.dxf", 1200))
+    assert parsed == []
 
 
 def test_a_coordinate_far_out_is_refused_naming_the_piece(tmp_path):

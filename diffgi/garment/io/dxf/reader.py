@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 
 MAX_FILE_BYTES = 256 * 1024 * 1024
 FAST_BYTES = 2 * 1024 * 1024  # a graded file larger than this is scanned first and only one size read
-MAX_MARKS = 20_000  # turn, curve, notch points of one piece
+MAX_MARKS = 10_000  # POINT entities (turn, curve, notch, drill points) of one piece
 MAX_PIECES = 5000
 MAX_CORNERS = 1000  # corners (edges) of one piece
 L_BOUNDARY, L_TURN, L_CURVE, L_NOTCH, L_MIRROR, L_GRAIN, L_INTERNAL, L_CUTOUT, L_DRILL = (
@@ -137,6 +137,10 @@ def _one_size(path: Path, size: str | None, warn) -> tuple[object, tuple[list[st
         return _read_doc(path), None
     data = path.read_bytes()
     found = scan.scan(data)
+    crowded = [b for b in found.blocks if b.points > MAX_MARKS] if found is not None else []
+    if crowded:  # refused before the DXF library spends seconds parsing them
+        raise ValueError(f"{path}: piece {crowded[0].name!r} has {crowded[0].points} points (turn, curve, notch "
+                         f"and drill points; a piece holds at most {MAX_MARKS})")
     if found is None or len(found.sizes) < 2:
         return _read_doc(path), None
     sizes, chosen = _pick_size(list(found.sizes), found.sample_size, size, warn, str(path))

@@ -15,17 +15,19 @@ from dataclasses import dataclass
 # literal-led patterns (fast to search); the group code line before each value is checked apart
 _BLOCK = re.compile(rb"\nBLOCK\r?\n")
 _ENDBLK = re.compile(rb"\nENDBLK\r?\n")
+_POINT = re.compile(rb"\nPOINT\r?\n")
 _SIZE = re.compile(rb"size[ \t]*:[ \t]*([^\r\n]*)")
 
 
 @dataclass(frozen=True)
 class Block:
-    """A block definition: its name, the size its text names (``None``: none), and byte offsets of its content
-    (from its first entity to its ``ENDBLK``)."""
+    """A block definition: its name, the size its text names (``None``: none), byte offsets of its content
+    (from its first entity to its ``ENDBLK``) and how many ``POINT`` entities (turn, curve, notch points) it holds."""
 
     name: str
     size: str | None
     body: tuple[int, int]
+    points: int = 0
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,7 @@ def scan(data: bytes) -> Scan | None:
     texts = _text_values(data, low, _SIZE)
     samples = _text_values(data, low, re.compile(rb"sample[ \t]+size[ \t]*:[ \t]*([^\r\n]*)"))
     at = [t[0] for t in texts]
+    points = _pairs(data, _POINT, b"0")
     blocks, sizes = [], []
     for s, e in zip(starts, ends, strict=True):
         head = _header_end(data, s)
@@ -108,7 +111,8 @@ def scan(data: bytes) -> Scan | None:
         size = texts[i][1] if i < len(at) and at[i] < e and texts[i][1] else None
         if size:
             sizes.append(size)
-        blocks.append(Block(head[0], size, (head[1], e)))
+        count = bisect.bisect_left(points, e) - bisect.bisect_left(points, head[1])
+        blocks.append(Block(head[0], size, (head[1], e), count))
     return Scan(tuple(blocks), tuple(dict.fromkeys(sizes)), samples[0][1] if samples else None)
 
 
