@@ -82,12 +82,20 @@ def panel_triangles(pattern: Pattern, max_area: float = 4.0) -> list[tuple[np.nd
 
 
 def placed_positions(pattern: Pattern, k: int, uv_v2: np.ndarray, units_per_metre: float = 100.0) -> np.ndarray:
-    """3D positions (metres) of pattern points of panel ``k`` at its placement (rotation, then translation)."""
+    """``(N, 3)`` positions (metres) of ``(N, 2)`` pattern points (cm) of panel ``k`` at its placement
+    (:func:`panel_positions`)."""
+    return panel_positions(pattern.panels[k], uv_v2, units_per_metre)
+
+
+def panel_positions(panel, uv_v2: np.ndarray, units_per_metre: float = 100.0) -> np.ndarray:
+    """``(N, 3)`` positions (metres; cm with ``units_per_metre=1``) of ``(N, 2)`` points (cm) of a panel at its
+    placement: bent by its wrap (if any), rotated, then translated."""
     from scipy.spatial.transform import Rotation
 
-    p = pattern.panels[k]
-    rot = Rotation.from_euler("xyz", p.rotation, degrees=True)
-    return (rot.apply(np.c_[uv_v2, np.zeros(len(uv_v2))]) + np.asarray(p.translation)) / units_per_metre
+    rot = Rotation.from_euler("xyz", panel.rotation, degrees=True)
+    uv = np.asarray(uv_v2, dtype=np.float64).reshape(-1, 2)
+    local = panel.wrap.bend(uv) if panel.wrap is not None else np.c_[uv, np.zeros(len(uv))]
+    return (rot.apply(local) + np.asarray(panel.translation)) / units_per_metre
 
 
 def placement_map(pattern: Pattern, layout: Layout, chart_rr: np.ndarray) -> np.ndarray:

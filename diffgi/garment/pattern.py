@@ -38,6 +38,37 @@ class Edge:
 
 
 @dataclass(frozen=True)
+class Wrap:
+    """How a placed panel is bent around a body part: about an axis in the panel's plane, ``radius`` cm behind it.
+
+    The panel's points are rolled onto the cylinder of that radius whose axis runs parallel to the line through
+    ``through`` at ``angle`` degrees (from the panel's ``+x``, in its own 2D frame), on the inner side of the
+    panel (its ``-z``, towards the body); points on that line stay where the flat placement puts them. The
+    bend is isometric: lengths along the panel are kept.
+
+    Attributes:
+        radius: cm, > 0.
+        through: ``(x, y)`` cm, a point of the panel's 2D frame on the line that stays put.
+        angle: degrees; 90 bends the panel's ``x`` around a vertical (``y``) axis.
+    """
+
+    radius: float
+    through: tuple[float, float] = (0.0, 0.0)
+    angle: float = 90.0
+
+    def bend(self, uv_n2: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` the bent positions (cm, the panel's own 3D frame: ``z = 0`` is the flat panel) of ``(N, 2)``
+        pattern points."""
+        a = np.radians(self.angle)
+        axis, across = np.array([np.cos(a), np.sin(a)]), np.array([np.sin(a), -np.cos(a)])
+        q = np.asarray(uv_n2, dtype=np.float64) - self.through
+        t, s = q @ axis, q @ across
+        phi = s / self.radius
+        flat = self.through + t[:, None] * axis + (self.radius * np.sin(phi))[:, None] * across
+        return np.c_[flat, -self.radius * (1.0 - np.cos(phi))]
+
+
+@dataclass(frozen=True)
 class Panel:
     """A pattern piece.
 
@@ -58,6 +89,7 @@ class Panel:
         mirror_of: for the mirrored copy of a piece cut as a pair, the name of the piece it mirrors; ``""``
             otherwise.
         annotation: the piece's other annotation lines as a CAD file gives them (``"Category: SHELL"``, ...).
+        wrap: how the placed panel is bent around the body (:class:`Wrap`), or ``None`` (flat).
     """
 
     name: str
@@ -74,6 +106,7 @@ class Panel:
     quantity: int = 1
     mirror_of: str = ""
     annotation: tuple[str, ...] = ()
+    wrap: Wrap | None = None
 
     def edge_points(self, k: int, step: float = SAMPLE_STEP_CM) -> np.ndarray:
         """``(n, 2)`` points along edge ``k``, both ends included."""

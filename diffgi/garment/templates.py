@@ -37,20 +37,26 @@ class Body:
     inseam: float = 78.0
     arm_angle: float = 45.0
 
+    # proportions of GarmentCode's average body (diffgi.garment.body.landmarks on resources/body/mean_all.npz;
+    # tests/diffgi/garment/body/test_scan.py checks them)
+    SHOULDER_RATIO = 0.827  # shoulder points over height
+    WAIST_RATIO = 0.648  # natural waist over height
+    HIP_RATIO = 0.246  # fullest hip: this far from the crotch to the waist
+
     @property
     def shoulder_height(self) -> float:
-        """Height of the shoulder line above the floor."""
-        return 0.818 * self.height
+        """Height of the shoulder points above the floor."""
+        return self.SHOULDER_RATIO * self.height
 
     @property
     def waist_height(self) -> float:
         """Height of the natural waist."""
-        return 0.62 * self.height
+        return self.WAIST_RATIO * self.height
 
     @property
     def hip_height(self) -> float:
         """Height of the fullest hip."""
-        return 0.50 * self.height
+        return self.inseam + self.HIP_RATIO * (self.waist_height - self.inseam)
 
     def depth(self, circumference: float) -> float:
         """Half the front-to-back depth of an ellipse-like section of this circumference (cm)."""

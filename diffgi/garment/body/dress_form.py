@@ -1,4 +1,4 @@
-"""A mannequin from body measurements, built with manifold3d.
+"""The dress form: a simple mannequin from body measurements, built with manifold3d.
 
 The body stands on ``y = 0`` facing ``+z``, in metres, arms held
 ``arm_angle`` degrees out from the sides. The torso is a union of convex
@@ -46,8 +46,8 @@ def _capsule(manifold, points: list[np.ndarray], radii: list[float], segments: i
     return manifold.Manifold.batch_hull(spheres)
 
 
-def mannequin(body: Body = Body(), segments: int = 48) -> UVMesh:
-    """A watertight mannequin mesh for the measurements (metres, facing ``+z``).
+def dress_form(body: Body = Body(), segments: int = 48) -> UVMesh:
+    """A watertight dress-form mesh for the measurements (metres, facing ``+z``).
 
     Args:
         body: measurements in cm and the arm angle.
@@ -127,9 +127,9 @@ def torso_circumference(mesh: UVMesh, y: float) -> float:
 
 
 def save_body(path: str | os.PathLike[str], body: Body = Body()) -> UVMesh:
-    """Build the mannequin and write it as OBJ with its measurements in a comment line."""
+    """Build the dress form and write it as OBJ with its measurements in a comment line."""
     from diffgi.obj_io import write_obj
 
-    mesh = mannequin(body)
+    mesh = dress_form(body)
     write_obj(path, mesh, comment=f"body {asdict(body)}")
     return mesh

@@ -4,7 +4,8 @@
      "panels": [{"name", "vertices", "edges": [{"kind", "controls", "arc"}],
                  "translation", "rotation", "grain_line", "notches",
                  "internal_lines", "label", and for CAD pieces "drill_holes", "mirror_line",
-                 "quantity", "mirror_of", "annotation"}],
+                 "quantity", "mirror_of", "annotation", and for panels bent around the body
+                 "wrap": {"radius", "through", "angle"}}],
      "seams": [{"panel_a", "edge_a", "panel_b", "edge_b", "reverse", "range_a", "range_b"}]}
 
 Lengths are centimetres, angles degrees. ``load_pattern(save_pattern(p)) == p``. The reader checks every entry's
@@ -20,13 +21,14 @@ import os
 
 from diffgi.atomic import write_text_atomic
 from diffgi.garment.curves import KINDS
-from diffgi.garment.pattern import SAMPLE_STEP_CM, Edge, Panel, Pattern, Seam
+from diffgi.garment.pattern import SAMPLE_STEP_CM, Edge, Panel, Pattern, Seam, Wrap
 
 FORMAT = "diffgi-pattern"
 VERSION = 1
 LIMIT_CM = 10_000.0  # |coordinate| of vertices, control points, marks and translations: beyond 100 m, a broken file
 RADIUS_LIMIT_CM = 2 * LIMIT_CM
 ROTATION_LIMIT_DEG = 3600.0
+MIN_WRAP_RADIUS_CM = 1.0
 MAX_QUANTITY = 1000
 MAX_PANELS, MAX_SEAMS, MAX_EDGES = 1000, 5000, 50_000
 MAX_SAMPLES = 2_000_000  # outline points at SAMPLE_STEP_CM, all panels and sewn edges together (about 10 km)
@@ -76,6 +78,8 @@ def _cad_marks(p: Panel) -> dict:
         out["mirror_of"] = p.mirror_of
     if p.annotation:
         out["annotation"] = list(p.annotation)
+    if p.wrap is not None:
+        out["wrap"] = {"radius": p.wrap.radius, "through": list(p.wrap.through), "angle": p.wrap.angle}
     return out
 
 
@@ -218,7 +222,21 @@ def _panel(d: dict) -> Panel:
         mirror_of=_text(d.get("mirror_of", ""), "mirror_of"),
         annotation=tuple(_text(x, f"annotation {i}") for i, x in enumerate(_list(d.get("annotation", []),
                                                                                    "annotation"))),
+        wrap=_wrap(d.get("wrap")),
     )
+
+
+def _wrap(d: object) -> Wrap | None:
+    """The panel's wrap entry (``None``: flat)."""
+    if d is None:
+        return None
+    if not isinstance(d, dict):
+        raise ValueError(f"wrap must be an object {{radius, through, angle}} or null, got {show(d)}")
+    radius = finite(d.get("radius"), "wrap radius", RADIUS_LIMIT_CM)
+    if radius < MIN_WRAP_RADIUS_CM:
+        raise ValueError(f"wrap radius is {radius:g} cm; a body part is at least {MIN_WRAP_RADIUS_CM:g} cm across")
+    x, y = (finite(v, "wrap point", LIMIT_CM) for v in _list(d.get("through", [0, 0]), "wrap through", 2))
+    return Wrap(radius, (x, y), finite(d.get("angle", 90.0), "wrap angle (degrees)", ROTATION_LIMIT_DEG))
 
 
 def _seam(d: object) -> Seam:

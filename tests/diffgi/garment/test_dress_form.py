@@ -1,4 +1,4 @@
-"""The mannequin: watertight, to measure, standing on the floor facing +z."""
+"""The dress form: watertight, to measure, standing on the floor facing +z."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 import trimesh
 from helpers import REPO
 
-from diffgi.garment.body import mannequin, torso_circumference
+from diffgi.garment.body import dress_form, torso_circumference
 from diffgi.garment.templates import Body
 from diffgi.metrics import point_to_surface
 from diffgi.obj_io import read_obj
@@ -15,7 +15,7 @@ from diffgi.obj_io import read_obj
 
 @pytest.mark.parametrize("body", [Body(), Body(height=182, bust=104, waist=90, hip=106, shoulder_width=45)])
 def test_mannequin_is_watertight_and_to_measure(body):
-    mesh = mannequin(body)
+    mesh = dress_form(body)
     tm = trimesh.Trimesh(mesh.verts_v3, mesh.faces_f3, process=False)
     assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0.03
     assert mesh.verts_v3[:, 1].min() == pytest.approx(0.0)
@@ -26,7 +26,7 @@ def test_mannequin_is_watertight_and_to_measure(body):
 
 
 def test_faces_forward_with_arms_out():
-    mesh = mannequin(Body(arm_angle=45))
+    mesh = dress_form(Body(arm_angle=45))
     v = mesh.verts_v3
     feet = v[v[:, 1] < 0.05]
     assert feet[:, 2].max() > 0.1  # toes point to +z
@@ -52,10 +52,10 @@ def _same_surface(a, b, tol: float = 1e-3) -> None:
 
 def test_shipped_default_body_matches_its_generator():
     shipped = read_obj(REPO / "resources" / "body" / "default_body.obj")
-    _same_surface(shipped, mannequin(Body()))
+    _same_surface(shipped, dress_form(Body()))
 
 
 def test_the_surface_comparison_sees_a_changed_body():
     shipped = read_obj(REPO / "resources" / "body" / "default_body.obj")
     with pytest.raises(AssertionError):
-        _same_surface(shipped, mannequin(Body(waist=72)))
+        _same_surface(shipped, dress_form(Body(waist=72)))

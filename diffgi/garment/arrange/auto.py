@@ -1,0 +1,178 @@
+"""Auto-arrangement: a placement for every panel of a pattern, from what each panel is (:mod:`.roles`), the
+arrangement points of the body (:mod:`.points`) and the seams.
+
+Each panel gets a few candidate placements (an arrangement point, which way up, seen from outside or from inside,
+which edge is the centre line, left or right when its name does not say); the arrangement is the choice of one
+candidate per panel that brings sewn edges closest (the mean 3D distance between sewn points, summed over the
+seams), found by sweeping the panels, largest first, three times. So a back drawn as seen from the front, a
+sleeve drawn either way round or pieces named in no known way still start with their seams facing each other.
+
+Where each part goes (cm): bodices hang from the shoulders (their top :data:`LIFT_CM` above the shoulder points),
+wrapped round the chest; skirts and trouser legs from the waist, wrapped round the hips; sleeves along the upper
+arm with their cap at the shoulder; hoods behind the head; collars round the neck; bands at the waist; cuffs at
+the wrist; pockets on the front at the hip.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from diffgi.garment import curves
+from diffgi.garment.arrange.place import bounding_centre, place
+from diffgi.garment.arrange.points import ArrangementPoint, arrangement_points
+from diffgi.garment.arrange.roles import Role, panel_roles
+from diffgi.garment.layout import panel_positions
+from diffgi.garment.pattern import Panel, Pattern
+from diffgi.garment.templates import Body
+
+LIFT_CM = 8.0  # upper-body pieces start this far above their place (as the templates do)
+SLEEVE_LIFT_CM = 3.0
+SWEEPS = 3
+SEAM_SAMPLES = 7
+
+
+@dataclass(frozen=True)
+class Arrangement:
+    """The result of :func:`auto_arrange`.
+
+    Attributes:
+        pattern: the pattern with a placement for every panel.
+        roles: what each panel was taken for.
+        points: the arrangement point each panel went to.
+        seam_distance: mean 3D distance (cm) between sewn points at the start, per seam.
+    """
+
+    pattern: Pattern
+    roles: dict[str, Role]
+    points: dict[str, str]
+    seam_distance: np.ndarray
+
+
+@functools.lru_cache(maxsize=4)
+def body_points(body: Body = Body()) -> dict[str, ArrangementPoint]:
+    """The arrangement points of the realistic mannequin for ``body`` (computed once per body)."""
+    from diffgi.garment.body import deformed_body
+
+    return arrangement_points(deformed_body(body))
+
+
+def _edge_samples(panel: Panel, edge: int, lo: float, hi: float, reverse: bool) -> np.ndarray:
+    t = np.linspace(lo, hi, SEAM_SAMPLES)
+    pts = curves.resample(panel.edge_points(edge, 0.5), t[::-1] if reverse else t)
+    return pts
+
+
+def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], body: Body) -> list[tuple[str, Panel]]:
+    """``(point name, placed panel)`` for each way this panel could start."""
+    o = panel.outline()
+    lo, hi = o.min(axis=0), o.max(axis=0)
+    cx, cy = bounding_centre(panel)
+    sides = [role.side] if role.side else ["left", "right"]
+    out: list[tuple[str, Panel]] = []
+
+    def add(point: str, **kw) -> None:
+        out.append((point, place(panel, pts[point], **kw)))
+
+    shoulder = float(np.mean([pts["left_shoulder"].centre[1], pts["right_shoulder"].centre[1]])) + 4.0
+    waist_y = float(pts["front_waist"].position[1])
+    face = role.face or "front"
+    if role.part in ("bodice", "skirt", "leg"):
+        level, top_y = ("chest", shoulder + LIFT_CM) if role.part == "bodice" else ("hip", waist_y + 1.0)
+        p = pts[f"{face}_{level}"]
+        for up in ((0.0, 1.0), (0.0, -1.0)):
+            top = hi[1] if up[1] > 0 else lo[1]
+            shift = top_y - float(p.position[1])
+            half = role.side or role.part == "leg"
+            xs = (lo[0], hi[0]) if half else (cx,)
+            for x in xs:
+                anchor = (float(x), float(top))
+                for inside in (False, True):
+                    add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift)
+    elif role.part in ("sleeve", "cuff"):
+        faces = [role.face] if role.face else ["front", "back"]
+        for side in sides:
+            for f in faces:
+                name = f"{side}_upper_arm_{f}" if role.part == "sleeve" else f"{side}_forearm_{f}"
+                p = pts[name]
+                sh = pts[f"{side}_shoulder"].centre
+                for up in ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0)):
+                    u = np.asarray(up)
+                    ext = o @ u
+                    anchor = tuple(float(v) for v in np.array([cx, cy]) + (ext.max() - np.array([cx, cy]) @ u) * u)
+                    shift = float((sh - p.centre) @ p.up) - 2.0 + SLEEVE_LIFT_CM if role.part == "sleeve" else \
+                        -float(np.ptp(ext)) / 2
+                    for inside in (False, True):
+                        add(name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift)
+    else:
+        point = {"hood": "head_back", "collar": "neck_back", "band": "waist", "pocket": "front_hip"}[role.part]
+        for up in ((0.0, 1.0), (0.0, -1.0)):
+            for inside in (False, True):
+                add(point, up_2d=up, inside=inside)
+    return out
+
+
+def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> Arrangement:
+    """A placement for every panel (see the module docstring).
+
+    Args:
+        pattern: the pattern (cm).
+        body: the body to arrange on (the realistic mannequin deformed to it).
+        reset: arrange every panel; by default panels that already have a placement (a translation or rotation
+            that is not all zero) keep it.
+
+    Returns:
+        The :class:`Arrangement`.
+
+    Raises:
+        ValueError: an empty pattern.
+    """
+    if not pattern.panels:
+        raise ValueError("the pattern has no panels; draw or load one first")
+    pts = body_points(body)
+    roles = panel_roles(pattern, body.waist_height)
+    names = pattern.panel_names
+    keep = {p.name for p in pattern.panels
+            if not reset and (any(p.translation) or any(p.rotation) or p.wrap is not None)}
+    cands: dict[str, list[tuple[str, Panel]]] = {}
+    for p in pattern.panels:
+        cands[p.name] = [("kept", p)] if p.name in keep else _candidates(p, roles[p.name], pts, body)
+    # the sewn points of every candidate, in 3D
+    seams = [s for s in pattern.seams if s.panel_a != s.panel_b]
+    ends: dict[tuple[int, str], list[np.ndarray]] = {}
+    for j, s in enumerate(seams):
+        for side, (pn, e, rg, rev) in enumerate(((s.panel_a, s.edge_a, s.range_a, False),
+                                                 (s.panel_b, s.edge_b, s.range_b, s.reverse))):
+            k = names.index(pn)
+            uv = _edge_samples(pattern.panels[k], e, rg[0], rg[1], rev)
+            ends[(j, "ab"[side])] = [panel_positions(c, uv, 1.0) for _, c in cands[pn]]
+    choice = {n: 0 for n in names}
+    decided: set[str] = set(keep)
+
+    def cost(n: str, i: int) -> float:
+        total = 0.0
+        for j, s in enumerate(seams):
+            other = s.panel_b if s.panel_a == n else s.panel_a if s.panel_b == n else None
+            if other is not None and other in decided:
+                ia = i if s.panel_a == n else choice[s.panel_a]
+                ib = i if s.panel_b == n else choice[s.panel_b]
+                total += float(np.linalg.norm(ends[(j, "a")][ia] - ends[(j, "b")][ib], axis=1).mean())
+        return total
+
+    # largest first; in the first sweep a panel is fitted to the panels placed before it only
+    order = sorted(names, key=lambda n: -float(np.ptp(pattern.panel(n).outline(), axis=0).prod()))
+    for sweep in range(SWEEPS):
+        changed = False
+        for n in order:
+            best = min(range(len(cands[n])), key=lambda i: (cost(n, i), i))
+            changed |= best != choice[n]
+            choice[n] = best
+            decided.add(n)
+        if sweep > 0 and not changed:
+            break
+    placed = tuple(cands[n][choice[n]][1] for n in names)
+    dist = np.array([float(np.linalg.norm(ends[(j, "a")][choice[s.panel_a]] - ends[(j, "b")][choice[s.panel_b]],
+                                          axis=1).mean()) for j, s in enumerate(seams)])
+    return Arrangement(replace(pattern, panels=placed), roles, {n: cands[n][choice[n]][0] for n in names}, dist)

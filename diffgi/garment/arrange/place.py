@@ -1,0 +1,80 @@
+"""Placing one panel at an arrangement point: a point, an orientation and a wrap, as CLO arranges.
+
+The panel's ``anchor`` (a point of its 2D frame, by default the centre of its bounding box) goes onto the
+arrangement point; its 2D direction ``up_2d`` turns to the point's ``up``; it faces out (its ``+z`` along the
+point's normal: the panel seen from outside, as the templates draw panels) or, with ``inside``, faces the body
+(seen from inside, mirrored left for right: how some CAD and GarmentCode files draw back panels); and with
+``wrap`` it is bent on the point's cylinder (:class:`~diffgi.garment.pattern.Wrap`), the line through the anchor
+along ``up_2d`` staying on the point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from diffgi.garment.arrange.points import ArrangementPoint
+from diffgi.garment.pattern import Panel, Wrap
+
+
+def bounding_centre(panel: Panel) -> tuple[float, float]:
+    """The centre of the panel's outline's bounding box (cm, 2D)."""
+    o = panel.outline()
+    return tuple(float(x) for x in 0.5 * (o.min(axis=0) + o.max(axis=0)))  # type: ignore[return-value]
+
+
+def frame(point: ArrangementPoint, up_2d=(0.0, 1.0), inside: bool = False) -> np.ndarray:
+    """``(3, 3)`` rotation taking the panel's 2D frame (``x``, ``y``, its normal ``z``) to the world for this
+    placement."""
+    u2 = np.asarray(up_2d, dtype=np.float64)
+    n2 = np.linalg.norm(u2)
+    if not np.isfinite(n2) or n2 == 0:
+        raise ValueError(f"the panel's up direction must be a non-zero 2D vector, got {tuple(up_2d)}")
+    u2 = u2 / n2
+    right2 = np.array([u2[1], -u2[0]])  # the 2D direction that goes to the panel's right, seen from its +z
+    z = -point.normal if inside else point.normal
+    right3 = np.cross(point.up, z)
+    # a 2D vector (a, b) = a * right2 + b * u2 in the panel goes to a * right3 + b * up in the world
+    basis2 = np.stack([right2, u2], axis=1)  # columns: right2, u2
+    inv = np.linalg.inv(basis2)  # 2D -> (a, b)
+    m = np.stack([right3, point.up], axis=1) @ inv  # (3, 2): 2D x, y -> world
+    return np.column_stack([m, z])
+
+
+def euler_xyz(rot_33: np.ndarray) -> tuple[float, float, float]:
+    """XYZ Euler angles (degrees, the convention of :attr:`Panel.rotation`) of a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    return tuple(float(a) for a in Rotation.from_matrix(rot_33).as_euler("xyz", degrees=True))  # type: ignore
+
+
+def place(panel: Panel, point: ArrangementPoint, *, up_2d=(0.0, 1.0), inside: bool = False,
+          anchor: tuple[float, float] | None = None, wrap: bool = True, shift_up: float = 0.0) -> Panel:
+    """The panel placed at ``point`` (see the module docstring).
+
+    Args:
+        panel: the panel (its outline in cm).
+        point: where it goes (:func:`~diffgi.garment.arrange.points.arrangement_points`).
+        up_2d: the panel's 2D direction that points up the body part (the torso's up, a sleeve's cap end).
+        inside: the panel faces the body (mirrored), see the module docstring.
+        anchor: the panel's 2D point put on the arrangement point (default: its bounding box's centre).
+        wrap: bend it on the point's cylinder; flat (tangent at the point) otherwise.
+        shift_up: cm to move the placement along the point's ``up`` (e.g. a bodice's top to the shoulders).
+
+    Returns:
+        The panel with its ``translation``, ``rotation`` and ``wrap`` set (outline, seams and marks unchanged).
+
+    Raises:
+        ValueError: a zero ``up_2d``.
+    """
+    rot = frame(point, up_2d, inside)
+    a2 = np.asarray(anchor if anchor is not None else bounding_centre(panel), dtype=np.float64)
+    target = point.position + shift_up * point.up
+    translation = target - rot @ np.r_[a2, 0.0]
+    bend = None
+    if wrap:
+        u2 = np.asarray(up_2d, dtype=np.float64)
+        bend = Wrap(-point.radius if inside else point.radius, (float(a2[0]), float(a2[1])),
+                    float(np.degrees(np.arctan2(u2[1], u2[0]))))
+    return replace(panel, translation=tuple(float(x) for x in translation), rotation=euler_xyz(rot), wrap=bend)
