@@ -4,12 +4,17 @@
     diffgi convert MESH_DIR OUT_DIR [--preview PNG_DIR]     (a progress bar, one EXR per mesh)
     diffgi extract GI.exr OUT.obj [--eps 1e-5]              (differentiable marching squares)
     diffgi drape PATTERN OUT.obj [--weights DIR] [--steps N] [--seed S] [--gi OUT.exr]
+    diffgi drape PATTERN OUT.obj --physics [--reset]        (Newton cloth from the arrangement, a progress bar)
+    diffgi arrange PATTERN OUT.json [--reset]               (a placement on the body for every panel)
     diffgi generate --label NAME OUT.obj   |   diffgi generate --image NORMALS.png OUT.obj
     diffgi info PATTERN [--json] [--size S]                 (what a pattern file holds; no model is loaded)
 
 ``drape`` reads a native pattern, a GarmentCode specification or a DXF-AAMA
 file (told apart by content) and drapes it with the shipped weights (or
-``--weights``); ``generate`` makes a garment from a family name or a
+``--weights``), or with ``--physics`` by the Newton cloth engine from its
+arrangement on the mannequin; either way it prints the drape's plausibility
+report. ``arrange`` writes the pattern with a placement for every panel
+(panels placed in the file keep theirs unless ``--reset``); ``generate`` makes a garment from a family name or a
 front-view normal map.
 
 Errors are one line on stderr and exit code 2; no partial output is left.
@@ -60,6 +65,14 @@ def _build_parser() -> argparse.ArgumentParser:
     drp.add_argument("--relax", type=int, help="steps of isometric relax after welding (default: the pipeline's)")
     drp.add_argument("--gi", type=Path, help="also write the geometry image (EXR)")
     drp.add_argument("--size", help="the size to drape from a graded DXF file (default: its sample size)")
+    drp.add_argument("--physics", action="store_true",
+                     help="drape with the Newton cloth engine from the arrangement (slow: tens of seconds)")
+    drp.add_argument("--reset", action="store_true", help="with --physics: arrange every panel from scratch")
+    arr = sub.add_parser("arrange", help="give every panel a place on the mannequin; writes a native pattern")
+    arr.add_argument("pattern", type=Path, help="native pattern, project (.dgs), GarmentCode/NeurIPS'21 or DXF")
+    arr.add_argument("out", type=Path, help="output native pattern JSON")
+    arr.add_argument("--reset", action="store_true", help="ignore the placements in the file")
+    arr.add_argument("--size", help="the size to read from a graded DXF file (default: its sample size)")
     gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
     what = gen.add_mutually_exclusive_group(required=True)
     what.add_argument("--label", help="a garment family (tee, shirt, dress, skirt, trousers)")
@@ -100,11 +113,14 @@ def _report(result, out: Path) -> str:
 
 def _drape(args: argparse.Namespace) -> int:
     from diffgi.garment.io import load_any
+    from diffgi.garment.quality import plausibility
     from diffgi.obj_io import write_obj
     from diffgi.pipeline import DrapePipeline
 
     _check_obj(args.out)
     pattern = load_any(args.pattern, args.size)
+    if args.physics:
+        return _drape_physics(args, pattern)
     pipe = DrapePipeline.from_pretrained(args.weights)
     result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
                   weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
@@ -112,6 +128,53 @@ def _drape(args: argparse.Namespace) -> int:
     if args.gi is not None:
         result.gi.save(args.gi)
     print(f"{args.pattern.name}: " + _report(result, args.out))
+    print("\n".join("  " + line for line in plausibility(result.mesh, pipe.body).lines()))
+    return 0
+
+
+def _drape_physics(args: argparse.Namespace, pattern) -> int:
+    from tqdm import tqdm
+
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.drape import drape
+    from diffgi.garment.quality import plausibility
+    from diffgi.obj_io import write_obj
+
+    arranged = auto_arrange(pattern, reset=args.reset).pattern
+    body = mannequin()
+    with tqdm(total=100, desc=f"drape {args.pattern.name}", unit="%", leave=False) as bar:
+        def progress(f: float) -> None:
+            bar.update(round(100 * f) - bar.n)
+
+        result = drape(arranged, body, progress=progress)
+    mesh = result.to_uvmesh()
+    write_obj(args.out, mesh, comment=f"diffgi drape --physics {args.pattern.name}")
+    s = result.stats
+    print(f"{args.pattern.name}: {s['particles']} particles, {s['frames']} frames "
+          f"({'settled' if s['settled'] else 'not settled'}) in {s['total_s']:.1f} s -> {args.out}")
+    print("\n".join("  " + line for line in plausibility(mesh, body, result.seam_gap).lines()))
+    return 0
+
+
+def _arrange(args: argparse.Namespace) -> int:
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.io import load_any
+    from diffgi.garment.io.native import save_pattern
+
+    if args.out.suffix.lower() != ".json":
+        raise ValueError(f"{args.out}: give a .json output file (a native pattern)")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    pattern = load_any(args.pattern, args.size)
+    t = time.perf_counter()
+    arranged = auto_arrange(pattern, reset=args.reset)
+    ms = (time.perf_counter() - t) * 1e3
+    save_pattern(args.out, arranged.pattern)
+    for name in arranged.pattern.panel_names:
+        r = arranged.roles[name]
+        what = " ".join(x for x in (r.side, r.face, r.part) if x)
+        print(f"  {name}: {what} -> {arranged.points[name]}")
+    print(f"{args.pattern.name}: {len(pattern.panels)} panels arranged in {ms:.0f} ms -> {args.out}")
     return 0
 
 
@@ -246,6 +309,8 @@ def main(argv: list[str] | None = None) -> int:
             return _generate(args)
         if args.command == "info":
             return _info(args)
+        if args.command == "arrange":
+            return _arrange(args)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"diffgi: error: {exc}", file=sys.stderr)
         return 2

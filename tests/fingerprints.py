@@ -47,9 +47,9 @@ def summary(**arrays: np.ndarray | float | int) -> dict:
 
 
 def _manifold3d() -> dict:
-    from diffgi.garment.body import mannequin
+    from diffgi.garment.body import dress_form
 
-    body = mannequin()
+    body = dress_form()
     return summary(faces=body.faces_f3, verts=body.verts_v3)
 
 

@@ -5,12 +5,16 @@
     python -m training.make_dataset --from-meshes my_garmageset/ --out data/garmageset
 
 Per garment ``g`` (seeded by ``seed`` and ``g``, so any garment can be made
-again alone) the folder ``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the
-native pattern), ``drape.obj`` (``vt`` = pattern cm, one ``g`` per panel) and
+again alone) the pattern is auto-arranged on the realistic mannequin of its
+body (:mod:`diffgi.garment.arrange`) and draped there by Newton; the folder
+``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the native pattern, with its
+arrangement), ``drape.obj`` (``vt`` = pattern cm, one ``g`` per panel) and
 ``gi.exr`` (256^2 geometry image whose TSDF is the pattern's own). Every file
 is written atomically and a garment counts as done once all three exist, so
 an interrupted run resumes where it stopped. Drapes that fail (blow-up,
-fallen off the body) are recorded and leave no files. Each shard keeps
+fallen off the body) or that the plausibility report rejects
+(:mod:`diffgi.garment.quality`: crushed or stretched panels, sharp folds,
+cloth inside the body) are recorded with the reason and leave no files. Each shard keeps
 ``manifest-I-of-N.json``; ``manifest.json`` merges those present, with the
 split of every garment (train/val/test, 90/5/5 by its seed).
 
@@ -60,8 +64,10 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     """Make garment ``index`` (in a worker process); returns its manifest entry."""
     index, seed, out, coarse, resolution = job
     from diffgi.garment import templates
+    from diffgi.garment.arrange.auto import auto_arrange
     from diffgi.garment.body import mannequin
     from diffgi.garment.drape import DrapeError, drape
+    from diffgi.garment.quality import plausibility
     from diffgi.garment.drape_gi import drape_to_gi
     from diffgi.garment.io.native import save_pattern
     from diffgi.obj_io import write_obj
@@ -76,12 +82,18 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
         return entry
     settings = drape_settings(coarse)
     t0 = time.perf_counter()
+    pattern = auto_arrange(pattern, body, reset=True).pattern
+    mannequin_mesh = mannequin(body)
     try:
-        result = drape(pattern, mannequin(body), settings)
+        result = drape(pattern, mannequin_mesh, settings)
     except DrapeError as exc:
         entry.update(status="failed", error=str(exc))
         return entry
     mesh = result.to_uvmesh()
+    report = plausibility(mesh, mannequin_mesh, result.seam_gap)
+    if not report.plausible:
+        entry.update(status="failed", error="implausible drape: " + "; ".join(report.problems))
+        return entry
     gi = drape_to_gi(mesh, pattern, resolution)
     folder.mkdir(parents=True, exist_ok=True)
     save_pattern(folder / "pattern.json", pattern)

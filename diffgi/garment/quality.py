@@ -10,6 +10,9 @@ Measured against the pattern, per panel and for the whole garment:
 - sharp folds: the share of interior edges whose two triangles meet at more than :data:`SHARP_DEG` degrees between
   their normals (cloth folded back on itself, <= 3%);
 - inside the body: the share of vertices inside the mannequin (<= 1%);
+- layered: the share of vertices, away from their panel's edges (more than :data:`EDGE_BAND_CM`), that lie within
+  :data:`LAYER_MM` of another panel (<= 10%): two panels draped through or onto each other (both legs of trousers
+  on one leg, a sleeve inside the bodice); pockets and collars lie on other panels, hence the allowance;
 - seam gap: the distances between sewn points (mm), when the drape knows them.
 
 :func:`plausibility` works on any drape with pattern UVs (a physics drape, a learned one, an imported mesh); the
@@ -25,7 +28,10 @@ import numpy as np
 from diffgi.mesh import UVMesh
 
 SHARP_DEG = 90.0
-LIMITS = {"area_low": 0.9, "area_high": 1.1, "stretch_p95": 1.15, "sharp_folds": 0.03, "inside_body": 0.01}
+LAYER_MM = 6.0
+EDGE_BAND_CM = 3.0
+LIMITS = {"area_low": 0.9, "area_high": 1.1, "stretch_p95": 1.15, "sharp_folds": 0.03, "inside_body": 0.01,
+          "layered": 0.10}
 
 
 @dataclass(frozen=True)
@@ -36,6 +42,7 @@ class Plausibility:
         area_ratio: per panel name, 3D area / flat area.
         stretch: ``{"p50", "p95", "p99"}`` percentiles of edge length, 3D / pattern.
         sharp_folds: share of interior edges folded by more than :data:`SHARP_DEG`.
+        layered: share of vertices lying on another panel away from the seams (see the module docstring).
         inside_body: share of vertices inside the body (``nan`` when no body was given).
         seam_gap_mm: ``{"mean", "max"}`` of the distances between sewn points (empty when not known).
         problems: one line per limit a drape breaks (empty: plausible).
@@ -44,6 +51,7 @@ class Plausibility:
     area_ratio: dict[str, float]
     stretch: dict[str, float]
     sharp_folds: float
+    layered: float
     inside_body: float
     seam_gap_mm: dict[str, float] = field(default_factory=dict)
     problems: tuple[str, ...] = ()
@@ -61,7 +69,8 @@ class Plausibility:
                f"(furthest from 1: {worst[0]} {worst[1]:.2f})",
                f"edge stretch p50/p95/p99: {self.stretch['p50']:.3f} / {self.stretch['p95']:.3f} / "
                f"{self.stretch['p99']:.3f}",
-               f"sharp folds: {100 * self.sharp_folds:.1f}% of edges"]
+               f"sharp folds: {100 * self.sharp_folds:.1f}% of edges",
+               f"layered on another panel: {100 * self.layered:.1f}% of vertices"]
         if np.isfinite(self.inside_body):
             out.append(f"inside the body: {100 * self.inside_body:.2f}% of vertices")
         if self.seam_gap_mm:
@@ -71,7 +80,7 @@ class Plausibility:
     def to_dict(self) -> dict:
         """A JSON-ready dict."""
         return {"plausible": self.plausible, "area_ratio": self.area_ratio, "stretch": self.stretch,
-                "sharp_folds": self.sharp_folds,
+                "sharp_folds": self.sharp_folds, "layered": self.layered,
                 "inside_body": None if not np.isfinite(self.inside_body) else self.inside_body,
                 "seam_gap_mm": self.seam_gap_mm, "problems": list(self.problems)}
 
@@ -95,6 +104,32 @@ def _fold_share(verts_v3: np.ndarray, faces_f3: np.ndarray) -> float:
         return 0.0
     cos = np.einsum("ij,ij->i", n[a], n[b])
     return float(np.mean(cos < np.cos(np.radians(SHARP_DEG))))
+
+
+def _layered_share(mesh: UVMesh) -> float:
+    """Share of vertices more than :data:`EDGE_BAND_CM` from their panel's boundary that have a vertex of another
+    panel within :data:`LAYER_MM`."""
+    from scipy.spatial import cKDTree
+
+    v, f, g = mesh.verts_v3, mesh.faces_f3, mesh.face_groups_f
+    owner = np.full(len(v), -1, dtype=np.int64)
+    owner[f.ravel()] = np.repeat(g, 3)
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    key = np.concatenate([edges, np.tile(g, 3)[:, None]], axis=1)  # an edge within one panel
+    uniq, count = np.unique(key, axis=0, return_counts=True)
+    boundary = np.unique(uniq[count == 1][:, :2])
+    used = np.unique(f)
+    if len(boundary) == 0 or len(np.unique(g)) < 2:
+        return 0.0
+    near_edge = cKDTree(v[boundary]).query(v[used], distance_upper_bound=EDGE_BAND_CM / 100)[0] < np.inf
+    inner = used[~near_edge]
+    if not len(inner):
+        return 0.0
+    tree = cKDTree(v[used])
+    hits = tree.query_ball_point(v[inner], r=LAYER_MM / 1000)
+    own = owner[used]
+    layered = [bool(np.any(own[h] != owner[i])) for i, h in zip(inner, hits, strict=True)]
+    return float(np.mean(layered)) * len(inner) / len(used)
 
 
 def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarray | None = None,
@@ -128,6 +163,7 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
     s = l3[keep] / l2[keep]
     stretch = {f"p{q}": float(np.percentile(s, q)) for q in (50, 95, 99)}
     folds = _fold_share(mesh.verts_v3, mesh.faces_f3)
+    layered = _layered_share(mesh)
     inside = float("nan")
     if body is not None:
         from diffgi.garment.collision import BodyCollider
@@ -143,7 +179,10 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
                         f"(at most {LIMITS['stretch_p95']:.2f})")
     if folds > LIMITS["sharp_folds"]:
         problems.append(f"{100 * folds:.1f}% of edges sharply folded (at most {100 * LIMITS['sharp_folds']:.0f}%)")
+    if layered > LIMITS["layered"]:
+        problems.append(f"{100 * layered:.1f}% of the cloth lies on another panel away from the seams (panels draped "
+                        f"through or onto each other; at most {100 * LIMITS['layered']:.0f}%)")
     if np.isfinite(inside) and inside > LIMITS["inside_body"]:
         problems.append(f"{100 * inside:.1f}% of vertices inside the body (at most "
                         f"{100 * LIMITS['inside_body']:.0f}%)")
-    return Plausibility(ratio, stretch, folds, inside, gap, tuple(problems))
+    return Plausibility(ratio, stretch, folds, layered, inside, gap, tuple(problems))

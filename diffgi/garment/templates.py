@@ -41,7 +41,7 @@ class Body:
     # tests/diffgi/garment/body/test_scan.py checks them)
     SHOULDER_RATIO = 0.827  # shoulder points over height
     WAIST_RATIO = 0.648  # natural waist over height
-    HIP_RATIO = 0.246  # fullest hip: this far from the crotch to the waist
+    HIP_RATIO = 0.197  # fullest hip: this far from the crotch to the waist
 
     @property
     def shoulder_height(self) -> float:

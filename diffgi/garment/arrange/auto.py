@@ -111,6 +111,10 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], body
         for up in ((0.0, 1.0), (0.0, -1.0)):
             for inside in (False, True):
                 add(point, up_2d=up, inside=inside)
+    if role.side:  # a panel named left or right stays on that side of the body (x > 0 is the wearer's left)
+        sign = 1.0 if role.side == "left" else -1.0
+        sided = [(n, c) for n, c in out if sign * float(panel_positions(c, o[::8], 1.0)[:, 0].mean()) > 0]
+        out = sided or out
     return out
 
 

@@ -78,7 +78,7 @@ def _source() -> tuple[SegmentedBody, Landmarks, np.ndarray]:
     return body, body.landmarks(), _arm_weight(body)
 
 
-def _arm_weight(body: SegmentedBody, rounds: int = 40) -> np.ndarray:
+def _arm_weight(body: SegmentedBody, rounds: int = 150) -> np.ndarray:
     """``(V, 2)`` weight of the left and right arm's motion: the arm labels diffused over the mesh's edges."""
     from scipy import sparse
 

@@ -59,6 +59,8 @@ class Slicer:
         e = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
         self.edges, inverse = np.unique(e, axis=0, return_inverse=True)
         self.face_edges = inverse.reshape(3, -1).T  # (F, 3): edge index of each face side
+        fy = self.verts[self.faces, 1]
+        self._face_y = (fy.min(axis=1), fy.max(axis=1))  # for horizontal sections: faces a height crosses
 
     def loops(self, normal, offset: float) -> list[Loop]:
         """The loops where the plane ``x . normal = offset`` cuts the mesh (``normal`` need not be unit length)."""
@@ -66,11 +68,16 @@ class Slicer:
         n = n / np.linalg.norm(n)
         d = self.verts @ n - offset
         d = np.where(np.abs(d) < 1e-12, 1e-12, d)  # no vertex on the plane: every crossing is an edge's interior
-        side = (d > 0)[self.faces]  # (F, 3)
-        hit = side.any(axis=1) & ~side.all(axis=1)  # faces the plane crosses: two of their sides each
-        if not hit.any():
+        if n[0] == 0.0 and n[2] == 0.0 and n[1] > 0:  # horizontal: candidates from the faces' height ranges
+            lo, hi = self._face_y
+            hit = np.flatnonzero((lo <= offset + 1e-12) & (hi >= offset - 1e-12))
+        else:
+            hit = np.arange(len(self.faces))
+        side = (d > 0)[self.faces[hit]]  # (H, 3)
+        crosses = side.any(axis=1) & ~side.all(axis=1)  # faces the plane crosses: two of their sides each
+        hit, fs = hit[crosses], side[crosses]
+        if not len(hit):
             return []
-        fs = side[hit]
         crossed = fs != np.roll(fs, -1, axis=1)  # side k joins corners k and k + 1, as face_edges does
         pairs = self.face_edges[hit][crossed].reshape(-1, 2)  # (H, 2) crossed edges of each face
         used, inv = np.unique(pairs, return_inverse=True)

@@ -23,7 +23,7 @@ COARSE = DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60)
 
 @pytest.fixture(scope="module")
 def skirt_drape():
-    body = mannequin()
+    body = mannequin(kind="dress_form")  # the skirt settles on it within the coarse schedule
     pattern = T.make("skirt")
     return pattern, body, drape(pattern, body, COARSE)
 
