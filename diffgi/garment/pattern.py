@@ -47,7 +47,7 @@ class Wrap:
     bend is isometric: lengths along the panel are kept.
 
     Attributes:
-        radius: cm, > 0.
+        radius: cm; negative bends the panel towards its ``+z`` instead (a panel placed seen from inside).
         through: ``(x, y)`` cm, a point of the panel's 2D frame on the line that stays put.
         angle: degrees; 90 bends the panel's ``x`` around a vertical (``y``) axis.
     """

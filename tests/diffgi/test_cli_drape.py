@@ -62,7 +62,8 @@ def test_drape_command_writes_an_obj_with_panels_and_uvs(weights, tmp_path, caps
     args = ["drape", str(tmp_path / "skirt.json"), str(out), "--weights", str(weights / "drape"), "--no-weld",
             "--gi", str(tmp_path / "skirt.exr")]
     assert cli.main(args) == 0
-    assert "vertices" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "vertices" in text and "edge stretch p50/p95/p99" in text  # and its plausibility report
     mesh = read_obj(out)
     assert mesh.group_names == pattern.panel_names and mesh.uvs_t2 is not None
     assert (tmp_path / "skirt.exr").is_file()

@@ -21,10 +21,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from diffgi.garment import curves
-from diffgi.garment.arrange.place import bounding_centre, place
+from diffgi.garment.arrange.place import Placement, bounding_centre, placement
 from diffgi.garment.arrange.points import ArrangementPoint, arrangement_points
 from diffgi.garment.arrange.roles import Role, panel_roles
-from diffgi.garment.layout import panel_positions
 from diffgi.garment.pattern import Panel, Pattern
 from diffgi.garment.templates import Body
 
@@ -65,16 +64,16 @@ def _edge_samples(panel: Panel, edge: int, lo: float, hi: float, reverse: bool) 
     return pts
 
 
-def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], body: Body) -> list[tuple[str, Panel]]:
-    """``(point name, placed panel)`` for each way this panel could start."""
+def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> list[tuple[str, Placement]]:
+    """``(point name, placement)`` for each way this panel could start."""
     o = panel.outline()
     lo, hi = o.min(axis=0), o.max(axis=0)
     cx, cy = bounding_centre(panel)
     sides = [role.side] if role.side else ["left", "right"]
-    out: list[tuple[str, Panel]] = []
+    out: list[tuple[str, Placement]] = []
 
-    def add(point: str, **kw) -> None:
-        out.append((point, place(panel, pts[point], **kw)))
+    def add(point: str, anchor=(cx, cy), **kw) -> None:
+        out.append((point, placement(pts[point], anchor, **kw)))
 
     shoulder = float(np.mean([pts["left_shoulder"].centre[1], pts["right_shoulder"].centre[1]])) + 4.0
     waist_y = float(pts["front_waist"].position[1])
@@ -113,9 +112,17 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], body
                 add(point, up_2d=up, inside=inside)
     if role.side:  # a panel named left or right stays on that side of the body (x > 0 is the wearer's left)
         sign = 1.0 if role.side == "left" else -1.0
-        sided = [(n, c) for n, c in out if sign * float(panel_positions(c, o[::8], 1.0)[:, 0].mean()) > 0]
+        sided = [(n, c) for n, c in out if sign * float(c.positions(o[::8])[:, 0].mean()) > 0]
         out = sided or out
     return out
+
+
+def _kept(panel: Panel) -> Placement:
+    """The placement a panel already has."""
+    from scipy.spatial.transform import Rotation
+
+    return Placement(Rotation.from_euler("xyz", panel.rotation, degrees=True).as_matrix(),
+                     np.asarray(panel.translation, dtype=np.float64), panel.wrap)
 
 
 def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> Arrangement:
@@ -140,9 +147,9 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
     names = pattern.panel_names
     keep = {p.name for p in pattern.panels
             if not reset and (any(p.translation) or any(p.rotation) or p.wrap is not None)}
-    cands: dict[str, list[tuple[str, Panel]]] = {}
+    cands: dict[str, list[tuple[str, Placement]]] = {}
     for p in pattern.panels:
-        cands[p.name] = [("kept", p)] if p.name in keep else _candidates(p, roles[p.name], pts, body)
+        cands[p.name] = [("kept", _kept(p))] if p.name in keep else _candidates(p, roles[p.name], pts)
     # the sewn points of every candidate, in 3D
     seams = [s for s in pattern.seams if s.panel_a != s.panel_b]
     ends: dict[tuple[int, str], list[np.ndarray]] = {}
@@ -151,7 +158,7 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
                                                  (s.panel_b, s.edge_b, s.range_b, s.reverse))):
             k = names.index(pn)
             uv = _edge_samples(pattern.panels[k], e, rg[0], rg[1], rev)
-            ends[(j, "ab"[side])] = [panel_positions(c, uv, 1.0) for _, c in cands[pn]]
+            ends[(j, "ab"[side])] = [c.positions(uv) for _, c in cands[pn]]
     choice = {n: 0 for n in names}
     decided: set[str] = set(keep)
 
@@ -176,7 +183,7 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
             decided.add(n)
         if sweep > 0 and not changed:
             break
-    placed = tuple(cands[n][choice[n]][1] for n in names)
+    placed = tuple(p if p.name in keep else cands[p.name][choice[p.name]][1].apply(p) for p in pattern.panels)
     dist = np.array([float(np.linalg.norm(ends[(j, "a")][choice[s.panel_a]] - ends[(j, "b")][choice[s.panel_b]],
                                           axis=1).mean()) for j, s in enumerate(seams)])
     return Arrangement(replace(pattern, panels=placed), roles, {n: cands[n][choice[n]][0] for n in names}, dist)

@@ -10,7 +10,7 @@ along ``up_2d`` staying on the point.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -49,6 +49,26 @@ def euler_xyz(rot_33: np.ndarray) -> tuple[float, float, float]:
     return tuple(float(a) for a in Rotation.from_matrix(rot_33).as_euler("xyz", degrees=True))  # type: ignore
 
 
+@dataclass(frozen=True)
+class Placement:
+    """Where a panel starts: its rotation (``(3, 3)``, 2D frame to world), translation (cm) and wrap."""
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    wrap: Wrap | None
+
+    def positions(self, uv_n2: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` world positions (cm) of ``(N, 2)`` pattern points at this placement."""
+        uv = np.asarray(uv_n2, dtype=np.float64)
+        local = self.wrap.bend(uv) if self.wrap is not None else np.c_[uv, np.zeros(len(uv))]
+        return local @ self.rotation.T + self.translation
+
+    def apply(self, panel: Panel) -> Panel:
+        """The panel with this placement (its ``translation``, ``rotation`` as XYZ Euler degrees, and ``wrap``)."""
+        return replace(panel, translation=tuple(float(x) for x in self.translation),
+                       rotation=euler_xyz(self.rotation), wrap=self.wrap)
+
+
 def place(panel: Panel, point: ArrangementPoint, *, up_2d=(0.0, 1.0), inside: bool = False,
           anchor: tuple[float, float] | None = None, wrap: bool = True, shift_up: float = 0.0) -> Panel:
     """The panel placed at ``point`` (see the module docstring).
@@ -68,13 +88,19 @@ def place(panel: Panel, point: ArrangementPoint, *, up_2d=(0.0, 1.0), inside: bo
     Raises:
         ValueError: a zero ``up_2d``.
     """
+    a2 = anchor if anchor is not None else bounding_centre(panel)
+    return placement(point, a2, up_2d=up_2d, inside=inside, wrap=wrap, shift_up=shift_up).apply(panel)
+
+
+def placement(point: ArrangementPoint, anchor: tuple[float, float], *, up_2d=(0.0, 1.0), inside: bool = False,
+              wrap: bool = True, shift_up: float = 0.0) -> Placement:
+    """The :class:`Placement` :func:`place` gives a panel whose ``anchor`` goes on ``point``."""
     rot = frame(point, up_2d, inside)
-    a2 = np.asarray(anchor if anchor is not None else bounding_centre(panel), dtype=np.float64)
     target = point.position + shift_up * point.up
-    translation = target - rot @ np.r_[a2, 0.0]
+    translation = target - rot @ np.array([anchor[0], anchor[1], 0.0])
     bend = None
     if wrap:
         u2 = np.asarray(up_2d, dtype=np.float64)
-        bend = Wrap(-point.radius if inside else point.radius, (float(a2[0]), float(a2[1])),
+        bend = Wrap(-point.radius if inside else point.radius, (float(anchor[0]), float(anchor[1])),
                     float(np.degrees(np.arctan2(u2[1], u2[0]))))
-    return replace(panel, translation=tuple(float(x) for x in translation), rotation=euler_xyz(rot), wrap=bend)
+    return Placement(rot, translation, bend)

@@ -233,8 +233,9 @@ def _wrap(d: object) -> Wrap | None:
     if not isinstance(d, dict):
         raise ValueError(f"wrap must be an object {{radius, through, angle}} or null, got {show(d)}")
     radius = finite(d.get("radius"), "wrap radius", RADIUS_LIMIT_CM)
-    if radius < MIN_WRAP_RADIUS_CM:
-        raise ValueError(f"wrap radius is {radius:g} cm; a body part is at least {MIN_WRAP_RADIUS_CM:g} cm across")
+    if abs(radius) < MIN_WRAP_RADIUS_CM:
+        raise ValueError(f"wrap radius is {radius:g} cm; a body part is at least {MIN_WRAP_RADIUS_CM:g} cm round "
+                         f"(negative: the panel bends towards its front)")
     x, y = (finite(v, "wrap point", LIMIT_CM) for v in _list(d.get("through", [0, 0]), "wrap through", 2))
     return Wrap(radius, (x, y), finite(d.get("angle", 90.0), "wrap angle (degrees)", ROTATION_LIMIT_DEG))
 

@@ -25,7 +25,7 @@ from diffgi.garment.io.native import (
     pattern_to_dict,
     save_pattern,
 )
-from diffgi.garment.pattern import Edge, Panel, Pattern, Seam
+from diffgi.garment.pattern import Edge, Panel, Pattern, Seam, Wrap
 
 CLEAN = (ValueError, FileNotFoundError, OSError)
 
@@ -42,7 +42,7 @@ def _pattern() -> Pattern:
     back = Panel("back", ((0.0, 0.0), (40.0, 0.0), (40.0, 60.0), (0.0, 60.0)),
                  (Edge(), Edge(), Edge("cubic", ((30.0, 64.0), (10.0, 64.0))), Edge()), mirror_of="front")
     sleeve = Panel("sleeve", ((0.0, 0.0), (30.0, 0.0), (15.0, 20.0)),
-                   (Edge(), Edge("arc", arc=(14.0, False, True)), Edge()))
+                   (Edge(), Edge("arc", arc=(14.0, False, True)), Edge()), wrap=Wrap(-8.5, (15.0, 10.0), 90.0))
     return Pattern("tee", (front, back, sleeve),
                    (Seam("front", 0, "back", 0, True, (0.0, 1.0), (0.0, 1.0)),
                     Seam("sleeve", 0, "front", 0, False, (0.0, 0.5), (0.25, 0.625))), labels=("test",))
@@ -67,6 +67,9 @@ def _numbers(p: Pattern):
         yield from ((c, ROTATION_LIMIT_DEG) for c in panel.rotation)
         yield from ((e.arc[0], RADIUS_LIMIT_CM) for e in panel.edges if e.arc is not None)
         yield from ((t, 1.0) for _, t in panel.notches)
+        if panel.wrap is not None:
+            yield from ((c, LIMIT_CM) for c in panel.wrap.through)
+            yield from ((panel.wrap.radius, RADIUS_LIMIT_CM), (panel.wrap.angle, ROTATION_LIMIT_DEG))
     for s in p.seams:
         yield from ((t, 1.0) for t in (*s.range_a, *s.range_b))
 
@@ -117,6 +120,12 @@ MALFORMED = [
     ("arc flag a string", _edit(["panels", 2, "edges", 1, "arc", 1], "yes"), "large_arc must be true or false"),
     ("arc too short", _edit(["panels", 2, "edges", 1, "arc"], [14.0]), "arc [radius, large_arc, right] must be"),
     ("kind null", _edit([*E2, "kind"], None), "edge 2 kind must be a string"),
+    ("wrap a list", _edit(["panels", 2, "wrap"], [8, 0, 0]), "'sleeve': malformed: wrap must be an object"),
+    ("wrap radius 0", _edit(["panels", 2, "wrap", "radius"], 0), "wrap radius is 0 cm"),
+    ("wrap radius nan", _edit(["panels", 2, "wrap", "radius"], float("nan")), "wrap radius is nan"),
+    ("wrap radius missing", _drop(["panels", 2, "wrap", "radius"]), "wrap radius must be a number"),
+    ("wrap point short", _edit(["panels", 2, "wrap", "through"], [1]), "wrap through must be a list of 2"),
+    ("wrap angle a string", _edit(["panels", 2, "wrap", "angle"], "90"), "wrap angle (degrees) must be a number"),
     ("kind unknown", _edit([*E2, "kind"], "nurbs"), "unknown edge kind"),
     ("edges count", _edit([*P0, "edges"], [{"kind": "line"}] * 3), "3 edges for 4 vertices"),
     ("translation two", _edit([*P0, "translation"], [1, 2]), "translation must be a list of 3"),
