@@ -31,6 +31,9 @@ LIFT_CM = 8.0  # upper-body pieces start this far above their place (as the temp
 SLEEVE_LIFT_CM = 3.0
 SWEEPS = 3
 SEAM_SAMPLES = 7
+MAX_WRAP_DEG = 65.0  # a bodice piece wraps at most this far either side of its point (wider: a wider cylinder),
+# so that it stays clear of the arms (A-pose) and of the piece on the body's other face
+MAX_SKIRT_WRAP_DEG = 90.0  # a skirt piece's widest part (its hem) reaches the body's side, not past it
 
 
 @dataclass(frozen=True)
@@ -81,15 +84,18 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
     if role.part in ("bodice", "skirt", "leg"):
         level, top_y = ("chest", shoulder + LIFT_CM) if role.part == "bodice" else ("hip", waist_y + 1.0)
         p = pts[f"{face}_{level}"]
+        half = role.side or role.part == "leg"  # anchored at its centre line, it wraps one way only
+        reach = float(hi[0] - lo[0]) * (1.0 if half else 0.5)
+        limit = {"bodice": MAX_WRAP_DEG, "skirt": MAX_SKIRT_WRAP_DEG}.get(role.part)
+        radius = max(p.radius, reach / np.radians(limit)) if limit else p.radius
         for up in ((0.0, 1.0), (0.0, -1.0)):
             top = hi[1] if up[1] > 0 else lo[1]
             shift = top_y - float(p.position[1])
-            half = role.side or role.part == "leg"
             xs = (lo[0], hi[0]) if half else (cx,)
             for x in xs:
                 anchor = (float(x), float(top))
                 for inside in (False, True):
-                    add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift)
+                    add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift, radius=radius)
     elif role.part in ("sleeve", "cuff"):
         faces = [role.face] if role.face else ["front", "back"]
         for side in sides:
@@ -97,7 +103,7 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
                 name = f"{side}_upper_arm_{f}" if role.part == "sleeve" else f"{side}_forearm_{f}"
                 p = pts[name]
                 sh = pts[f"{side}_shoulder"].centre
-                for up in ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0)):
+                for up in _sleeve_ups(o):
                     u = np.asarray(up)
                     ext = o @ u
                     anchor = tuple(float(v) for v in np.array([cx, cy]) + (ext.max() - np.array([cx, cy]) @ u) * u)
@@ -107,9 +113,16 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
                         add(name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift)
     else:
         point = {"hood": "head_back", "collar": "neck_back", "band": "waist", "pocket": "front_hip"}[role.part]
+        if role.part == "hood" and role.side:  # a hood half lies on its side of the head
+            point = f"head_{role.side}"
+        p = pts[point]
         for up in ((0.0, 1.0), (0.0, -1.0)):
+            bottom = lo[1] if up[1] > 0 else hi[1]
+            # a hood's neck edge starts at the neck; other pieces are centred on their point
+            shift = float(pts["neck_back"].position[1]) + LIFT_CM - float(p.position[1]) if role.part == "hood" else 0.0
             for inside in (False, True):
-                add(point, up_2d=up, inside=inside)
+                add(point, anchor=(cx, float(bottom)) if role.part == "hood" else (cx, cy), up_2d=up, inside=inside,
+                    shift_up=shift)
     if role.side:  # a panel named left or right stays on that side of the body (x > 0 is the wearer's left)
         sign = 1.0 if role.side == "left" else -1.0
         sided = [(n, c) for n, c in out if sign * float(c.positions(o[::8])[:, 0].mean()) > 0]
@@ -123,6 +136,21 @@ def _kept(panel: Panel) -> Placement:
 
     return Placement(Rotation.from_euler("xyz", panel.rotation, degrees=True).as_matrix(),
                      np.asarray(panel.translation, dtype=np.float64), panel.wrap)
+
+
+def _sleeve_ups(outline: np.ndarray) -> list[tuple[float, float]]:
+    """A sleeve's candidate up directions (towards the cap), the likeliest first: along its longer side, towards
+    its wider end (a cap is wider than a cuff); then the other three."""
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    axis = 0 if hi[0] - lo[0] > hi[1] - lo[1] else 1
+    mid = 0.5 * (lo[axis] + hi[axis])
+    across = outline[:, 1 - axis]
+    wide_high = np.ptp(across[outline[:, axis] > mid]) >= np.ptp(across[outline[:, axis] <= mid])
+    first = [0.0, 0.0]
+    first[axis] = 1.0 if wide_high else -1.0
+    ups = [(0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0)]
+    ups.remove(tuple(first))
+    return [tuple(first)] + ups  # type: ignore[list-item]
 
 
 def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> Arrangement:

@@ -44,9 +44,13 @@ def frame(point: ArrangementPoint, up_2d=(0.0, 1.0), inside: bool = False) -> np
 
 def euler_xyz(rot_33: np.ndarray) -> tuple[float, float, float]:
     """XYZ Euler angles (degrees, the convention of :attr:`Panel.rotation`) of a rotation matrix."""
+    import warnings
+
     from scipy.spatial.transform import Rotation
 
-    return tuple(float(a) for a in Rotation.from_matrix(rot_33).as_euler("xyz", degrees=True))  # type: ignore
+    with warnings.catch_warnings():  # gimbal lock (a panel turned 90 degrees about y): the angles still give rot_33
+        warnings.simplefilter("ignore", UserWarning)
+        return tuple(float(a) for a in Rotation.from_matrix(rot_33).as_euler("xyz", degrees=True))  # type: ignore
 
 
 @dataclass(frozen=True)
@@ -93,8 +97,11 @@ def place(panel: Panel, point: ArrangementPoint, *, up_2d=(0.0, 1.0), inside: bo
 
 
 def placement(point: ArrangementPoint, anchor: tuple[float, float], *, up_2d=(0.0, 1.0), inside: bool = False,
-              wrap: bool = True, shift_up: float = 0.0) -> Placement:
-    """The :class:`Placement` :func:`place` gives a panel whose ``anchor`` goes on ``point``."""
+              wrap: bool = True, shift_up: float = 0.0, radius: float | None = None) -> Placement:
+    """The :class:`Placement` :func:`place` gives a panel whose ``anchor`` goes on ``point``; ``radius`` (cm, at
+    least the point's) widens its cylinder, e.g. so that a wide panel does not wrap past the body's sides."""
+    if radius is not None and radius > point.radius:
+        point = replace(point, radius=float(radius), position=point.centre + float(radius) * point.normal)
     rot = frame(point, up_2d, inside)
     target = point.position + shift_up * point.up
     translation = target - rot @ np.array([anchor[0], anchor[1], 0.0])

@@ -9,7 +9,8 @@ Units are centimetres (the pattern's), in the body's frame: ``y`` up, facing ``+
 
 Points: ``{front,back}_{chest,waist,hip}`` (torso), ``{left,right}_shoulder``,
 ``{left,right}_{upper_arm,forearm}_{front,back}``, ``{left,right}_{thigh,shin}_{front,back}``, ``neck_front``,
-``neck_back``, ``head_back`` (hoods), ``waist`` (bands, the front of the waist).
+``neck_back``, ``head_back``, ``head_left``, ``head_right`` (hoods: one piece, or its halves), ``waist`` (bands, the
+front of the waist).
 """
 
 from __future__ import annotations
@@ -132,8 +133,10 @@ def arrangement_points(body: SegmentedBody, clearance: float = CLEARANCE_CM) -> 
     b.add("neck_back", "Neck, back", c, up, [0.0, 0.0, -1.0], r)
     head = b.v[(b.v[:, 1] > lm.height * 100 - 25) & (b.part == 0)]
     hc = head.mean(axis=0)
-    b.add("head_back", "Head, back (hoods)", hc, up, [0.0, 0.0, -1.0],
-          float(np.linalg.norm((head - hc)[:, [0, 2]], axis=1).max()) + clearance)
+    head_r = float(np.linalg.norm((head - hc)[:, [0, 2]], axis=1).max()) + clearance
+    b.add("head_back", "Head, back (hoods)", hc, up, [0.0, 0.0, -1.0], head_r)
+    b.add("head_left", "Head, left side (hood halves)", hc, up, [1.0, 0.0, 0.0], head_r)
+    b.add("head_right", "Head, right side (hood halves)", hc, up, [-1.0, 0.0, 0.0], head_r)
     for k, (side, arm, leg) in enumerate((("left", LEFT_ARM, LEFT_LEG), ("right", RIGHT_ARM, RIGHT_LEG))):
         sh, wr = lm.shoulder[k] * 100, lm.wrist[k] * 100
         out = _unit([sh[0], 0.0, 0.0])

@@ -109,6 +109,16 @@ def _partners(pattern: Pattern, name: str) -> dict[str, int]:
     return out
 
 
+def _alike(a, b, tol: float = 0.02) -> bool:
+    """Whether two panels have the same size (bounding box and area within ``tol``)."""
+    from shapely.geometry import Polygon
+
+    oa, ob = a.outline(2.0), b.outline(2.0)
+    sa, sb = np.ptp(oa, axis=0), np.ptp(ob, axis=0)
+    aa, ab = Polygon(oa).area, Polygon(ob).area
+    return bool(np.all(np.abs(sa - sb) <= tol * np.maximum(sa, sb)) and abs(aa - ab) <= tol * max(aa, ab))
+
+
 def panel_roles(pattern: Pattern, waist_height_cm: float = 110.0) -> dict[str, Role]:
     """The :class:`Role` of every panel, by name (see the module docstring).
 
@@ -147,6 +157,9 @@ def panel_roles(pattern: Pattern, waist_height_cm: float = 110.0) -> dict[str, R
             continue
         twins = [o for o in _partners(pattern, n) if parts[o] == parts[n] and named[o].get("side") ==
                  named[n].get("side")]
+        if not twins:  # not sewn (yet): a piece cut alike is its twin (a front and a back drawn the same)
+            twins = [o for o in pattern.panel_names if o != n and parts[o] == parts[n] and not faces[o]
+                     and named[o].get("side") == named[n].get("side") and _alike(p, pattern.panel(o))]
         if twins:
             other = twins[0]
             if faces[other] == "front":

@@ -167,6 +167,14 @@ def _deform(src_body: SegmentedBody, src: Landmarks, weight: np.ndarray, f: _Fac
     return out
 
 
+def average_measurements() -> Body:
+    """The measurements of the average body itself (:class:`~diffgi.garment.templates.Body`, cm), as
+    :mod:`.landmarks` takes them: the body GarmentCode's patterns were drafted on, so that
+    ``deformed_body(average_measurements())`` is the average body within millimetres."""
+    m = _source()[1].measurements()
+    return Body(**{k: round(float(v), 2) for k, v in m.items()})
+
+
 def deformed_body(body: Body = Body()) -> SegmentedBody:
     """The average body deformed to ``body``'s measurements (see the module docstring); about 2 s, kept for the
     last 8 bodies asked for.

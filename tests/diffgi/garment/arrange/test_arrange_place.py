@@ -25,7 +25,7 @@ def points():
 
 def test_every_point_is_named_off_the_body_and_on_its_side(points):
     expected = {f"{s}_{lv}" for s in ("front", "back") for lv in ("chest", "waist", "hip")} | {
-        "waist", "neck_front", "neck_back", "head_back"} | {
+        "waist", "neck_front", "neck_back", "head_back", "head_left", "head_right"} | {
         f"{side}_{p}_{f}" for side in ("left", "right") for p in ("upper_arm", "forearm", "thigh", "shin")
         for f in ("front", "back")} | {"left_shoulder", "right_shoulder"}
     assert set(points) == expected
