@@ -32,6 +32,7 @@ from PySide6.QtWidgets import (
 
 from app.model import edits, files
 from app.model.project import Project
+from app.ui.arrange_actions import ArrangeActions
 from app.ui.commands import ProjectCommand
 from app.ui.docks import PanelList, PanelProperties, SeamList, grain_line
 from app.ui.file_actions import FileActions, empty_project
@@ -44,7 +45,7 @@ AUTOSAVE_MS = 30_000
 FULL_WAIT_DIALOG_MS = 400  # a wait for the full drape (export while a preview is shown) shows a dialog after this
 
 
-class StudioWindow(FileActions, QMainWindow):
+class StudioWindow(FileActions, ArrangeActions, QMainWindow):
     """The main window; ``pipeline_factory`` builds the drape pipeline (default: shipped weights).
 
     With ``isolate`` (the default) the drape runs in a process of its own and ``pipeline_factory``
@@ -64,6 +65,8 @@ class StudioWindow(FileActions, QMainWindow):
     preview_shown = Signal(object)  # a quick preview GarmentResult now shown (its full drape follows)
     drape_failed = Signal(str)
     project_applied = Signal()
+    arrangement_shown = Signal(object)  # the arrangement's cloth mesh now in the 3D view (ArrangeActions)
+    plausibility_checked = Signal(object)  # the Plausibility report of the last full drape (ArrangeActions)
 
     def __init__(self, pipeline_factory: Callable | None = None, autosave_ms: int = AUTOSAVE_MS,
                  parent: QWidget | None = None, isolate: bool = True, native_view: bool = True,
@@ -123,6 +126,9 @@ class StudioWindow(FileActions, QMainWindow):
         self._sleeve_session = 0
         self._shown = False
         self._connect()
+        self._arrange_setup()
+        self.tabifyDockWidget(docks["Properties"], self.place_dock)
+        docks["Properties"].raise_()
         self._menus()
         self._title()
         self.resize(1500, 860)
@@ -186,6 +192,8 @@ class StudioWindow(FileActions, QMainWindow):
         edit.addAction("Delete panel", "Ctrl+Del", lambda: self._on_selected(
             lambda n: edits.remove_panel(self.project, n), "Delete"))
         edit.addAction("&Sleeve...", "Ctrl+L", self.sleeve_dialog)
+        edit.addAction("&Arrange all panels", "Ctrl+Shift+A", self.arrange_all)
+        edit.addAction("Suggest s&eams...", "Ctrl+Alt+S", self.suggest_seams_dialog)
         edit.addAction("New drape &seed", "Ctrl+D", lambda: self.commit(
             replace(self.project, seed=self.project.seed + 1), f"Drape seed {self.project.seed + 1}"))
         tools = self.addToolBar("Tools")
@@ -208,6 +216,9 @@ class StudioWindow(FileActions, QMainWindow):
         self.seam_overlay = QAction("S&eams in 3D", self, checkable=True, toggled=self.viewport.set_seam_overlay)
         view.addAction(self.wireframe)
         view.addAction(self.seam_overlay)
+        show = QAction("Show a&rrangement", self, checkable=True, toggled=self.placement.show_arrangement.setChecked)
+        self.placement.show_arrangement.toggled.connect(show.setChecked)
+        view.addAction(show)
         tools.addAction(self.wireframe)
         tools.addAction(self.seam_overlay)
         for preset, key in (("front", "1"), ("back", "2"), ("left", "3"), ("right", "4")):

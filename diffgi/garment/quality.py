@@ -133,7 +133,7 @@ def _layered_share(mesh: UVMesh) -> float:
 
 
 def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarray | None = None,
-                 uv_per_cm: float = 1.0) -> Plausibility:
+                 uv_per_cm: float = 1.0, collider=None) -> Plausibility:
     """The plausibility report of a drape.
 
     Args:
@@ -142,6 +142,8 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
         body: the mannequin (a closed, outward-wound mesh), for the share of vertices inside it.
         seam_gap_m: distances between sewn points (metres), if known.
         uv_per_cm: UV units per centimetre.
+        collider: a :class:`~diffgi.garment.collision.BodyCollider` of the body, instead of ``body`` (built once,
+            it makes the report of a live drape cost milliseconds).
 
     Raises:
         ValueError: a mesh without UVs or faces.
@@ -165,10 +167,12 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
     folds = _fold_share(mesh.verts_v3, mesh.faces_f3)
     layered = _layered_share(mesh)
     inside = float("nan")
-    if body is not None:
+    if collider is None and body is not None:
         from diffgi.garment.collision import BodyCollider
 
-        inside = float(BodyCollider(body, samples=200_000, seed=1).inside(mesh.verts_v3).mean())
+        collider = BodyCollider(body, samples=200_000, seed=1)
+    if collider is not None:
+        inside = float(collider.inside(mesh.verts_v3).mean())
     gap = {}
     if seam_gap_m is not None and len(seam_gap_m):
         gap = {"mean": float(np.mean(seam_gap_m) * 1000), "max": float(np.max(seam_gap_m) * 1000)}

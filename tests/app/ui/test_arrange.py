@@ -1,0 +1,102 @@
+"""Arranging in the window: the Place dock, arrange all, suggested seams, the arrangement in 3D and the
+plausibility check of each drape; every edit undoable and saved."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import garment_builders as G
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pyvistaqt")
+
+from helpers import studio_window, tiny_drape_pipeline  # noqa: E402
+
+from app.model.project import Project, load_project, save_project  # noqa: E402
+from diffgi.garment import templates as T  # noqa: E402
+
+TIMEOUT = 60_000
+
+
+@pytest.fixture
+def window(qtbot, tmp_path, monkeypatch):
+    pipe = tiny_drape_pipeline()
+    w = studio_window(qtbot, tmp_path, monkeypatch, lambda: pipe, isolate=False)
+    yield w
+    w.close()
+
+
+def _drawn(pattern) -> Project:
+    from app.model.project import arrange
+
+    return Project(pattern, arrange(pattern))
+
+
+def test_arrange_all_places_every_panel_and_undoes(window, qtbot):
+    window.set_project(_drawn(G.tube_skirt()))
+    assert all(p.wrap is None for p in window.project.pattern.panels)
+    window.arrange_all()
+    placed = window.project.pattern
+    assert all(p.wrap is not None for p in placed.panels)
+    z = [p.translation[2] for p in placed.panels]
+    assert z[0] > 0 > z[1]  # the first piece at the front, its twin at the back
+    window.undo.undo()
+    assert all(p.wrap is None for p in window.project.pattern.panels)
+    window.undo.redo()
+    assert window.project.pattern == placed
+
+
+def test_the_place_dock_puts_the_selected_panel_at_the_chosen_point(window, qtbot, tmp_path):
+    window.set_project(_drawn(G.poncho()))
+    window.place_dock.show()
+    window.place_dock.raise_()
+    qtbot.waitUntil(lambda: window.placement.points.count() > 20, timeout=TIMEOUT)
+    window.canvas.select_panel("panel 2")
+    window.placement.choose("back_chest")
+    window.placement.inside.setChecked(False)
+    window.placement.place.click()
+    p = window.project.pattern.panel("panel 2")
+    assert p.translation[2] < 0 and p.wrap is not None and p.wrap.radius > 0
+    assert abs(p.rotation[1]) == pytest.approx(180.0, abs=1e-6) or abs(p.rotation[0]) == pytest.approx(180.0)
+    window.placement.inside.setChecked(True)
+    window.placement.wrap.setChecked(False)
+    window.placement.place.click()
+    q = window.project.pattern.panel("panel 2")
+    assert q.wrap is None and q.translation != p.translation
+    save_project(tmp_path / "placed.dgs", window.project)
+    assert load_project(tmp_path / "placed.dgs").pattern == window.project.pattern  # saved with the project
+    window.undo.undo()
+    assert window.project.pattern.panel("panel 2") == p
+
+
+def test_suggested_seams_are_sewn_when_accepted(window):
+    dress = T.make("dress")
+    window.set_project(_drawn(replace(dress, seams=())))
+    assert window.suggest_seams_dialog(accept=False) == [] and window.project.pattern.seams == ()
+    sewn = window.suggest_seams_dialog(accept=True)
+    assert sewn and window.project.pattern.seams == tuple(sewn)
+    truth = {frozenset([(s.panel_a, s.edge_a), (s.panel_b, s.edge_b)]) for s in dress.seams}
+    got = {frozenset([(s.panel_a, s.edge_a), (s.panel_b, s.edge_b)]) for s in sewn}
+    assert truth <= got
+    window.undo.undo()
+    assert window.project.pattern.seams == ()
+
+
+def test_the_arrangement_is_shown_in_3d_and_each_drape_checked(window, qtbot):
+    window.set_project(_drawn(G.tube_skirt()))
+    with qtbot.waitSignal(window.arrangement_shown, timeout=TIMEOUT) as shown:
+        window.placement.show_arrangement.setChecked(True)
+    before = shown.args[0].verts_v3.copy()
+    with qtbot.waitSignal(window.arrangement_shown, timeout=TIMEOUT) as shown:
+        window.arrange_all()
+    after = shown.args[0].verts_v3
+    assert before.shape == after.shape and not np.allclose(before, after)  # the 3D view follows the edit
+    assert np.linalg.norm(after[:, [0, 2]], axis=1).max() < 0.5  # round the body, metres
+    window.placement.show_arrangement.setChecked(False)
+    with qtbot.waitSignal(window.plausibility_checked, timeout=TIMEOUT) as checked:
+        window.request_drape()
+    report = checked.args[0]
+    assert report.area_ratio and np.isfinite(report.inside_body)
+    assert ("implausible" in window.plausibility_label.text()) == (not report.plausible)
