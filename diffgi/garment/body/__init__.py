@@ -23,7 +23,7 @@ def mannequin(body: Body = Body(), kind: str = "realistic", segments: int = 48) 
 
     Args:
         body: measurements in cm and the arm angle.
-        kind: ``"realistic"`` (GarmentCode's average body deformed to the measurements, about 1.5 s the first
+        kind: ``"realistic"`` (GarmentCode's average body deformed to the measurements, 2-3 s the first
             time for a body, then kept) or ``"dress_form"`` (cylinders and hulls, manifold3d).
         segments: circular resolution of the dress form (unused by the realistic body).
 

@@ -15,7 +15,7 @@ The deformation keeps the body's shape and moves its landmarks (:mod:`.landmarks
   arm length; a weight diffused from the arm labels over the mesh blends the arm's motion into the torso's, so the
   surface stays continuous at the armpits.
 
-The result is measured again and the factors corrected (three rounds), so the measurements of the deformed mesh
+The result is measured again and the factors corrected (four rounds), so the measurements of the deformed mesh
 meet the request to a few millimetres (``benchmarks/bench_body.py`` gives the figures over sampled bodies).
 """
 
@@ -31,7 +31,7 @@ from diffgi.garment.templates import Body
 from diffgi.mesh import UVMesh
 from diffgi.paths import resources_dir
 
-ROUNDS = 3  # measure-and-correct rounds of the deformation
+ROUNDS = 4  # measure-and-correct rounds of the deformation
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,7 @@ def average_measurements() -> Body:
 
 
 def deformed_body(body: Body = Body()) -> SegmentedBody:
-    """The average body deformed to ``body``'s measurements (see the module docstring); about 2 s, kept for the
+    """The average body deformed to ``body``'s measurements (see the module docstring); 2-3 s, kept for the
     last 8 bodies asked for.
 
     Raises:
