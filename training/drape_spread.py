@@ -58,14 +58,13 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
         ValueError: a negative jitter.
         DrapeError: the simulation failed.
     """
-    from diffgi.garment import templates
     from diffgi.garment.body import mannequin
     from diffgi.garment.drape import cloth_mesh, drape
-    from training.make_dataset import drape_settings
+    from training.make_dataset import drape_settings, sampled_garment
 
     if not jitter_m >= 0:
         raise ValueError(f"the jitter must be >= 0 metres, got {jitter_m}")
-    _, body, _, pattern = templates.sample(seed=int(entry["seed"]))
+    _, body, _, pattern = sampled_garment(int(entry["seed"]))
     settings = drape_settings(coarse)
     start = cloth_mesh(pattern, settings).xyz_v3
     start = start + np.random.default_rng(seed).normal(scale=jitter_m, size=start.shape)

@@ -60,11 +60,19 @@ def drape_settings(coarse: bool):
     return DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60) if coarse else DrapeSettings()
 
 
+def sampled_garment(gseed: int):
+    """``(family, body, design, pattern)`` of the garment of seed ``gseed``, its pattern auto-arranged on the
+    realistic mannequin of its body (what the dataset drapes)."""
+    from diffgi.garment import templates
+    from diffgi.garment.arrange.auto import auto_arrange
+
+    family, body, design, pattern = templates.sample(seed=gseed)
+    return family, body, design, auto_arrange(pattern, body, reset=True).pattern
+
+
 def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     """Make garment ``index`` (in a worker process); returns its manifest entry."""
     index, seed, out, coarse, resolution = job
-    from diffgi.garment import templates
-    from diffgi.garment.arrange.auto import auto_arrange
     from diffgi.garment.body import mannequin
     from diffgi.garment.drape import DrapeError, drape
     from diffgi.garment.quality import plausibility
@@ -75,14 +83,13 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     gseed = garment_seed(seed, index)
     folder = Path(out) / "garments" / f"g{index:06d}"
     entry = {"index": index, "seed": gseed, "split": split_of(gseed)}
-    family, body, design, pattern = templates.sample(seed=gseed)
+    family, body, design, pattern = sampled_garment(gseed)
     entry["family"] = family
     if all((folder / f).is_file() for f in FILES):
         entry["status"] = "done"
         return entry
     settings = drape_settings(coarse)
     t0 = time.perf_counter()
-    pattern = auto_arrange(pattern, body, reset=True).pattern
     mannequin_mesh = mannequin(body)
     try:
         result = drape(pattern, mannequin_mesh, settings)

@@ -29,6 +29,7 @@ from diffgi.garment.templates import Body
 
 LIFT_CM = 8.0  # upper-body pieces start this far above their place (as the templates do)
 SLEEVE_LIFT_CM = 3.0
+LOWER_START_CM = (0.0, 8.0, 16.0, 24.0)  # a skirt's or leg's top: this far below the waist (+1 cm), tried in turn
 SWEEPS = 3
 SEAM_SAMPLES = 7
 MAX_WRAP_DEG = 65.0  # a bodice piece wraps at most this far either side of its point (wider: a wider cylinder),
@@ -86,16 +87,20 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
         p = pts[f"{face}_{level}"]
         half = role.side or role.part == "leg"  # anchored at its centre line, it wraps one way only
         reach = float(hi[0] - lo[0]) * (1.0 if half else 0.5)
-        limit = {"bodice": MAX_WRAP_DEG, "skirt": MAX_SKIRT_WRAP_DEG}.get(role.part)
+        # a whole-width piece wider than its cylinder allows gets a wider one (a half piece reaches only one side)
+        limit = None if half else {"bodice": MAX_WRAP_DEG, "skirt": MAX_SKIRT_WRAP_DEG}.get(role.part)
         radius = max(p.radius, reach / np.radians(limit)) if limit else p.radius
+        # a skirt or a leg may start below the waist: where the bodice it is sewn to ends (a long bodice)
+        tops = (top_y,) if role.part == "bodice" else tuple(top_y - d for d in LOWER_START_CM)
         for up in ((0.0, 1.0), (0.0, -1.0)):
             top = hi[1] if up[1] > 0 else lo[1]
-            shift = top_y - float(p.position[1])
             xs = (lo[0], hi[0]) if half else (cx,)
-            for x in xs:
-                anchor = (float(x), float(top))
-                for inside in (False, True):
-                    add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift, radius=radius)
+            for y in tops:
+                shift = y - float(p.position[1])
+                for x in xs:
+                    anchor = (float(x), float(top))
+                    for inside in (False, True):
+                        add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift, radius=radius)
     elif role.part in ("sleeve", "cuff"):
         faces = [role.face] if role.face else ["front", "back"]
         for side in sides:
@@ -128,6 +133,28 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
         sided = [(n, c) for n, c in out if sign * float(c.positions(o[::8])[:, 0].mean()) > 0]
         out = sided or out
     return out
+
+
+def _seam_order(pattern: Pattern, seams) -> list[str]:
+    """The panels in the order they are placed: the largest first, then breadth-first along the seams (larger
+    neighbours first); panels sewn to nothing placed already start again from the largest left."""
+    area = {p.name: float(np.ptp(p.outline(), axis=0).prod()) for p in pattern.panels}
+    nbrs: dict[str, set[str]] = {n: set() for n in area}
+    for s in seams:
+        nbrs[s.panel_a].add(s.panel_b)
+        nbrs[s.panel_b].add(s.panel_a)
+    order: list[str] = []
+    left = sorted(area, key=lambda n: -area[n])
+    while left:
+        queue = [left[0]]
+        while queue:
+            n = queue.pop(0)
+            if n in order:
+                continue
+            order.append(n)
+            queue += sorted((m for m in nbrs[n] if m not in order), key=lambda m: -area[m])
+        left = [n for n in left if n not in order]
+    return order
 
 
 def _kept(panel: Panel) -> Placement:
@@ -200,8 +227,9 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
                 total += float(np.linalg.norm(ends[(j, "a")][ia] - ends[(j, "b")][ib], axis=1).mean())
         return total
 
-    # largest first; in the first sweep a panel is fitted to the panels placed before it only
-    order = sorted(names, key=lambda n: -float(np.ptp(pattern.panel(n).outline(), axis=0).prod()))
+    # largest first, then outwards along the seams (each panel fitted, in the first sweep, to the panels placed
+    # before it only: so a sewn pair is placed together, not each alone into two halves of a compromise)
+    order = _seam_order(pattern, seams)
     for sweep in range(SWEEPS):
         changed = False
         for n in order:
