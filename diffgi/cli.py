@@ -12,8 +12,9 @@
 ``drape`` reads a native pattern, a GarmentCode specification or a DXF-AAMA
 file (told apart by content) and drapes it with the shipped weights (or
 ``--weights``), or with ``--physics`` by the Newton cloth engine from its
-arrangement on the mannequin; either way it prints the drape's plausibility
-report. ``arrange`` writes the pattern with a placement for every panel
+arrangement on the mannequin (GarmentCode and NeurIPS'21 specifications on
+GarmentCode's average body, which they were drafted on); either way it prints
+the drape's plausibility report. ``arrange`` writes the pattern with a placement for every panel
 (panels placed in the file keep theirs unless ``--reset``); ``generate`` makes a garment from a family name or a
 front-view normal map.
 
@@ -141,8 +142,9 @@ def _drape_physics(args: argparse.Namespace, pattern) -> int:
     from diffgi.garment.quality import plausibility
     from diffgi.obj_io import write_obj
 
-    arranged = auto_arrange(pattern, reset=args.reset).pattern
-    body = mannequin()
+    measurements = _body_for(args.pattern)
+    arranged = auto_arrange(pattern, measurements, reset=args.reset).pattern
+    body = mannequin(measurements)
     with tqdm(total=100, desc=f"drape {args.pattern.name}", unit="%", leave=False) as bar:
         def progress(f: float) -> None:
             bar.update(round(100 * f) - bar.n)
@@ -157,6 +159,19 @@ def _drape_physics(args: argparse.Namespace, pattern) -> int:
     return 0
 
 
+def _body_for(path: Path):
+    """The body a pattern file was drafted on: GarmentCode's average body for its specifications (their placements
+    were made for it), ``Body()`` otherwise."""
+    from diffgi.garment.io import sniff
+    from diffgi.garment.templates import Body
+
+    if sniff(path) in ("garmentcode", "neurips21"):
+        from diffgi.garment.body import average_measurements
+
+        return average_measurements()
+    return Body()
+
+
 def _arrange(args: argparse.Namespace) -> int:
     from diffgi.garment.arrange.auto import auto_arrange
     from diffgi.garment.io import load_any
@@ -167,7 +182,7 @@ def _arrange(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     pattern = load_any(args.pattern, args.size)
     t = time.perf_counter()
-    arranged = auto_arrange(pattern, reset=args.reset)
+    arranged = auto_arrange(pattern, _body_for(args.pattern), reset=args.reset)
     ms = (time.perf_counter() - t) * 1e3
     save_pattern(args.out, arranged.pattern)
     for name in arranged.pattern.panel_names:

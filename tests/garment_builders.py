@@ -1,7 +1,7 @@
 """Garments beyond the five templates, built as a designer would draw them, without placements (cm).
 
 - :func:`tube_skirt`: two rectangles named "panel 1" and "panel 2", sewn up both sides;
-- :func:`poncho`: two rectangles sewn at the shoulders, a neck opening between;
+- :func:`poncho`: two rectangles sewn at the shoulders, a neck opening between (wide enough for the head);
 - :func:`hoodie`: the tee with a hood of two halves sewn to its neckline;
 - :func:`jumpsuit`: 12 panels, the dress bodice with the tee's sleeves, the trousers sewn to its waist and a hood.
 
@@ -33,8 +33,9 @@ def tube_skirt(body: T.Body = T.Body()) -> Pattern:
 
 
 def poncho() -> Pattern:
-    """Two 80 x 70 cm rectangles sewn along the top on both sides of a 24 cm neck opening."""
-    pts = ((0.0, 0.0), (80.0, 0.0), (80.0, 70.0), (52.0, 70.0), (28.0, 70.0), (0.0, 70.0))
+    """Two 80 x 70 cm rectangles sewn along the top on both sides of a 32 cm neck opening (a slit's 64 cm round
+    passes a head of about 57 cm)."""
+    pts = ((0.0, 0.0), (80.0, 0.0), (80.0, 70.0), (56.0, 70.0), (24.0, 70.0), (0.0, 70.0))
     a, b = Panel("panel 1", pts, (Edge(),) * 6), Panel("panel 2", pts, (Edge(),) * 6)
     return Pattern("poncho", (a, b), (Seam("panel 1", 2, "panel 2", 4), Seam("panel 1", 4, "panel 2", 2)))
 
