@@ -66,7 +66,8 @@ def test_the_wheel_installs_and_drapes_with_the_shipped_weights(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     for part in ("resources/weights/vae/model.safetensors", "resources/weights/drape/pipeline.json",
                  "resources/weights/label/generator/model.safetensors", "resources/examples/patterns/tee.json",
-                 "resources/body/default_body.obj", "resources/body/mean_all.npz", "applications/diffgi-studio.desktop"):
+                 "resources/body/default_body.obj", "resources/body/mean_all.npz",
+                 "applications/diffgi-studio.desktop"):
         assert any(n.endswith(part) for n in names), part
     # a fresh environment that borrows the heavy dependencies (torch, Qt...) of the interpreter running the tests,
     # whatever it is (a system Python, a venv, a conda environment), but not diffgi itself

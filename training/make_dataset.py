@@ -75,9 +75,9 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     index, seed, out, coarse, resolution = job
     from diffgi.garment.body import mannequin
     from diffgi.garment.drape import DrapeError, drape
-    from diffgi.garment.quality import plausibility
     from diffgi.garment.drape_gi import drape_to_gi
     from diffgi.garment.io.native import save_pattern
+    from diffgi.garment.quality import plausibility
     from diffgi.obj_io import write_obj
 
     gseed = garment_seed(seed, index)

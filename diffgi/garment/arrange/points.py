@@ -126,8 +126,7 @@ def arrangement_points(body: SegmentedBody, clearance: float = CLEARANCE_CM) -> 
             b.add(f"{side}_{level}", f"{side.capitalize()} {level}", c, up, [0.0, 0.0, z], r)
     c, r = b.ring(lm.waist_y)
     b.add("waist", "Waist (bands)", c, up, [0.0, 0.0, 1.0], r)
-    shoulder_y = float(lm.shoulder[:, 1].mean())
-    neck_y = float(lm.shoulder[:, 1].mean()) + 0.03  # metres
+    neck_y = float(lm.shoulder[:, 1].mean()) + 0.06  # metres: the neck's base, above the trapezius
     c, r = b.ring(neck_y)
     b.add("neck_front", "Neck, front", c, up, [0.0, 0.0, 1.0], r)
     b.add("neck_back", "Neck, back", c, up, [0.0, 0.0, -1.0], r)

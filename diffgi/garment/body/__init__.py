@@ -37,5 +37,5 @@ def mannequin(body: Body = Body(), kind: str = "realistic", segments: int = 48) 
     raise ValueError(f"unknown mannequin {kind!r}; choose one of {', '.join(KINDS)}")
 
 
-__all__ = ["DEPTH_RATIO", "KINDS", "SegmentedBody", "average_body", "average_measurements", "deformed_body", "dress_form",
-           "ellipse_circumference", "mannequin", "save_body", "semi_axes", "torso_circumference"]
+__all__ = ["DEPTH_RATIO", "KINDS", "SegmentedBody", "average_body", "average_measurements", "deformed_body",
+           "dress_form", "ellipse_circumference", "mannequin", "save_body", "semi_axes", "torso_circumference"]

@@ -12,20 +12,10 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pyvistaqt")
 
-from helpers import studio_window, tiny_drape_pipeline  # noqa: E402
-
 from app.model.project import Project, load_project, save_project  # noqa: E402
 from diffgi.garment import templates as T  # noqa: E402
 
 TIMEOUT = 60_000
-
-
-@pytest.fixture
-def window(qtbot, tmp_path, monkeypatch):
-    pipe = tiny_drape_pipeline()
-    w = studio_window(qtbot, tmp_path, monkeypatch, lambda: pipe, isolate=False)
-    yield w
-    w.close()
 
 
 def _drawn(pattern) -> Project:

@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pyvistaqt")
 
-from helpers import REPO, studio_window, tiny_drape_pipeline  # noqa: E402
+from helpers import REPO  # noqa: E402
 
 sys.path.insert(0, str(REPO / "tests" / "diffgi" / "garment"))
 import dxf_corpus  # noqa: E402
@@ -22,14 +22,6 @@ import dxf_corpus  # noqa: E402
 def graded(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("corpus")
     return dxf_corpus.build(folder)["graded_blocks"][0]
-
-
-@pytest.fixture
-def window(qtbot, tmp_path, monkeypatch):
-    pipe = tiny_drape_pipeline()
-    w = studio_window(qtbot, tmp_path, monkeypatch, lambda: pipe, isolate=False)
-    yield w
-    w.close()
 
 
 def _scene_size_cm(w, name: str) -> np.ndarray:
