@@ -1,7 +1,7 @@
 """Pure arrangement edits of a :class:`~app.model.project.Project`: place one panel at an arrangement point,
 arrange every panel, sew suggested seams. Each returns a new project (undoable through the window's commands).
 
-The body is the project's: its template's measurements, or ``Body()`` for drawn and imported patterns.
+The body is the project's (:attr:`~app.model.project.Project.body_measurements`).
 """
 
 from __future__ import annotations
@@ -13,12 +13,11 @@ from diffgi.garment.arrange.auto import auto_arrange, body_points
 from diffgi.garment.arrange.place import place
 from diffgi.garment.arrange.seam_suggest import SeamSuggestion, suggest_seams
 from diffgi.garment.pattern import Seam
-from diffgi.garment.templates import Body
 
 
 def project_body(project: Project) -> Body:
     """The body the project's garment is made for."""
-    return project.template.body if project.template is not None else Body()
+    return project.body_measurements
 
 
 def point_labels(project: Project) -> dict[str, str]:

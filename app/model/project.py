@@ -50,6 +50,9 @@ class Project:
         wrong_side: names of panels cut with the fabric's wrong side out (a cutting
             instruction shown in the panel list and added to the labels of exported
             patterns; the drape is the same).
+        body: the measurements of the body the garment is made for, when not its template's
+            (an imported GarmentCode file: the average body it was drafted on); ``None``: the
+            template's, or ``Body()``. See :attr:`body_measurements`.
     """
 
     pattern: Pattern
@@ -58,6 +61,14 @@ class Project:
     template: Template | None = None
     seed: int = 0
     wrong_side: frozenset[str] = frozenset()
+    body: Body | None = None
+
+    @property
+    def body_measurements(self) -> Body:
+        """The body the garment is made for: :attr:`body`, else the template's, else ``Body()``."""
+        if self.body is not None:
+            return self.body
+        return self.template.body if self.template is not None else Body()
 
     def __post_init__(self) -> None:
         missing = [n for n in self.pattern.panel_names if n not in self.offsets]
@@ -66,7 +77,7 @@ class Project:
 
     def __hash__(self) -> int:  # offsets is a dict: hash by identity of the parts that matter
         return hash((self.pattern, tuple(sorted(self.offsets.items())), self.symmetric, self.template, self.seed,
-                     self.wrong_side))
+                     self.wrong_side, self.body))
 
     def with_pattern(self, pattern: Pattern, **changes) -> Project:
         """This project with another pattern (offsets of renamed or removed panels dropped, new ones placed)."""
@@ -112,6 +123,7 @@ def project_to_dict(project: Project) -> dict:
         "template": None if t is None else {"family": t.family, "body": asdict(t.body), "design": asdict(t.design)},
         "seed": project.seed,
         "wrong_side": sorted(project.wrong_side),
+        **({"body": asdict(project.body)} if project.body is not None else {}),
     }
 
 
@@ -182,7 +194,9 @@ def project_from_dict(d: dict, source: str = "project") -> Project:
         seed = d.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
             raise ValueError(f"seed must be a whole number in 0..2**63 - 1, got {show(seed)}")
-        return Project(pattern, offsets, names["symmetric"], template, seed, names["wrong_side"])
+        body = d.get("body")
+        body = None if body is None else _dataclass(Body, body, "body")
+        return Project(pattern, offsets, names["symmetric"], template, seed, names["wrong_side"], body)
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ValueError(f"{source}: malformed project ({exc})") from exc
 

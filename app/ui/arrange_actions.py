@@ -8,6 +8,7 @@ from PySide6.QtWidgets import QDialog, QDockWidget, QLabel
 
 from app.model import arrange_edits
 from app.ui.arrange import PlacementPanel, SeamSuggestionDialog
+from diffgi.garment.templates import Body
 
 
 class ArrangeActions:
@@ -86,6 +87,14 @@ class ArrangeActions:
             self.viewport.show_garment(self.last_result.mesh, self.last_result.mesh.group_names)
 
     def _after_apply(self) -> None:
+        body = self.project.body_measurements
+        if body != getattr(self, "_viewport_body", Body()):  # the mannequin the garment is made for
+            from diffgi.garment.body import mannequin
+
+            self.viewport.set_body(mannequin(body))
+            self._viewport_body = body
+            if self.place_dock.isVisible():
+                self._fill_points()
         if self._show_arrangement:
             self._draw_arrangement()
 

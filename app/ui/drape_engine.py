@@ -23,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from diffgi.garment.pattern import Pattern
+from diffgi.garment.templates import Body
 
 DRAPE_NICE = 10  # the drape process's niceness above the GUI's where the idle class is not available (POSIX)
 PREVIEW_ENSEMBLE = 1  # samples in a preview drape (the full drape averages the pipeline's config.ensemble)
@@ -98,6 +99,8 @@ class DrapeRequest:
             (:meth:`DrapeEngine.drape`) it is ``True`` only when a preview was made: a pipeline that
             averages no more samples than a preview (or a request that changed nothing) gives its full
             drape at once.
+        body: the measurements of the mannequin the garment is kept outside of (``None``: the
+            pipeline's own body); a new body makes a full drape.
     """
 
     id: int
@@ -107,6 +110,7 @@ class DrapeRequest:
     collide: bool = True
     local: bool = False
     preview: bool = False
+    body: Body | None = None
 
 
 def default_factory():
@@ -162,6 +166,7 @@ class DrapeEngine:
         self.pipeline = None
         self._last_result = None
         self._last_key = None  # (pattern draped, seed, collide) of the last result
+        self._body = None  # the measurements of the pipeline's mannequin, when a request set it
 
     def load(self) -> tuple[object, bool]:
         """The pipeline and whether this call made it.
@@ -199,6 +204,11 @@ class DrapeEngine:
         from diffgi.pipeline import Edit
 
         pipeline, _ = self.load()
+        if request.body is not None and request.body != self._body:
+            from diffgi.garment.body import mannequin
+
+            pipeline.body = mannequin(request.body)
+            self._body, self._last_result, self._last_key = request.body, None, None  # a new body: a full drape
         pattern, skipped = request.pattern.without_problems()
         if not pattern.panels:
             raise ValueError(nothing_left(request.pattern, skipped))

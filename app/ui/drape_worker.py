@@ -258,12 +258,14 @@ class DrapeService(QObject):
 
     # -- GUI side --------------------------------------------------------------------------------------------
     def submit(self, pattern: Pattern, seed: int = 0, edit_panels: tuple[str, ...] | list[str] | None = None,
-               collide: bool = True, local: bool = False) -> int:
+               collide: bool = True, local: bool = False, body=None) -> int:
         """Make ``pattern`` the one pending request and return its id; never blocks.
 
         A pending request that the worker has not started yet is dropped (counted in
         :attr:`superseded`); a request in progress is not interrupted, but a request whose preview is
         in progress or shown gets no full drape (it is counted in :attr:`superseded` instead).
+
+        ``body`` (a :class:`~diffgi.garment.templates.Body`) is the mannequin the drape is kept outside of.
 
         Raises:
             RuntimeError: after :meth:`shutdown`.
@@ -273,7 +275,7 @@ class DrapeService(QObject):
             if self._stopping:
                 raise RuntimeError("the drape service is shut down")
             request = DrapeRequest(self._next_id, pattern, int(seed), panels, bool(collide), bool(local),
-                                   self.preview)
+                                   self.preview, body)
             self._next_id += 1
             self._submitted += 1
             if self._pending is not None:

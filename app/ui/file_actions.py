@@ -30,6 +30,16 @@ def empty_project() -> Project:
     return Project(Pattern("untitled", ()))
 
 
+def _drafted_on(kind: str):
+    """The body a pattern format's placements were made for: GarmentCode's average body for its specifications,
+    ``None`` (the default body) otherwise."""
+    if kind in ("garmentcode", "neurips21"):
+        from diffgi.garment.body import average_measurements
+
+        return average_measurements()
+    return None
+
+
 class FileActions:
     """New, open, save, export, recent files and autosave (a mixin of the main window)."""
 
@@ -75,7 +85,7 @@ class FileActions:
                         return False
                     if size != got.size:
                         got = import_pattern(path, size)
-                project, kind = Project(got.pattern), got.format
+                project, kind = Project(got.pattern, body=_drafted_on(got.format)), got.format
         except (ValueError, FileNotFoundError, OSError) as exc:
             self._error("Cannot open", str(exc))
             return False

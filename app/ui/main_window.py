@@ -305,7 +305,8 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
                 self._on_drape_failed(None, "nothing to drape: " + "; ".join(f"panel '{n}' {q}"
                                                                               for n, q in skipped.items()))
             return None
-        return self.drapes.submit(self.project.pattern, seed=self.project.seed, local=True)
+        return self.drapes.submit(self.project.pattern, seed=self.project.seed, local=True,
+                                  body=self.project.body_measurements)
 
     def _on_preview(self, request, result) -> None:
         self.preview_result = result

@@ -4,6 +4,7 @@ plausibility check of each drape; every edit undoable and saved."""
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import garment_builders as G
 import numpy as np
@@ -90,3 +91,22 @@ def test_the_arrangement_is_shown_in_3d_and_each_drape_checked(window, qtbot):
     report = checked.args[0]
     assert report.area_ratio and np.isfinite(report.inside_body)
     assert ("implausible" in window.plausibility_label.text()) == (not report.plausible)
+
+
+def test_the_mannequin_is_the_projects_body(window, qtbot, tmp_path):
+    from app.model.project import from_template
+    from diffgi.garment.body import average_measurements
+
+    tall = T.Body(height=186, inseam=86)
+    with qtbot.waitSignal(window.drape_done, timeout=TIMEOUT) as done:
+        window.set_project(from_template("skirt", tall))
+    assert np.ptp(window.viewport.body.verts_v3[:, 1]) == pytest.approx(1.86, abs=0.005)
+    hem = done.args[0].mesh.verts_v3[:, 1].max()
+    assert hem > tall.waist_height / 100 - 0.25  # hangs from the tall body's waist
+    fixtures = Path(__file__).resolve().parents[3].parent / "shared" / "fixtures" / "garmentcode"
+    if fixtures.is_dir():
+        assert window.open_path(fixtures / "shirt_mean_specification.json")
+        assert window.project.body == average_measurements()
+        assert np.ptp(window.viewport.body.verts_v3[:, 1]) == pytest.approx(1.72, abs=0.005)
+        save_project(tmp_path / "gc.dgs", window.project)
+        assert load_project(tmp_path / "gc.dgs").body == average_measurements()
