@@ -13,6 +13,7 @@ from diffgi.garment.arrange.auto import auto_arrange, body_points
 from diffgi.garment.arrange.place import place
 from diffgi.garment.arrange.seam_suggest import SeamSuggestion, suggest_seams
 from diffgi.garment.pattern import Seam
+from diffgi.garment.templates import Body
 
 
 def project_body(project: Project) -> Body:
