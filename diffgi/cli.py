@@ -113,15 +113,16 @@ def _report(result, out: Path) -> str:
 
 
 def _drape(args: argparse.Namespace) -> int:
-    from diffgi.garment.io import load_any
+    from diffgi.garment.io import read_any
     from diffgi.garment.quality import plausibility
     from diffgi.obj_io import write_obj
     from diffgi.pipeline import DrapePipeline
 
     _check_obj(args.out)
-    pattern = load_any(args.pattern, args.size)
+    got = read_any(args.pattern, args.size)
+    pattern = got.pattern
     if args.physics:
-        return _drape_physics(args, pattern)
+        return _drape_physics(args, pattern, _body_for(got.format))
     pipe = DrapePipeline.from_pretrained(args.weights)
     result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
                   weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
@@ -129,11 +130,11 @@ def _drape(args: argparse.Namespace) -> int:
     if args.gi is not None:
         result.gi.save(args.gi)
     print(f"{args.pattern.name}: " + _report(result, args.out))
-    print("\n".join("  " + line for line in plausibility(result.mesh, pipe.body).lines()))
+    print("\n".join("  " + line for line in plausibility(result.mesh, collider=pipe.collider).lines()))
     return 0
 
 
-def _drape_physics(args: argparse.Namespace, pattern) -> int:
+def _drape_physics(args: argparse.Namespace, pattern, measurements) -> int:
     from tqdm import tqdm
 
     from diffgi.garment.arrange.auto import auto_arrange
@@ -142,7 +143,6 @@ def _drape_physics(args: argparse.Namespace, pattern) -> int:
     from diffgi.garment.quality import plausibility
     from diffgi.obj_io import write_obj
 
-    measurements = _body_for(args.pattern)
     arranged = auto_arrange(pattern, measurements, reset=args.reset).pattern
     body = mannequin(measurements)
     with tqdm(total=100, desc=f"drape {args.pattern.name}", unit="%", leave=False) as bar:
@@ -159,30 +159,26 @@ def _drape_physics(args: argparse.Namespace, pattern) -> int:
     return 0
 
 
-def _body_for(path: Path):
-    """The body a pattern file was drafted on: GarmentCode's average body for its specifications (their placements
-    were made for it), ``Body()`` otherwise."""
-    from diffgi.garment.io import sniff
+def _body_for(kind: str):
+    """The body to arrange and drape a pattern of format ``kind`` on (:func:`diffgi.garment.body.drafted_on`)."""
+    from diffgi.garment.body import drafted_on
     from diffgi.garment.templates import Body
 
-    if sniff(path) in ("garmentcode", "neurips21"):
-        from diffgi.garment.body import average_measurements
-
-        return average_measurements()
-    return Body()
+    return drafted_on(kind) or Body()
 
 
 def _arrange(args: argparse.Namespace) -> int:
     from diffgi.garment.arrange.auto import auto_arrange
-    from diffgi.garment.io import load_any
+    from diffgi.garment.io import read_any
     from diffgi.garment.io.native import save_pattern
 
     if args.out.suffix.lower() != ".json":
         raise ValueError(f"{args.out}: give a .json output file (a native pattern)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    pattern = load_any(args.pattern, args.size)
+    got = read_any(args.pattern, args.size)
+    pattern = got.pattern
     t = time.perf_counter()
-    arranged = auto_arrange(pattern, _body_for(args.pattern), reset=args.reset)
+    arranged = auto_arrange(pattern, _body_for(got.format), reset=args.reset)
     ms = (time.perf_counter() - t) * 1e3
     save_pattern(args.out, arranged.pattern)
     for name in arranged.pattern.panel_names:

@@ -19,17 +19,19 @@ def mutation_ops(keys: list[str], leaves: st.SearchStrategy) -> st.SearchStrateg
                     max_size=2)
 
 
-def _nodes(d, path=()):
+def nodes(d, path=()):
+    """``(path, value)`` of every node of a JSON tree, the root first, depth first."""
     yield path, d
     if isinstance(d, dict):
         for k, v in d.items():
-            yield from _nodes(v, (*path, k))
+            yield from nodes(v, (*path, k))
     elif isinstance(d, list):
         for i, v in enumerate(d):
-            yield from _nodes(v, (*path, i))
+            yield from nodes(v, (*path, i))
 
 
-def _is_number(x) -> bool:
+def is_number(x) -> bool:
+    """A JSON number (not a bool)."""
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
@@ -42,9 +44,9 @@ def _pick(d, rng: random.Random, numbers: bool = False):
         entries = list(node.items()) if isinstance(node, dict) else list(enumerate(node)) if isinstance(
             node, list) else []
         if numbers:
-            entries = [(k, v) for k, v in entries if any(_is_number(n) for _, n in _nodes(v))]
+            entries = [(k, v) for k, v in entries if any(is_number(n) for _, n in nodes(v))]
         if not entries or (path and not numbers and rng.random() < 1 / 3):
-            return (path, node) if path and (_is_number(node) or not numbers) else None
+            return (path, node) if path and (is_number(node) or not numbers) else None
         key, node = rng.choice(entries)
         path = (*path, key)
 

@@ -27,6 +27,7 @@ class ArrangeActions:
         self._points_body = None
         self._show_arrangement = False
         self._collider = None
+        self._viewport_body = Body()  # the measurements of the mannequin in the 3D view
         self.plausibility_label = QLabel("")
         self.statusBar().addWidget(self.plausibility_label)
         dock.visibilityChanged.connect(lambda shown: shown and self._fill_points())
@@ -88,7 +89,7 @@ class ArrangeActions:
 
     def _after_apply(self) -> None:
         body = self.project.body_measurements
-        if body != getattr(self, "_viewport_body", Body()):  # the mannequin the garment is made for
+        if body != self._viewport_body:  # the mannequin the garment is made for
             from diffgi.garment.body import mannequin
 
             self.viewport.set_body(mannequin(body))

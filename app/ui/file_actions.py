@@ -17,6 +17,7 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from app.model import files
 from app.model.project import SUFFIX, Project, from_template, import_pattern, load_project, save_project, sniff_project
+from diffgi.garment.body import drafted_on
 from diffgi.garment.pattern import Pattern
 
 RECENT_MAX = 8
@@ -28,16 +29,6 @@ OPEN_FILTER = "Patterns (*.dgs *.json *.dxf);;DiffGI Studio project (*.dgs);;Gar
 def empty_project() -> Project:
     """A project with no panels."""
     return Project(Pattern("untitled", ()))
-
-
-def _drafted_on(kind: str):
-    """The body a pattern format's placements were made for: GarmentCode's average body for its specifications,
-    ``None`` (the default body) otherwise."""
-    if kind in ("garmentcode", "neurips21"):
-        from diffgi.garment.body import average_measurements
-
-        return average_measurements()
-    return None
 
 
 class FileActions:
@@ -85,7 +76,7 @@ class FileActions:
                         return False
                     if size != got.size:
                         got = import_pattern(path, size)
-                project, kind = Project(got.pattern, body=_drafted_on(got.format)), got.format
+                project, kind = Project(got.pattern, body=drafted_on(got.format)), got.format
         except (ValueError, FileNotFoundError, OSError) as exc:
             self._error("Cannot open", str(exc))
             return False

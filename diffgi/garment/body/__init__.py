@@ -11,7 +11,7 @@ from diffgi.garment.body.dress_form import (
     semi_axes,
     torso_circumference,
 )
-from diffgi.garment.body.scan import SegmentedBody, average_body, average_measurements, deformed_body
+from diffgi.garment.body.scan import SegmentedBody, average_body, average_measurements, deformed_body, drafted_on
 from diffgi.garment.templates import Body
 from diffgi.mesh import UVMesh
 
@@ -38,4 +38,5 @@ def mannequin(body: Body = Body(), kind: str = "realistic", segments: int = 48) 
 
 
 __all__ = ["DEPTH_RATIO", "KINDS", "SegmentedBody", "average_body", "average_measurements", "deformed_body",
-           "dress_form", "ellipse_circumference", "mannequin", "save_body", "semi_axes", "torso_circumference"]
+           "drafted_on", "dress_form", "ellipse_circumference", "mannequin", "save_body", "semi_axes",
+           "torso_circumference"]

@@ -175,6 +175,13 @@ def average_measurements() -> Body:
     return Body(**{k: round(float(v), 2) for k, v in m.items()})
 
 
+def drafted_on(kind: str) -> Body | None:
+    """The body a pattern format's placements were made for: GarmentCode's average body for GarmentCode and
+    NeurIPS'21 specifications (``kind`` as :func:`diffgi.garment.io.sniff` names them), ``None`` (no particular
+    body) otherwise."""
+    return average_measurements() if kind in ("garmentcode", "neurips21") else None
+
+
 def deformed_body(body: Body = Body()) -> SegmentedBody:
     """The average body deformed to ``body``'s measurements (see the module docstring); 2-3 s, kept for the
     last 8 bodies asked for.

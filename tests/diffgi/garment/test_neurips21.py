@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from json_mutation import setter
+from json_mutation import is_number, nodes, setter
 
 from diffgi.garment import curves
 from diffgi.garment.io import garmentcode
@@ -392,27 +392,18 @@ JSON = st.recursive(
 ODD_NUMBERS = [0, -1, -50.0, 1e9, -1e308, 1e308, math.nan, math.inf, -math.inf, 10**400, 1e-300, 3.5, 7]
 
 
-def _paths(node, here=()):
-    yield here
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _paths(v, (*here, k))
-    elif isinstance(node, list):
-        for k, v in enumerate(node):
-            yield from _paths(v, (*here, k))
-
-
 @st.composite
 def mutated_tees(draw) -> dict:
     """The tee with 1 to 3 of: a node anywhere replaced by random JSON, a key or item deleted, a number made odd."""
     d = _raw()
     pick = random.Random(draw(st.integers(0, 2**63)))  # spreads the node choice over the tree's ~700 nodes
     for _ in range(draw(st.integers(1, 3))):
-        paths = list(_paths(d))[1:]
-        if not paths:
+        tree = list(nodes(d))[1:]
+        if not tree:
             break
+        paths = [p for p, _ in tree]
         how = draw(st.sampled_from(["replace", "delete", "number"]))
-        numbers = [p for p in paths if isinstance(_get(d, p), (int, float)) and not isinstance(_get(d, p), bool)]
+        numbers = [p for p, v in tree if is_number(v)]
         path = pick.choice(numbers if how == "number" and numbers else paths)
         parent = _get(d, path[:-1])
         if how == "number" and numbers:
