@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from diffgi.garment import templates as T
+from diffgi.garment.designs.hoods import with_hood
 from diffgi.garment.pattern import Edge, Panel, Pattern, Seam
 
 
@@ -40,28 +41,10 @@ def poncho() -> Pattern:
     return Pattern("poncho", (a, b), (Seam("panel 1", 2, "panel 2", 4), Seam("panel 1", 4, "panel 2", 2)))
 
 
-def _hood_half(name: str, front_neck: float, back_neck: float) -> Panel:
-    """A hood half seen from its side: the neck edge (front part, back part) along the bottom, the face opening at
-    ``x = 0``; edges 0 front neck, 1 back neck, 2 back of the head, 3 crown, 4 face opening."""
-    a, b, c = (0.0, 0.0), (front_neck, 0.0), (front_neck + back_neck, 0.0)
-    d, e = (front_neck + back_neck + 2.0, 28.0), (10.0, 38.0)
-    return Panel(name, (a, b, c, d, e), (Edge(), Edge(), Edge("quadratic", ((c[0] + 6.0, 14.0),)),
-                                          Edge("quadratic", ((d[0] - 2.0, 38.0),)), Edge()))
-
-
 def _hood(pattern: Pattern, front: str, back: str) -> Pattern:
     """``pattern`` with a two-piece hood sewn to the neck edges (edge 4) of ``front`` and ``back``."""
-    fn, bn = pattern.panel(front).edge_length(4), pattern.panel(back).edge_length(4)
-    left, right = _hood_half("hood_left", fn / 2, bn / 2), _hood_half("hood_right", fn / 2, bn / 2)
-    seams = (
-        Seam("hood_left", 2, "hood_right", 2, reverse=False), Seam("hood_left", 3, "hood_right", 3, reverse=False),
-        Seam("hood_left", 0, front, 4, True, (0.0, 1.0), (0.0, 0.5)),
-        Seam("hood_left", 1, back, 4, True, (0.0, 1.0), (0.5, 1.0)),
-        Seam("hood_right", 0, front, 4, False, (0.0, 1.0), (0.5, 1.0)),
-        Seam("hood_right", 1, back, 4, False, (0.0, 1.0), (0.0, 0.5)),
-    )
-    return replace(pattern, name=f"hooded {pattern.name}", panels=pattern.panels + (left, right),
-                   seams=pattern.seams + seams)
+    return replace(with_hood(pattern, ((front, 4, (0.0, 0.5)), (front, 4, (0.5, 1.0))), (back, 4)),
+                   name=f"hooded {pattern.name}")
 
 
 def hoodie(body: T.Body = T.Body()) -> Pattern:
@@ -69,15 +52,32 @@ def hoodie(body: T.Body = T.Body()) -> Pattern:
     return _unplaced(replace(_hood(T.make("tee", body), "front", "back"), name="hoodie"))
 
 
+def _lengthened(panel: Panel, cm: float) -> Panel:
+    """``panel`` with its hem (the points on its lowest line) moved ``cm`` lower; the control points of the edges
+    that end there move half as far."""
+    low = min(y for _, y in panel.vertices)
+    moved = [abs(y - low) < 1e-6 for _, y in panel.vertices]
+    points = tuple((x, y - cm) if m else (x, y) for (x, y), m in zip(panel.vertices, moved, strict=True))
+    n = len(points)
+    edges = tuple(replace(e, controls=tuple((x, y - cm * (moved[k] + moved[(k + 1) % n]) / 2) for x, y in e.controls))
+                  for k, e in enumerate(panel.edges))
+    return replace(panel, vertices=points, edges=edges)
+
+
+# The dress template's bodice is as long as the body's shoulder-to-waist height, and rides up over the bust:
+# draped alone its waist seam sits 7 cm above the natural waist (where the trousers' waist sits).
+JUMPSUIT_BODICE_DROP_CM = 7.0
+
+
 def jumpsuit(body: T.Body = T.Body()) -> Pattern:
-    """12 panels: the dress bodice, the tee's sleeves, the trousers sewn to the bodice's waist, a two-piece hood;
-    no placements."""
+    """12 panels: the dress bodice (lengthened by :data:`JUMPSUIT_BODICE_DROP_CM` to reach the trousers' waist),
+    the tee's sleeves, the trousers sewn to the bodice's waist, a two-piece hood; no placements."""
     tee, dress, trousers = T.make("tee", body), T.make("dress", body), T.make("trousers", body)
     rename = {"front": "bodice_front", "back": "bodice_back"}
     sleeves = tuple(p for p in tee.panels if "sleeve" in p.name)
     sleeve_seams = tuple(replace(s, panel_a=rename.get(s.panel_a, s.panel_a), panel_b=rename.get(s.panel_b, s.panel_b))
                          for s in tee.seams if "sleeve" in s.panel_a or "sleeve" in s.panel_b)
-    bodice = tuple(p for p in dress.panels if p.name.startswith("bodice"))
+    bodice = tuple(_lengthened(p, JUMPSUIT_BODICE_DROP_CM) for p in dress.panels if p.name.startswith("bodice"))
     bodice_seams = tuple(s for s in dress.seams if s.panel_a.startswith("bodice") and s.panel_b.startswith("bodice"))
     waist = (  # bodice hems (edge 0, seen from outside) to the legs' waist edges (edge 2)
         Seam("bodice_front", 0, "right_f", 2, True, (0.0, 0.5), (0.0, 1.0)),

@@ -3,8 +3,13 @@
 A thin adapter: each panel is triangulated with the same vertices along both
 sides of every seam, placed by its 3D placement, sewn with zero-rest-length
 springs while gravity is off, then gravity is ramped in and the cloth
-settles on the body. The output keeps, per vertex, the pattern coordinates
-(cm) and the panel, so the drape can be rasterised in pattern space.
+settles on the body. While sewing the cloth is slowed by a strong drag, so
+that seams closing across the body (a poncho's shoulders) pull their panels
+into place instead of flinging them over the head, and it slides on the body
+with little friction until the seams are closed (side seams wrap round the
+flanks instead of sticking to them); then full friction holds what fits.
+The output keeps, per vertex, the pattern coordinates (cm) and the panel, so
+the drape can be rasterised in pattern space.
 
 Needs the ``physics`` extra (``newton``, ``warp-lang``); runs on the CPU and
 uses a GPU when warp finds one. Kernels are compiled on first use and cached
@@ -55,6 +60,9 @@ class DrapeSettings:
     iterations: int = 8
     graph_capture: bool = True  # replay each frame as a captured graph (much faster on the CPU)
     sew_frames: int = 80  # gravity off, seams pull the panels together
+    sew_keep: float = 0.5  # share of the cloth's velocity kept after each sew frame (1: no drag)
+    sew_mu: float = 0.3  # body friction while the seams close: panels slide round the body, not stick to it
+    sew_closed_m: float = 0.01  # the seams count as closed once 90% of the sewn pairs are this close (m)
     ramp_frames: int = 30  # gravity from 0 to 1 g
     settle_frames: int = 120  # at most, stops earlier once still
     still_speed: float = 0.02  # m/s: settled once 95% of the particles move slower
@@ -206,6 +214,12 @@ def _color_with_springs(builder, faces: np.ndarray, pairs: np.ndarray) -> None:
     builder.particle_color_groups = color_graph(builder.particle_count, wp.array(e, dtype=int, device="cpu"))
 
 
+def _seams_closed(state, pairs: np.ndarray, closed_m: float) -> bool:
+    """Whether 90% of the sewn vertex pairs ``(S, 2)`` of ``state`` are within ``closed_m`` metres."""
+    q = state.particle_q.numpy()
+    return bool(np.percentile(np.linalg.norm(q[pairs[:, 0]] - q[pairs[:, 1]], axis=1), 90) < closed_m)
+
+
 def drape(
     pattern: Pattern,
     body: UVMesh,
@@ -285,7 +299,16 @@ def drape(
             a, b = b, a
 
     graph = None
+    # the contact friction is the geometric mean of the cloth's (a scalar, fixed in a captured graph) and the
+    # body's (an array, read at every step)
+    sew_body_mu = settings.sew_mu**2 / settings.body_mu if settings.body_mu > 0 else 0.0
+    sliding = len(cm.seam_pairs) > 0 and settings.sew_frames > 0
+    if sliding:
+        model.shape_material_mu.fill_(sew_body_mu)
     for frame in range(frames):
+        if sliding and (frame >= settings.sew_frames or _seams_closed(s0, cm.seam_pairs, settings.sew_closed_m)):
+            model.shape_material_mu.fill_(settings.body_mu)  # closed: full friction holds what fits the body
+            sliding = False
         ramp = min(max((frame - settings.sew_frames) / max(settings.ramp_frames, 1), 0.0), 1.0)
         model.set_gravity((0.0, -9.81 * ramp, 0.0))  # in place: a captured graph sees it
         if graph is None and settings.graph_capture and frame > 0:
@@ -297,6 +320,9 @@ def drape(
         else:
             one_frame()
         qd = s0.particle_qd.numpy()
+        if frame < settings.sew_frames and settings.sew_keep < 1.0:  # drag while sewing
+            qd *= settings.sew_keep
+            s0.particle_qd.assign(qd)
         norms = np.linalg.norm(qd, axis=1)
         speed = float(norms.max()) if len(qd) else 0.0
         typical = float(np.percentile(norms, 95)) if len(qd) else 0.0

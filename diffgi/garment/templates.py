@@ -121,13 +121,14 @@ def _euler(x_axis: np.ndarray, y_axis: np.ndarray) -> tuple[float, float, float]
         "xyz", degrees=True))  # type: ignore[return-value]
 
 
-def _sleeve(body: Body, d: Design, side: str, front: bool, armhole_cm: float) -> Panel:
+def sleeve(body: Body, d: Design, side: str, front: bool, armhole_cm: float, max_flare: float = 0.95) -> Panel:
     """Half a sleeve laid along the arm: from the shoulder (x = 0) to the cuff, top fold on y = 0.
 
     Edges: 0 top fold, 1 cuff, 2 underarm, 3 cap. The outline is mirrored
     (underarm at ``+y``) where that keeps the top fold uppermost on the arm.
     The half-width at the underarm is chosen so the cap is as long as the
-    armhole it is sewn to (``armhole_cm``).
+    armhole it is sewn to (``armhole_cm``); the cuff is at most ``max_flare`` times that width (a flared sleeve
+    is wider at the cuff than at the underarm).
     """
     ls, cw = d.sleeve_length + d.cap_height, d.cuff_width / 2
     mirror = (side == "left") != front
@@ -141,7 +142,7 @@ def _sleeve(body: Body, d: Design, side: str, front: bool, armhole_cm: float) ->
         bw = 0.5 * (lo + hi)
         trial = Panel("cap", ((d.cap_height, m * bw), (0.0, 0.0), (ls, 0.0)), (cap(bw), Edge(), Edge()))
         lo, hi = (bw, hi) if trial.edge_length(0) < armhole_cm else (lo, bw)
-    cw = min(cw, 0.95 * bw)
+    cw = min(cw, max_flare * bw)
     pts = [(0.0, 0.0), (ls, 0.0), (ls, m * cw), (d.cap_height, m * bw)]
     curves = {3: cap(bw)}
     a = np.radians(body.arm_angle)
@@ -169,8 +170,8 @@ def tee(body: Body = Body(), design: Design = Design(), shirt: bool = False) -> 
              Seam("front", 3, "back", 5), Seam("front", 5, "back", 3)]  # shoulders
     # cap to armhole: the reverse flags follow the edges' directions in 3D (see module notes)
     for side, f_arm, b_arm, f_rev, b_rev in (("left", 2, 6, False, True), ("right", 6, 2, True, False)):
-        sf = _sleeve(body, d, side, True, front.edge_length(f_arm))
-        sb = _sleeve(body, d, side, False, back.edge_length(b_arm))
+        sf = sleeve(body, d, side, True, front.edge_length(f_arm))
+        sb = sleeve(body, d, side, False, back.edge_length(b_arm))
         panels += [sf, sb]
         seams += [
             Seam(sf.name, 0, sb.name, 0, reverse=False),  # top fold line

@@ -25,6 +25,60 @@ def _drawn(pattern) -> Project:
     return Project(pattern, arrange(pattern))
 
 
+def _click_panel(qtbot, canvas, corners) -> None:
+    from PySide6.QtCore import Qt
+
+    canvas.set_tool("draw")
+    for x, y in corners:
+        qtbot.mouseClick(canvas.view.viewport(), Qt.MouseButton.LeftButton, pos=canvas.cm_to_view(x, y))
+    with qtbot.waitSignal(canvas.edited, timeout=TIMEOUT):
+        x, y = corners[0]
+        qtbot.mouseClick(canvas.view.viewport(), Qt.MouseButton.LeftButton, pos=canvas.cm_to_view(x + 0.2, y + 0.1))
+
+
+def _click_seam(qtbot, canvas, a: tuple[str, int], b: tuple[str, int]) -> None:
+    from PySide6.QtCore import Qt
+
+    canvas.set_tool("sew")
+    qtbot.mouseClick(canvas.view.viewport(), Qt.MouseButton.LeftButton, pos=canvas.edge_view_pos(*a, 0.5))
+    with qtbot.waitSignal(canvas.edited, timeout=TIMEOUT):
+        qtbot.mouseClick(canvas.view.viewport(), Qt.MouseButton.LeftButton, pos=canvas.edge_view_pos(*b, 0.5))
+
+
+def test_a_tube_skirt_drawn_in_the_canvas_is_arranged_and_drapes_plausibly(window, qtbot):
+    """Drawn from scratch by clicks: two rectangles, sewn up both sides, arranged with no placement given, then
+    draped by the physics (coarse cloth)."""
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.layout import panel_positions
+
+    window.set_project(Project(replace(G.tube_skirt(), panels=(), seams=())))
+    window.canvas.resize(900, 600)
+    window.canvas.fit()
+    w = G.tube_skirt().panels[0].vertices[1][0]
+    _click_panel(qtbot, window.canvas, [(0, 0), (w, 0), (w, 60), (0, 60)])
+    _click_panel(qtbot, window.canvas, [(w + 10, 0), (2 * w + 10, 0), (2 * w + 10, 60), (w + 10, 60)])
+    _click_seam(qtbot, window.canvas, ("panel 1", 1), ("panel 2", 3))
+    _click_seam(qtbot, window.canvas, ("panel 1", 3), ("panel 2", 1))
+    drawn = window.project.pattern
+    assert drawn.panel_names == ["panel 1", "panel 2"] and len(drawn.seams) == 2
+    window.arrange_all()
+    arranged = window.project.pattern
+    built = auto_arrange(G.tube_skirt()).pattern  # the same garment, built in code
+    for a, b in zip(arranged.panels, built.panels, strict=True):
+        corners = np.asarray(a.vertices) - np.asarray(a.vertices).min(axis=0)
+        start = panel_positions(a, np.asarray(a.vertices))
+        assert np.abs(start - panel_positions(b, corners + np.asarray(b.vertices).min(axis=0))).max() < 0.01
+    pytest.importorskip("newton")
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.drape import DrapeSettings, drape
+    from diffgi.garment.quality import plausibility
+
+    body = mannequin()
+    result = drape(arranged, body, DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60))
+    report = plausibility(result.to_uvmesh(), body, result.seam_gap)
+    assert report.plausible, report.problems
+
+
 def test_arrange_all_places_every_panel_and_undoes(window, qtbot):
     window.set_project(_drawn(G.tube_skirt()))
     assert all(p.wrap is None for p in window.project.pattern.panels)

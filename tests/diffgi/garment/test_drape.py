@@ -76,6 +76,26 @@ def test_garmentcode_shirt_drapes(body, garmentcode_dir):
     assert result.verts_v3[:, 1].max() > 1.3  # hanging from the shoulders
 
 
+def test_long_seams_across_the_shoulders_sew_a_poncho_in_place(body):
+    """A poncho's shoulder seams close across the trapezius: slowed by drag, they pull the panels
+    onto the shoulders; without the drag of the sewing schedule they fling the panels over the head."""
+    import garment_builders as G
+
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.quality import plausibility
+
+    poncho = auto_arrange(G.poncho()).pattern
+    head = body.verts_v3[:, 1].max()
+    slam = DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, sew_frames=30, ramp_frames=1, settle_frames=1,
+                         sew_keep=1.0, sew_mu=0.6)
+    assert drape(poncho, body, slam).verts_v3[:, 1].max() > head  # the old schedule: over the head
+    result = drape(poncho, body, COARSE)
+    top = result.verts_v3[:, 1].max()
+    assert T.Body().shoulder_height / 100 < top < T.Body().shoulder_height / 100 + 0.1
+    report = plausibility(result.to_uvmesh(), body, result.seam_gap)
+    assert report.plausible, report.problems
+
+
 def test_blow_up_is_detected(body):
     wild = DrapeSettings(max_area_cm2=30.0, spacing_cm=5.0, sew_frames=5, ramp_frames=1, settle_frames=5,
                          substeps=1, seam_ke=1.0e9, max_speed=0.5)

@@ -1,0 +1,1 @@
+"""The compositional design space: garment components (hoods, :mod:`.hoods`) combined into garments."""
