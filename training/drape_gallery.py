@@ -1,9 +1,10 @@
-"""Drape a few patterns on the default mannequin and save a picture and a table of them.
+"""Drape the five templates and the GarmentCode shirt from their own placements, each on the realistic mannequin
+of the body it was drafted for, and save a picture and a table of them.
 
     python -m training.drape_gallery --out docs/drapes.png
 
-Default: the tee and dress templates and, when ../shared/fixtures is present,
-the GarmentCode shirt. Prints per garment the mean and largest seam gap,
+The templates go on ``Body()``; the GarmentCode shirt (when ../shared/fixtures
+is present) on GarmentCode's average body. Prints per garment the mean and largest seam gap,
 how many vertices the solver left inside the body (moved out afterwards) and
 how deep, and the garment's height range; renders front and side views
 (pyvista, off screen).
@@ -26,14 +27,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _patterns():
-    out = [("tee", T.make("tee")), ("dress", T.make("dress"))]
+    """``(name, pattern, body measurements)``."""
+    out = [(f, T.make(f), T.Body()) for f in T.FAMILIES]
     spec = REPO.parent / "shared" / "fixtures" / "garmentcode" / "shirt_mean_specification.json"
     if spec.is_file():
+        from diffgi.garment.body import average_measurements
         from diffgi.garment.io.garmentcode import load_garmentcode
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            out.append(("GarmentCode shirt", load_garmentcode(spec)))
+            out.append(("GarmentCode shirt", load_garmentcode(spec), average_measurements()))
     return out
 
 
@@ -46,9 +49,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from diffgi.atomic import atomic_path
 
-    body = mannequin()
     results = []
-    for name, pattern in _patterns():
+    for name, pattern, measurements in _patterns():
+        body = mannequin(measurements)
         try:
             r = drape(pattern, body)
         except DrapeError as exc:
@@ -61,13 +64,13 @@ def main(argv: list[str] | None = None) -> int:
               f"{gap.mean():4.1f} max {gap.max():5.1f} mm  left inside {r.stats['pushed_out']:3d} "
               f"(deepest {r.stats['deepest_before_m'] * 1000:4.1f} mm)  now min distance {sd.min():4.1f} mm  "
               f"height {lo:.2f}-{hi:.2f} m")
-        results.append((name, r))
+        results.append((name, r, body))
 
     def poly(v, f):
         return pv.PolyData(v, np.c_[np.full(len(f), 3), f].ravel())
 
     plotter = pv.Plotter(off_screen=True, window_size=(420 * len(results), 900), shape=(2, len(results)))
-    for i, (name, r) in enumerate(results):
+    for i, (name, r, body) in enumerate(results):
         cloth = poly(r.verts_v3, r.faces_f3)
         cloth.cell_data["panel"] = r.panel_v[r.faces_f3[:, 0]]
         for j, cam in enumerate(([(0, 1.1, 2.7), (0, 1.0, 0), (0, 1, 0)], [(2.7, 1.1, 0.6), (0, 1.0, 0), (0, 1, 0)])):
