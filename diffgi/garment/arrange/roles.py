@@ -83,15 +83,16 @@ def _from_name(name: str) -> dict[str, str]:
     return found
 
 
-def _top_seamed(pattern: Pattern, k: int) -> bool:
-    """Whether panel ``k`` is sewn to another panel along edges in the top 15% of its height (shoulders)."""
+def _top_seamed(pattern: Pattern, k: int, partner=lambda name: True) -> bool:
+    """Whether panel ``k`` is sewn to another panel (one ``partner`` accepts) along edges in the top 15% of its
+    height (shoulders)."""
     p = pattern.panels[k]
     o = p.outline()
     top = o[:, 1].max() - 0.15 * (o[:, 1].max() - o[:, 1].min())
     name = p.name
     for s in pattern.seams:
         for me, e, other in ((s.panel_a, s.edge_a, s.panel_b), (s.panel_b, s.edge_b, s.panel_a)):
-            if me == name and other != name:
+            if me == name and other != name and partner(other):
                 pts = p.edge_points(e, 1.0)
                 if pts[:, 1].min() > top - 1e-9:
                     return True
@@ -130,15 +131,18 @@ def panel_roles(pattern: Pattern, waist_height_cm: float = 110.0) -> dict[str, R
     heights = {p.name: float(np.ptp(p.outline()[:, 1])) for p in pattern.panels}
     widths = {p.name: float(np.ptp(p.outline()[:, 0])) for p in pattern.panels}
     parts: dict[str, str] = {n: d["part"] for n, d in named.items() if "part" in d}
-    # trouser legs: long pieces, each with a left/right, not otherwise named
-    for p in pattern.panels:
+    sleeves = {n for n, v in parts.items() if v == "sleeve"}
+    # trouser legs: long pieces, each with a left/right, not otherwise named, sewn to the other side's; not the
+    # halves of a long front (sewn to a sleeve, or at their shoulders to a back)
+    for k, p in enumerate(pattern.panels):
         d = named[p.name]
         if p.name not in parts and "side" in d and heights[p.name] > 0.6 * waist_height_cm:
             partners = _partners(pattern, p.name)
             crossed = any(named[o].get("side") not in (None, d["side"]) for o in partners)
-            if crossed:
+            shoulders = _top_seamed(pattern, k, lambda o, d=d: "face" in d and named[o].get("face", d["face"]) !=
+                                    d["face"])
+            if crossed and not sleeves & set(partners) and not shoulders:
                 parts[p.name] = "leg"
-    sleeves = {n for n, v in parts.items() if v == "sleeve"}
     for p in pattern.panels:
         if p.name in parts:
             continue

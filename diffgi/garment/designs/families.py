@@ -1,0 +1,173 @@
+"""The design families: components combined into garments (cm) and sampled, seeded, around a body.
+
+=========  ======================================================================================
+family     what it is made of
+=========  ======================================================================================
+top        a bodice (cropped to long, loose or fitted with darts, any neckline, whole or open front)
+           with any sleeves (none to long, flared, cuffed)
+hoodie     a top with elbow or long sleeves and a two-piece hood
+dress      a bodice to the waist with any sleeves, sewn to any skirt
+skirt      any skirt (:mod:`.skirts`), with or without a waistband
+trousers   shorts to full length, slim to wide, cuffs, with or without a waistband
+jumpsuit   a bodice to the waist with sleeves sewn to trousers, sometimes hooded
+=========  ======================================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, is_dataclass
+from typing import Any
+
+import numpy as np
+
+from diffgi.garment.designs.bottoms import TrouserDesign, trouser_garment, waist_edges
+from diffgi.garment.designs.hoods import HoodDesign, with_hood
+from diffgi.garment.designs.outline import Garment
+from diffgi.garment.designs.perturb import perturbed
+from diffgi.garment.designs.skirts import SkirtDesign, add_skirt
+from diffgi.garment.designs.tops import BodiceDesign, SleeveDesign, add_band, add_bodice, add_sleeves
+from diffgi.garment.pattern import Pattern
+from diffgi.garment.templates import Body
+
+FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit")
+PARTS = {"bodice": BodiceDesign, "sleeves": SleeveDesign, "hood": HoodDesign, "skirt": SkirtDesign,
+         "trousers": TrouserDesign}
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A sampled garment: its family, seed, body, components (``{part: design}``), waistband height (cm, 0 for
+    none), perturbation and pattern (no placements: arrange it with :func:`~diffgi.garment.arrange.auto.auto_arrange`).
+    """
+
+    family: str
+    seed: int
+    body: Body
+    parts: dict[str, Any]
+    waistband: float
+    perturbation: float
+    pattern: Pattern
+
+    def params(self) -> dict:
+        """The design as plain JSON-ready values (what :func:`make` takes back)."""
+        return {"family": self.family, "body": asdict(self.body),
+                "parts": {k: asdict(v) for k, v in self.parts.items() if is_dataclass(v)},
+                "waistband": self.waistband, "perturbation": self.perturbation, "seed": self.seed}
+
+
+def _front_hem_parts(edges: dict, key: str = "hem") -> list[tuple[str, str]]:
+    return [e for e in edges[key] if not e[0].endswith("back")]
+
+
+def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
+    g = Garment(family)
+    if family in ("top", "hoodie", "dress", "jumpsuit"):
+        edges = add_bodice(g, body, parts["bodice"])
+        add_sleeves(g, body, parts["sleeves"], edges)
+        fronts = _front_hem_parts(edges)
+        back_hem = ("back", "hem")
+        if family == "dress":
+            waists = add_skirt(g, body, parts["skirt"], prefix="skirt_")
+            if len(fronts) == 1:
+                g.sew(fronts[0], waists[0])
+            else:  # a split front: its left half meets the skirt's +x half
+                g.sew(fronts[0], waists[0], range_b=(0.0, 0.5))
+                g.sew(fronts[1], waists[0], range_b=(0.5, 1.0))
+            g.sew(back_hem, waists[1])
+        elif family == "jumpsuit":
+            legs = trouser_garment(body, parts["trousers"])
+            for o in legs.outlines.values():
+                g.add(o)
+            g.seams += legs.seams
+            rf, lf, lb, rb = waist_edges(legs)
+            if len(fronts) == 1:
+                g.sew(fronts[0], rf, range_a=(0.0, 0.5))
+                g.sew(fronts[0], lf, range_a=(0.5, 1.0))
+            else:
+                g.sew(fronts[0], lf)
+                g.sew(fronts[1], rf)
+            g.sew(back_hem, lb, range_a=(0.0, 0.5))
+            g.sew(back_hem, rb, range_a=(0.5, 1.0))
+        pattern = g.pattern()
+        if "hood" in parts:
+            neck = [(name, g.edge(name, "neck")) for name, _ in edges["neck_front"]]
+            front = ((neck[0][0], neck[0][1], (0.0, 0.5)), (neck[0][0], neck[0][1], (0.5, 1.0))) if len(neck) == 1 \
+                else ((neck[0][0], neck[0][1], (0.0, 1.0)), (neck[1][0], neck[1][1], (0.0, 1.0)))
+            pattern = with_hood(pattern, front, ("back", g.edge("back", "neck")), parts["hood"])
+        return pattern
+    if family == "skirt":
+        waists = add_skirt(g, body, parts["skirt"], prefix="skirt_")  # named: sewn at its top, it is still a skirt
+        if waistband > 0:
+            add_band(g, "waistband", waists, waistband, sewn="bottom")
+        return g.pattern()
+    if family == "trousers":
+        g = trouser_garment(body, parts["trousers"])
+        g.name = "trousers"
+        if waistband > 0:
+            add_band(g, "waistband", waist_edges(g), waistband, sewn="bottom")
+        return g.pattern()
+    raise ValueError(f"unknown design family {family!r}; choose one of {', '.join(FAMILIES)}")
+
+
+def make(family: str, body: Body = Body(), parts: dict | None = None, waistband: float = 0.0,
+         perturbation: float = 0.0, seed: int = 0) -> Pattern:
+    """The pattern of ``family`` from its components (``{part: design or dict of its fields}``; parts left out
+    take their defaults), bowed free edges by ``perturbation`` (seeded by ``seed``).
+
+    Raises:
+        ValueError: an unknown family or part.
+    """
+    if family not in FAMILIES:
+        raise ValueError(f"unknown design family {family!r}; choose one of {', '.join(FAMILIES)}")
+    parts = {k: (v if is_dataclass(v) else _part(k, v)) for k, v in (parts or {}).items()}
+    defaults = {"top": ("bodice", "sleeves"), "hoodie": ("bodice", "sleeves", "hood"),
+                "dress": ("bodice", "sleeves", "skirt"), "skirt": ("skirt",), "trousers": ("trousers",),
+                "jumpsuit": ("bodice", "sleeves", "trousers")}[family]
+    for k in defaults:
+        if k not in parts:
+            parts[k] = PARTS[k](length=None) if k == "bodice" and family in ("dress", "jumpsuit") else PARTS[k]()
+    pattern = _build(family, body, parts, waistband)
+    if perturbation > 0:
+        pattern = perturbed(pattern, np.random.default_rng([seed, 11]), perturbation)
+    return pattern
+
+
+def _part(name: str, values: dict) -> Any:
+    if name not in PARTS:
+        raise ValueError(f"unknown part {name!r}; parts are {', '.join(PARTS)}")
+    known = {f.name for f in fields(PARTS[name])}
+    unknown = set(values) - known
+    if unknown:
+        raise ValueError(f"part {name!r}: unknown field(s) {', '.join(sorted(unknown))}")
+    return PARTS[name](**values)
+
+
+def sample_body(rng: np.random.Generator) -> Body:
+    """A body around the default's measurements (each within +-8%), arms 35-55 degrees out."""
+    b0 = Body()
+    return Body(**{f.name: getattr(b0, f.name) * (1 + rng.uniform(-0.08, 0.08)) for f in fields(Body)
+                   if f.name != "arm_angle"}, arm_angle=float(rng.uniform(35, 55)))
+
+
+def sample(family: str | None = None, seed: int = 0) -> Sample:
+    """A random garment of ``family`` (or of any), seeded: body, components, perturbation, pattern."""
+    rng = np.random.default_rng([seed, 3])
+    fam = family or FAMILIES[int(rng.integers(len(FAMILIES)))]
+    if fam not in FAMILIES:
+        raise ValueError(f"unknown design family {fam!r}; choose one of {', '.join(FAMILIES)}")
+    body = sample_body(rng)
+    parts: dict[str, Any] = {}
+    if fam in ("top", "hoodie", "dress", "jumpsuit"):
+        parts["bodice"] = BodiceDesign.sample(rng, to_waist=fam in ("dress", "jumpsuit"))
+        kind = str(rng.choice(["elbow", "long"])) if fam == "hoodie" else None
+        parts["sleeves"] = SleeveDesign.sample(rng, kind)
+        if fam == "hoodie" or (fam == "jumpsuit" and rng.random() < 0.2):
+            parts["hood"] = HoodDesign.sample(rng)
+    if fam in ("dress", "skirt"):
+        parts["skirt"] = SkirtDesign.sample(rng, length=(45.0, 90.0) if fam == "dress" else (35.0, 80.0))
+    if fam in ("trousers", "jumpsuit"):
+        parts["trousers"] = TrouserDesign.sample(rng)
+    waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers") and rng.random() < 0.4 else 0.0
+    amount = float(rng.uniform(0.0, 0.06))
+    pattern = make(fam, body, parts, waistband, amount, seed)
+    return Sample(fam, seed, body, parts, waistband, amount, pattern)

@@ -1,0 +1,93 @@
+"""The design families: seeded samples that are valid patterns, rebuilt from their parameters, arranged on the
+body where they belong, and (coarse cloth) draped plausibly by the physics."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from diffgi.garment.designs import FAMILIES, make, sample
+from diffgi.garment.templates import Body
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_samples_are_valid_seeded_and_rebuilt_from_their_parameters(family):
+    for seed in range(25):
+        s = sample(family, seed)
+        assert s.family == family
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            problems = s.pattern.validate()
+        assert all("tier" in p for p in problems), problems  # only a tier's gathers differ in length
+        names = s.pattern.panel_names
+        assert len(names) == len(set(names))
+        params = json.loads(json.dumps(s.params()))  # plain JSON
+        rebuilt = make(params["family"], Body(**params["body"]), params["parts"], params["waistband"],
+                       params["perturbation"], params["seed"])
+        assert rebuilt == s.pattern
+    assert sample(family, 3).pattern == sample(family, 3).pattern
+    assert sample(family, 3).pattern != sample(family, 4).pattern
+
+
+def test_any_family_is_drawn_when_none_is_given():
+    assert {sample(None, seed).family for seed in range(60)} == set(FAMILIES)
+
+
+def test_unknown_families_and_parts_are_refused():
+    with pytest.raises(ValueError, match="unknown design family 'cape'"):
+        make("cape")
+    with pytest.raises(ValueError, match="unknown part 'collar'"):
+        make("top", parts={"collar": {}})
+    with pytest.raises(ValueError, match="unknown field"):
+        make("skirt", parts={"skirt": {"colour": "red"}})
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_every_panel_is_arranged_where_it_belongs(family):
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.layout import panel_positions
+
+    for seed in range(4):
+        s = sample(family, seed)
+        arranged = auto_arrange(s.pattern, s.body).pattern
+        for p in arranged.panels:
+            xyz = panel_positions(p, p.outline()[::4], 1.0)  # cm
+            centre = xyz.mean(axis=0)
+            if "sleeve" in p.name or "cuff" in p.name:
+                side = 1.0 if p.name.startswith("left") else -1.0
+                assert side * centre[0] > 10.0, (family, seed, p.name, centre)  # on its own arm
+            if p.name.startswith("hood"):
+                assert centre[1] > s.body.shoulder_height, (family, seed, p.name, centre)
+            if p.name.endswith("back") and "sleeve" not in p.name:
+                assert centre[2] < 0, (family, seed, p.name, centre)
+            if p.name.endswith("front") and "sleeve" not in p.name:
+                assert centre[2] > 0, (family, seed, p.name, centre)
+            if "leg" in p.name:
+                assert centre[1] < s.body.waist_height, (family, seed, p.name, centre)
+            if p.name in ("front", "left_front", "right_front", "back"):  # bodices
+                assert centre[1] > s.body.waist_height - 15.0, (family, seed, p.name, centre)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_a_sample_of_each_family_drapes_plausibly(family):
+    """The data set's cloth (the default settings; a coarser mesh folds a flared hem sharply where the cloth does
+    not)."""
+    pytest.importorskip("newton")
+    import os
+    from pathlib import Path
+
+    os.environ.setdefault("DIFFGI_WARP_CACHE", str(Path.home() / ".cache" / "diffgi" / "warp"))
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.body import mannequin
+    from diffgi.garment.drape import DrapeSettings, drape
+    from diffgi.garment.quality import plausibility
+
+    s = sample(family, 0)
+    body = mannequin(s.body)
+    result = drape(auto_arrange(s.pattern, s.body).pattern, body, DrapeSettings(settle_frames=60))
+    report = plausibility(result.to_uvmesh(), body, result.seam_gap)
+    assert report.plausible, (s.params()["parts"], report.problems)
+    assert np.isfinite(result.verts_v3).all()
