@@ -42,7 +42,8 @@ import numpy as np
 SPREAD_COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm)", "within panels (cm)")  # cm
 
 
-def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
+def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: str = "templates",
+            families: tuple[str, ...] = ()):
     """A garment of a dataset draped again, its start moved by ``N(0, jitter_m^2)`` per coordinate.
 
     Args:
@@ -50,6 +51,7 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
         coarse: the dataset's ``coarse`` flag (its drape settings).
         jitter_m: the noise's standard deviation in metres (``0``: the stored drape's own start).
         seed: the noise seed.
+        sampler, families: the dataset's (its manifest's ``sampler`` and ``families``).
 
     Returns:
         The drape as a :class:`~diffgi.mesh.UVMesh` (pattern-cm UVs, one group per panel).
@@ -64,7 +66,7 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1):
 
     if not jitter_m >= 0:
         raise ValueError(f"the jitter must be >= 0 metres, got {jitter_m}")
-    _, body, _, pattern = sampled_garment(int(entry["seed"]))
+    _, body, _, pattern = sampled_garment(int(entry["seed"]), sampler, families)
     settings = drape_settings(coarse)
     start = cloth_mesh(pattern, settings).xyz_v3
     start = start + np.random.default_rng(seed).normal(scale=jitter_m, size=start.shape)
@@ -101,13 +103,15 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
     if mean_of < 1:
         raise ValueError(f"mean_of must be at least 1 drape, got {mean_of}")
     garments = held_out(data, split, limit)  # checks the dataset and the split
-    coarse = bool(json.loads((Path(data) / "manifest.json").read_text()).get("coarse", False))
+    manifest = json.loads((Path(data) / "manifest.json").read_text())
+    coarse = bool(manifest.get("coarse", False))
+    sampler, families = manifest.get("sampler", "templates"), tuple(manifest.get("families", ()))
     pipe = None if through is None else DrapePipeline.from_pretrained(through)
     rows = []
     for folder, entry in tqdm(garments, desc=f"physics spread ({split})", unit="garment",
                               disable=not progress):
         reference = read_obj(folder / "drape.obj")
-        drapes = [redrape(entry, coarse, jitter_mm / 1000.0, seed + k) for k in range(mean_of)]
+        drapes = [redrape(entry, coarse, jitter_mm / 1000.0, seed + k, sampler, families) for k in range(mean_of)]
         mesh = replace(drapes[0], verts_v3=np.mean([d.verts_v3 for d in drapes], axis=0))
         if sorted(mesh.group_names) != sorted(reference.group_names):
             raise ValueError(f"{folder}: its seed makes the panels {mesh.group_names}, the stored drape has "

@@ -5,18 +5,24 @@
     python -m training.make_dataset --from-meshes my_garmageset/ --out data/garmageset
 
 Per garment ``g`` (seeded by ``seed`` and ``g``, so any garment can be made
-again alone) the pattern is auto-arranged on the realistic mannequin of its
-body (:mod:`diffgi.garment.arrange`) and draped there by Newton; the folder
-``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the native pattern, with its
-arrangement), ``drape.obj`` (``vt`` = pattern cm, one ``g`` per panel) and
-``gi.exr`` (256^2 geometry image whose TSDF is the pattern's own). Every file
-is written atomically and a garment counts as done once all three exist, so
-an interrupted run resumes where it stopped. Drapes that fail (blow-up,
+again alone) a design is sampled from the design space
+(:mod:`diffgi.garment.designs`; ``--families`` restricts it, ``--sampler
+templates`` draws the five templates instead), auto-arranged on the realistic
+mannequin of its body (:mod:`diffgi.garment.arrange`) and draped there by
+Newton; the folder ``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the native
+pattern, with its arrangement), ``drape.obj`` (``vt`` = pattern cm, one ``g``
+per panel), ``cloth.npz`` (the drape's vertex positions in cloth-mesh order,
+what :mod:`training.drape_store` keeps) and ``gi.exr`` (256^2 geometry image
+whose TSDF is the pattern's own). Every file is written atomically and a
+garment counts as done once all four exist, so an interrupted run resumes
+where it stopped. Drapes that fail (blow-up,
 fallen off the body) or that the plausibility report rejects
 (:mod:`diffgi.garment.quality`: crushed or stretched panels, sharp folds,
 cloth inside the body) are recorded with the reason and leave no files. Each shard keeps
 ``manifest-I-of-N.json``; ``manifest.json`` merges those present, with the
-split of every garment (train/val/test, 90/5/5 by its seed).
+split of every garment (train/val/test, 90/5/5 by its seed), its design
+parameters and its tags (``hood``, ``godet``, ``jumpsuit``, ...: what a
+held-out-family split leaves out of training).
 
 ``--from-meshes`` instead converts a user's garments, GarmageSet-style OBJs
 (``v``/``vt``/``g`` per panel, ``l i j`` stitch lines) or ABO GLBs, into the
@@ -38,7 +44,8 @@ import numpy as np
 
 from diffgi.atomic import write_text_atomic
 
-FILES = ("pattern.json", "drape.obj", "gi.exr")
+FILES = ("pattern.json", "drape.obj", "cloth.npz", "gi.exr")
+SAMPLERS = ("designs", "templates")
 SPLITS = (("train", 0.90), ("val", 0.95), ("test", 1.0))
 
 
@@ -60,19 +67,54 @@ def drape_settings(coarse: bool):
     return DrapeSettings(max_area_cm2=15.0, spacing_cm=4.0, settle_frames=60) if coarse else DrapeSettings()
 
 
-def sampled_garment(gseed: int):
+def sampled_garment(gseed: int, sampler: str = "templates", families: tuple[str, ...] = ()):
     """``(family, body, design, pattern)`` of the garment of seed ``gseed``, its pattern auto-arranged on the
-    realistic mannequin of its body (what the dataset drapes)."""
-    from diffgi.garment import templates
+    realistic mannequin of its body (what the dataset drapes).
+
+    Args:
+        gseed: the garment's seed.
+        sampler: ``"designs"`` (:func:`diffgi.garment.designs.sample`; ``design`` is its parameters, a dict) or
+            ``"templates"`` (the five templates; ``design`` a :class:`~diffgi.garment.templates.Design`), as the
+            dataset's manifest says (``templates`` for manifests from before the design space).
+        families: the design families to draw from (all when empty).
+    """
     from diffgi.garment.arrange.auto import auto_arrange
 
-    family, body, design, pattern = templates.sample(seed=gseed)
+    if sampler == "templates":
+        from diffgi.garment import templates
+
+        family, body, design, pattern = templates.sample(seed=gseed)
+    elif sampler == "designs":
+        from diffgi.garment import designs
+
+        fams = families or designs.FAMILIES
+        pick = fams[int(np.random.default_rng([gseed, 5]).integers(len(fams)))]
+        smp = designs.sample(pick, gseed)
+        family, body, design, pattern = smp.family, smp.body, smp.params(), smp.pattern
+    else:
+        raise ValueError(f"unknown sampler {sampler!r}; choose one of {', '.join(SAMPLERS)}")
     return family, body, design, auto_arrange(pattern, body, reset=True).pattern
 
 
-def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
+def design_tags(family: str, design) -> list[str]:
+    """What a held-out split can leave out of training: the family and the distinctive parts of a design
+    (``hood``, a skirt's kind, ``sleeveless``, ``open_front``...)."""
+    tags = [family]
+    parts = design.get("parts", {}) if isinstance(design, dict) else {}
+    if "hood" in parts:
+        tags.append("hood")
+    if "skirt" in parts:
+        tags.append(parts["skirt"]["kind"])
+    if parts.get("sleeves", {}).get("kind") == "none":
+        tags.append("sleeveless")
+    if parts.get("bodice", {}).get("front") == "opening":
+        tags.append("open_front")
+    return tags
+
+
+def _make_one(job: tuple[int, int, str, bool, int, str, tuple[str, ...]]) -> dict:
     """Make garment ``index`` (in a worker process); returns its manifest entry."""
-    index, seed, out, coarse, resolution = job
+    index, seed, out, coarse, resolution, sampler, families = job
     from diffgi.garment.body import mannequin
     from diffgi.garment.drape import DrapeError, drape
     from diffgi.garment.drape_gi import drape_to_gi
@@ -83,8 +125,10 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     gseed = garment_seed(seed, index)
     folder = Path(out) / "garments" / f"g{index:06d}"
     entry = {"index": index, "seed": gseed, "split": split_of(gseed)}
-    family, body, design, pattern = sampled_garment(gseed)
+    family, body, design, pattern = sampled_garment(gseed, sampler, families)
     entry["family"] = family
+    if isinstance(design, dict):
+        entry.update(design=design, tags=design_tags(family, design))
     if all((folder / f).is_file() for f in FILES):
         entry["status"] = "done"
         return entry
@@ -105,10 +149,28 @@ def _make_one(job: tuple[int, int, str, bool, int]) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     save_pattern(folder / "pattern.json", pattern)
     write_obj(folder / "drape.obj", mesh)
+    save_cloth(folder / "cloth.npz", result.verts_v3, result.faces_f3)
     gi.save(folder / "gi.exr")  # last: its presence marks the garment done
     entry.update(status="done", seconds=round(time.perf_counter() - t0, 2), particles=result.stats["particles"],
                  seam_gap_mm=round(float(result.seam_gap.mean() * 1000), 2), pushed_out=result.stats["pushed_out"])
     return entry
+
+
+def faces_digest(faces_f3: np.ndarray) -> str:
+    """A short hash of a cloth mesh's triangles: a kept drape is only valid on the very mesh it was draped as."""
+    import hashlib
+
+    return hashlib.sha256(np.ascontiguousarray(faces_f3, dtype=np.int32).tobytes()).hexdigest()[:16]
+
+
+def save_cloth(path: Path, verts_v3: np.ndarray, faces_f3: np.ndarray) -> None:
+    """Write a drape's ``(V, 3)`` positions (m, cloth-mesh order) and its mesh's :func:`faces_digest`,
+    atomically."""
+    from diffgi.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, verts=np.asarray(verts_v3, np.float32), faces_digest=np.array(faces_digest(faces_f3)))
 
 
 def _parse_shard(text: str) -> tuple[int, int]:
@@ -148,17 +210,39 @@ def _earlier_entries(out: Path) -> dict[int, dict]:
 
 
 def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
-             coarse: bool = False, resolution: int = 256) -> dict:
-    """Make (or resume) this shard's garments; returns the merged manifest."""
+             coarse: bool = False, resolution: int = 256, sampler: str = "designs",
+             families: tuple[str, ...] = ()) -> dict:
+    """Make (or resume) this shard's garments; returns the merged manifest.
+
+    Raises:
+        ValueError: a sampler, or families, other than those of the dataset already under ``out``.
+    """
     from tqdm import tqdm
 
+    if sampler not in SAMPLERS:
+        raise ValueError(f"unknown sampler {sampler!r}; choose one of {', '.join(SAMPLERS)}")
+    if sampler == "designs":
+        from diffgi.garment.designs import FAMILIES
+
+        unknown = [f for f in families if f not in FAMILIES]
+        if unknown:
+            raise ValueError(f"unknown design famil{'ies' if len(unknown) > 1 else 'y'} {', '.join(unknown)}; "
+                             f"choose from {', '.join(FAMILIES)}")
     out.mkdir(parents=True, exist_ok=True)
+    old = out / "manifest.json"
+    if old.is_file():
+        was = json.loads(old.read_text())
+        if was.get("sampler", "templates") != sampler or tuple(was.get("families", ())) != tuple(families):
+            raise ValueError(f"{out} holds a dataset sampled with --sampler {was.get('sampler', 'templates')} "
+                             f"--families {','.join(was.get('families', ())) or '(all)'}; grow it with the same, "
+                             "or choose another --out")
     i, k = shard
-    jobs = [(g, seed, str(out), coarse, resolution) for g in range(n) if g % k == i]
+    jobs = [(g, seed, str(out), coarse, resolution, sampler, tuple(families)) for g in range(n) if g % k == i]
     manifest_path = out / f"manifest-{i}-of-{k}.json"
     entries: list[dict] = []
     made = _earlier_entries(out)
-    header = {"seed": seed, "n": n, "shard": [i, k], "coarse": coarse, "resolution": resolution}
+    header = {"seed": seed, "n": n, "shard": [i, k], "coarse": coarse, "resolution": resolution,
+              "sampler": sampler, "families": list(families)}
 
     def save():
         write_text_atomic(manifest_path, json.dumps({**header, "garments": sorted(entries, key=lambda e: e["index"])},
@@ -244,6 +328,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shard", type=_parse_shard, default=(0, 1), help="I/N: this machine's share")
     parser.add_argument("--coarse", action="store_true", help="coarse cloth meshes (fast, for tests)")
     parser.add_argument("--resolution", type=int, default=256)
+    parser.add_argument("--sampler", choices=SAMPLERS, default="designs",
+                        help="the design space (default) or the five templates")
+    parser.add_argument("--families", default="", help="comma-separated design families (default: all)")
     parser.add_argument("--from-meshes", type=Path, help="convert a folder of garment meshes instead")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", UserWarning)
@@ -255,7 +342,9 @@ def main(argv: list[str] | None = None) -> int:
             return 0 if done == len(m["garments"]) else 2
         if args.n < 1:
             raise ValueError("--n must be at least 1")
-        m = generate(args.n, args.out, args.seed, args.workers, args.shard, args.coarse, args.resolution)
+        families = tuple(f for f in args.families.split(",") if f)
+        m = generate(args.n, args.out, args.seed, args.workers, args.shard, args.coarse, args.resolution,
+                     args.sampler, families)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"make_dataset: error: {exc}", file=sys.stderr)
         return 2

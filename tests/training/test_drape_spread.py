@@ -15,7 +15,8 @@ pytest.importorskip("newton")
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
     out = tmp_path_factory.mktemp("spread") / "ds"
-    assert make_dataset.main(["--n", "1", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    assert make_dataset.main(["--n", "1", "--out", str(out), "--coarse", "--resolution", "64",
+                              "--sampler", "templates"]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     manifest["garments"][0]["split"] = "test"  # one garment, wherever its seed put it
     (out / "manifest.json").write_text(json.dumps(manifest))

@@ -17,8 +17,10 @@ pytest.importorskip("newton")
 
 
 def test_two_garments_then_resume_then_grow(tmp_path):
+    """The generator's bookkeeping on the five templates (their coarse drapes pass the plausibility check)."""
     out = tmp_path / "ds"
-    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    args = ["--out", str(out), "--coarse", "--resolution", "64", "--sampler", "templates"]
+    assert make_dataset.main(["--n", "2", *args]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert [g["index"] for g in manifest["garments"]] == [0, 1]
     for g in manifest["garments"]:
@@ -30,12 +32,14 @@ def test_two_garments_then_resume_then_grow(tmp_path):
         assert drape.group_names == pattern.panel_names == gi.meta.chart_names
         assert gi.resolution == 64 and gi.meta.seams and (gi.tsdf > 0).any()
         assert g["seam_gap_mm"] < 5.0
+        cloth = np.load(folder / "cloth.npz")
+        assert cloth["verts"].shape == (g["particles"], 3) and cloth["verts"].dtype == np.float32
     stamp = (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns
-    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    assert make_dataset.main(["--n", "2", *args]) == 0
     assert (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns == stamp  # resumed, not redone
     # a larger set begins with the smaller one: the same garments in the same splits, only the new one draped
     splits = {g["index"]: (g["seed"], g["split"]) for g in manifest["garments"]}
-    assert make_dataset.main(["--n", "3", "--out", str(out), "--coarse", "--resolution", "64"]) == 0
+    assert make_dataset.main(["--n", "3", *args]) == 0
     grown = json.loads((out / "manifest.json").read_text())
     assert [g["index"] for g in grown["garments"]] == [0, 1, 2]
     assert all(g["status"] == "done" for g in grown["garments"])
@@ -43,6 +47,31 @@ def test_two_garments_then_resume_then_grow(tmp_path):
     assert [g["seconds"] for g in grown["garments"][:2]] == [g["seconds"] for g in manifest["garments"]]
     assert (out / "garments" / "g000000" / "gi.exr").stat().st_mtime_ns == stamp
     assert (out / "garments" / "g000002" / "gi.exr").is_file()
+
+
+def test_a_design_dataset_records_families_parameters_and_tags(tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64",
+                              "--families", "skirt,trousers"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["sampler"] == "designs" and manifest["families"] == ["skirt", "trousers"]
+    for g in manifest["garments"]:
+        assert g["family"] in ("skirt", "trousers") and g["design"]["family"] == g["family"]
+        assert g["tags"][0] == g["family"]
+        if g["family"] == "skirt":
+            assert g["design"]["parts"]["skirt"]["kind"] in g["tags"]
+        assert g["status"] == "done" or g["error"].startswith(("implausible", "pattern"))
+    # growing it with another sampler or other families is refused: one dataset, one distribution
+    assert make_dataset.main(["--n", "3", "--out", str(out), "--coarse", "--sampler", "templates"]) == 2
+    assert "grow it with the same" in capsys.readouterr().err
+    assert make_dataset.main(["--n", "3", "--out", str(tmp_path / "x"), "--families", "cape"]) == 2
+    assert "unknown design family cape" in capsys.readouterr().err
+
+
+def test_design_tags():
+    d = {"parts": {"skirt": {"kind": "godet"}, "hood": {}, "sleeves": {"kind": "none"}, "bodice": {"front": "opening"}}}
+    assert make_dataset.design_tags("dress", d) == ["dress", "hood", "godet", "sleeveless", "open_front"]
+    assert make_dataset.design_tags("tee", None) == ["tee"]
 
 
 def test_seeds_and_splits_are_stable():

@@ -1,0 +1,75 @@
+"""The drape store: a dataset packed into shards, rebuilt from them on a fresh machine, checked against the code."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from diffgi.geometry_image import GeometryImage
+from diffgi.obj_io import read_obj
+from training import drape_store, make_dataset
+
+pytest.importorskip("newton")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("store") / "ds"
+    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64",
+                              "--sampler", "templates"]) == 0
+    return out
+
+
+def test_quantised_positions_are_within_a_tenth_of_a_millimetre():
+    v = np.random.default_rng(0).uniform([-0.5, 0.0, -0.3], [0.5, 1.8, 0.3], (500, 3))
+    q, lo, step = drape_store.quantise(v)
+    assert q.dtype == np.uint16 and np.abs(drape_store.dequantise(q, lo, step) - v).max() < 2e-5
+
+
+def test_pack_unpack_rebuilds_the_dataset(dataset, tmp_path):
+    store = tmp_path / "store"
+    assert drape_store.main(["pack", str(dataset), str(store)]) == 0
+    assert sorted(p.name for p in store.iterdir()) == ["manifest.json", "shard-0000.npz"]
+    assert drape_store.pack(dataset, store)["added"] == 0  # packing again adds nothing
+    size = drape_store.store_bytes(store)
+    raw = sum(p.stat().st_size for p in (dataset / "garments").rglob("*") if p.is_file())
+    assert size < 0.2 * raw
+    rebuilt = tmp_path / "rebuilt"
+    assert drape_store.main(["unpack", str(store), str(rebuilt), "--resolution", "64"]) == 0
+    for g in json.loads((dataset / "manifest.json").read_text())["garments"]:
+        a, b = (d / "garments" / f"g{g['index']:06d}" for d in (dataset, rebuilt))
+        ma, mb = read_obj(a / "drape.obj"), read_obj(b / "drape.obj")
+        assert ma.group_names == mb.group_names and np.array_equal(ma.faces_f3, mb.faces_f3)
+        assert np.abs(ma.verts_v3 - mb.verts_v3).max() < 1e-4  # OBJ digits and the 16-bit steps
+        ga, gb = GeometryImage.load(a / "gi.exr"), GeometryImage.load(b / "gi.exr")
+        assert np.array_equal(ga.tsdf, gb.tsdf) and np.abs(ga.position - gb.position).max() < 1e-3
+        assert (a / "pattern.json").read_text() == (b / "pattern.json").read_text()
+    manifest = json.loads((rebuilt / "manifest.json").read_text())
+    assert [g["index"] for g in manifest["garments"]] == [0, 1]
+    # the rebuilt folder is a dataset make_dataset resumes: nothing is draped again
+    assert drape_store.unpack(store, rebuilt, 64)["made"] == 0
+
+
+def test_a_garment_whose_mesh_changed_is_refused_by_name(dataset, tmp_path):
+    store = tmp_path / "store"
+    drape_store.pack(dataset, store)
+    shard = store / "shard-0000.npz"
+    with np.load(shard) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["digest"] = np.array(["0" * 16] * len(arrays["digest"]))
+    np.savez_compressed(shard, **arrays)
+    with pytest.raises(drape_store.StoreError, match="garment 0 .*triangulation changed"):
+        drape_store.unpack(store, tmp_path / "x", 64)
+
+
+def test_the_family_table_counts_made_and_kept(dataset, tmp_path, capsys):
+    store = tmp_path / "store"
+    drape_store.pack(dataset, store)
+    rows = drape_store.family_table(store)
+    assert sum(r["made"] for r in rows) == 2 and all(r["kept"] <= r["made"] for r in rows)
+    assert drape_store.main(["table", str(store)]) == 0
+    assert "| family | made | kept |" in capsys.readouterr().out
+    assert drape_store.main(["unpack", str(tmp_path / "nowhere"), str(tmp_path / "y")]) == 2
+    assert "not a drape store" in capsys.readouterr().err
