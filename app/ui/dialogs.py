@@ -1,4 +1,5 @@
-"""Dialogs: a new project from a template (body measurements and design parameters), and the sleeve tool."""
+"""Dialogs: a new project from a template (body measurements and design parameters) or from the design space
+(a family and a variation, on a body), and the sleeve tool."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from PySide6.QtWidgets import (
     QGroupBox,
     QHBoxLayout,
     QLabel,
+    QSpinBox,
     QVBoxLayout,
     QWidget,
 )
@@ -48,6 +50,16 @@ def _spin(value: float, lo: float, hi: float, suffix: str = " cm", step: float =
     return box
 
 
+def _body_box(body: Body) -> tuple[QGroupBox, dict[str, QDoubleSpinBox]]:
+    box, boxes = QGroupBox("Body measurements"), {}
+    form = QFormLayout(box)
+    for f in fields(Body):
+        lo, hi = RANGES.get(f.name, (1.0, 250.0))
+        boxes[f.name] = _spin(getattr(body, f.name), lo, hi, " deg" if f.name == "arm_angle" else " cm")
+        form.addRow(_label(f.name), boxes[f.name])
+    return box, boxes
+
+
 class TemplateDialog(QDialog):
     """Pick a template family, the body measurements and the design parameters."""
 
@@ -58,15 +70,10 @@ class TemplateDialog(QDialog):
         self.family = QComboBox()
         self.family.addItems(list(templates.FAMILIES))
         self.family.setCurrentText(family)
-        self.body_boxes: dict[str, QDoubleSpinBox] = {}
         self.design_boxes: dict[str, QDoubleSpinBox] = {}
-        body_box, design_box = QGroupBox("Body measurements"), QGroupBox("Design")
-        body_form, self._design_form = QFormLayout(body_box), QFormLayout(design_box)
-        for f in fields(Body):
-            lo, hi = RANGES.get(f.name, (1.0, 250.0))
-            box = _spin(getattr(body, f.name), lo, hi, " deg" if f.name == "arm_angle" else " cm")
-            self.body_boxes[f.name] = box
-            body_form.addRow(_label(f.name), box)
+        body_box, self.body_boxes = _body_box(body)
+        design_box = QGroupBox("Design")
+        self._design_form = QFormLayout(design_box)
         for f in fields(Design):
             lo, hi = RANGES.get(f.name, (1.0, 250.0))
             box = _spin(getattr(design, f.name), lo, hi, "" if f.name == "flare" else " cm",
@@ -99,6 +106,41 @@ class TemplateDialog(QDialog):
         body = Body(**{k: b.value() for k, b in self.body_boxes.items()})
         design = Design(**{k: b.value() for k, b in self.design_boxes.items()})
         return self.family.currentText(), body, design
+
+
+class DesignDialog(QDialog):
+    """Pick a family of the design space (:mod:`diffgi.garment.designs`), a variation of it and the body."""
+
+    def __init__(self, parent: QWidget | None = None, family: str = "top", variation: int = 0,
+                 body: Body = Body()) -> None:
+        from diffgi.garment.designs import FAMILIES
+
+        super().__init__(parent)
+        self.setWindowTitle("New from the design space")
+        self.family = QComboBox()
+        self.family.addItems(list(FAMILIES))
+        self.family.setCurrentText(family)
+        self.variation = QSpinBox()
+        self.variation.setRange(0, 999_999)
+        self.variation.setValue(variation)
+        self.variation.setToolTip("Each number is another design of the family: necklines, sleeves, skirt kinds, "
+                                  "lengths and widths drawn at random")
+        body_box, self.body_boxes = _body_box(body)
+        buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel)
+        buttons.accepted.connect(self.accept)
+        buttons.rejected.connect(self.reject)
+        form = QFormLayout()
+        form.addRow("Garment", self.family)
+        form.addRow("Variation", self.variation)
+        layout = QVBoxLayout(self)
+        layout.addLayout(form)
+        layout.addWidget(body_box)
+        layout.addWidget(buttons)
+
+    def values(self) -> tuple[str, int, Body]:
+        """The chosen ``(family, variation, body)``."""
+        return (self.family.currentText(), self.variation.value(),
+                Body(**{k: b.value() for k, b in self.body_boxes.items()}))
 
 
 class SleeveDialog(QDialog):

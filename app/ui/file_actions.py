@@ -16,7 +16,16 @@ from pathlib import Path
 from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from app.model import files
-from app.model.project import SUFFIX, Project, from_template, import_pattern, load_project, save_project, sniff_project
+from app.model.project import (
+    SUFFIX,
+    Project,
+    arrange,
+    from_template,
+    import_pattern,
+    load_project,
+    save_project,
+    sniff_project,
+)
 from diffgi.garment.body import drafted_on
 from diffgi.garment.pattern import Pattern
 
@@ -60,6 +69,28 @@ class FileActions:
         dialog = TemplateDialog(self, *((t.family, t.body, t.design) if t else ()))
         if dialog.exec():
             self.new_from_template(*dialog.values())
+
+    def new_from_design(self, family: str, variation: int = 0, body=None) -> None:
+        """Replace the pattern by design ``variation`` of a design-space family, on ``body`` (default ``Body()``),
+        arranged on that body (undoable)."""
+        from diffgi.garment.arrange.auto import auto_arrange
+        from diffgi.garment.designs import make, sample
+        from diffgi.garment.templates import Body
+
+        body = body or Body()
+        s = sample(family, variation)
+        pattern = make(family, body, s.parts, s.waistband, s.perturbation, variation)
+        pattern = auto_arrange(pattern, body, reset=True).pattern
+        self.commit(Project(pattern, arrange(pattern), seed=self.project.seed, body=body),
+                    f"New {family} (variation {variation})")
+        self.canvas.fit()
+
+    def new_from_design_dialog(self) -> None:
+        from app.ui.dialogs import DesignDialog
+
+        dialog = DesignDialog(self, body=self.project.body_measurements)
+        if dialog.exec():
+            self.new_from_design(*dialog.values())
 
     def open_path(self, path: str | os.PathLike[str], size: str | None = None) -> bool:
         """Open a project, native pattern, GarmentCode/NeurIPS'21 or DXF-AAMA file; on error show it and change

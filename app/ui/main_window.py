@@ -166,6 +166,7 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
         file = bar.addMenu("&File")
         file.addAction("&New", QKeySequence.StandardKey.New, self.new_blank)
         file.addAction("New from &template...", "Ctrl+Shift+N", self.new_from_template_dialog)
+        file.addAction("New from the &design space...", "Ctrl+Alt+N", self.new_from_design_dialog)
         file.addAction("&Open...", QKeySequence.StandardKey.Open, self.open_dialog)
         self.recent_menu = file.addMenu("Open &recent")
         self._fill_recent()

@@ -79,6 +79,20 @@ def test_a_tube_skirt_drawn_in_the_canvas_is_arranged_and_drapes_plausibly(windo
     assert report.plausible, report.problems
 
 
+def test_a_design_from_the_design_space_arrives_arranged_on_its_body(window, qtbot):
+    body = T.Body(height=180.0, bust=96.0)
+    before = window.project
+    with qtbot.waitSignal(window.drape_done, timeout=TIMEOUT):
+        window.new_from_design("hoodie", 3, body)
+    p = window.project.pattern
+    assert {"hood_left", "hood_right"} <= set(p.panel_names)
+    assert all(q.wrap is not None or any(q.translation) for q in p.panels)  # every panel placed
+    assert window.project.body_measurements == body
+    assert np.ptp(window.viewport.body.verts_v3[:, 1]) == pytest.approx(1.80, abs=0.005)  # the mannequin is it
+    window.undo.undo()
+    assert window.project == before
+
+
 def test_arrange_all_places_every_panel_and_undoes(window, qtbot):
     window.set_project(_drawn(G.tube_skirt()))
     assert all(p.wrap is None for p in window.project.pattern.panels)
