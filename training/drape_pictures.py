@@ -24,6 +24,7 @@ import numpy as np
 
 COL_W, ROW_H, DPI = 320, 420, 100  # pixels of one picture cell; the PNG is (n ROW_H) x (3 COL_W)
 CAMERA = [(0.0, 1.1, 2.7), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)]  # front, as training/drape_gallery.py
+SIDE = [(2.7, 1.1, 0.6), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)]
 
 
 def _colour(k: int) -> np.ndarray:
@@ -49,8 +50,9 @@ def _body(entry: dict, pattern):
     return mannequin()
 
 
-def render(mesh, body, panel_names: list[str], size: tuple[int, int] = (COL_W, ROW_H)) -> np.ndarray:
-    """``(H, W, 3)`` uint8 front view of a garment (one colour per panel, by ``panel_names``) on a body."""
+def render(mesh, body, panel_names: list[str], size: tuple[int, int] = (COL_W, ROW_H), camera=CAMERA) -> np.ndarray:
+    """``(H, W, 3)`` uint8 view (default: front; :data:`SIDE`) of a garment (one colour per panel, by
+    ``panel_names``) on a body."""
     import pyvista as pv
 
     def poly(v, f):
@@ -64,7 +66,7 @@ def render(mesh, body, panel_names: list[str], size: tuple[int, int] = (COL_W, R
         plotter.set_background("white")
         plotter.add_mesh(poly(body.verts_v3, body.faces_f3), color="wheat")
         plotter.add_mesh(cloth, scalars="rgb", rgb=True, smooth_shading=True)
-        plotter.camera_position = CAMERA
+        plotter.camera_position = camera
         return np.asarray(plotter.screenshot(return_img=True))[..., :3]
     finally:
         plotter.close()

@@ -84,10 +84,12 @@ def pack(data: Path, store: Path) -> dict:
     """
     from tqdm import tqdm
 
-    manifest_path = data / "manifest.json"
-    if not manifest_path.is_file():
-        raise StoreError(f"{data}: no manifest.json (make the dataset with training.make_dataset first)")
-    manifest = json.loads(manifest_path.read_text())
+    from training.make_dataset import dataset_manifest
+
+    try:
+        manifest = dataset_manifest(data)
+    except FileNotFoundError as exc:
+        raise StoreError(str(exc)) from None
     store.mkdir(parents=True, exist_ok=True)
     done = [g for g in manifest["garments"] if g["status"] == "done"]
     by_shard: dict[int, list[dict]] = defaultdict(list)

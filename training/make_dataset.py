@@ -199,6 +199,26 @@ def merge_manifests(out: Path) -> dict:
     return merged
 
 
+def dataset_manifest(out: Path) -> dict:
+    """The manifest of the dataset under ``out`` as it stands, also while a run is making it: ``manifest.json``
+    grown by the shard manifests (fresher during a run), entries by garment index.
+
+    Raises:
+        FileNotFoundError: no manifest under ``out``.
+    """
+    paths = [out / "manifest.json"] if (out / "manifest.json").is_file() else []
+    paths += sorted(out.glob("manifest-*-of-*.json"))
+    if not paths:
+        raise FileNotFoundError(f"{out}: no manifest.json (make the dataset with training.make_dataset first)")
+    head: dict = {}
+    garments: dict[int, dict] = {}
+    for path in paths:
+        part = json.loads(path.read_text())
+        head = {k: v for k, v in part.items() if k not in ("garments", "counts", "shard")}
+        garments.update({g["index"]: g for g in part.get("garments", [])})
+    return {**head, "garments": [garments[k] for k in sorted(garments)]}
+
+
 def _earlier_entries(out: Path) -> dict[int, dict]:
     """The done entries of the manifests already under ``out``, by garment index."""
     found: dict[int, dict] = {}
