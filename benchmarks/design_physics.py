@@ -79,7 +79,7 @@ def main() -> int:
         print("|---|---|---|---|---|---|---|")
         for name, q, s in tee_rows():
             ratios = list(q.area_ratio.values())
-            print(f"| {name} | {q.sharp_folds:.1%} | {q.stretch["p95"]:.3f} | {min(ratios):.2f}-{max(ratios):.2f} | "
+            print(f"| {name} | {q.sharp_folds:.1%} | {q.stretch['p95']:.3f} | {min(ratios):.2f}-{max(ratios):.2f} | "
                   f"{q.inside_body:.2%} | {'yes' if q.plausible else 'no: ' + '; '.join(q.problems)} | {s:.1f} |")
     if args.data is not None:
         print("\n| family | garments | Newton spread, 1 mm jitter (cm, mean vertex distance) |")
