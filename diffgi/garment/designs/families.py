@@ -158,7 +158,8 @@ def sample(family: str | None = None, seed: int = 0) -> Sample:
     body = sample_body(rng)
     parts: dict[str, Any] = {}
     if fam in ("top", "hoodie", "dress", "jumpsuit"):
-        parts["bodice"] = BodiceDesign.sample(rng, to_waist=fam in ("dress", "jumpsuit"))
+        parts["bodice"] = BodiceDesign.sample(rng, to_waist=fam in ("dress", "jumpsuit"),
+                                              drop=(2.0, 5.0) if fam == "jumpsuit" else (0.0, 0.0))
         kind = str(rng.choice(["elbow", "long"])) if fam == "hoodie" else None
         parts["sleeves"] = SleeveDesign.sample(rng, kind)
         if fam == "hoodie" or (fam == "jumpsuit" and rng.random() < 0.2):

@@ -22,7 +22,7 @@ class HoodDesign:
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> HoodDesign:
-        return cls(height=float(rng.uniform(35.0, 42.0)), depth=float(rng.uniform(26.0, 31.0)))
+        return cls(height=float(rng.uniform(34.0, 40.0)), depth=float(rng.uniform(25.0, 29.0)))
 
 
 def hood_half(name: str, front_neck: float, back_neck: float, hood: HoodDesign = HoodDesign()) -> Panel:

@@ -54,7 +54,7 @@ class SkirtDesign:
         lo, hi = FLARES.get(kind, (1.0, 1.0))
         return cls(kind=kind, length=float(rng.uniform(*length)), flare=float(rng.uniform(lo, hi)),
                    ease=float(rng.uniform(4.0, 12.0)), slant=float(rng.uniform(0.15, 0.35)),
-                   tiers=int(rng.integers(2, 4)), gather=float(rng.uniform(1.25, 1.6)),
+                   tiers=int(rng.integers(2, 4)), gather=float(rng.uniform(1.15, 1.35)),
                    godet=float(rng.uniform(0.3, 0.5)), godet_width=float(rng.uniform(16.0, 32.0)))
 
 

@@ -38,6 +38,8 @@ class BodiceDesign:
         front: one of :data:`FRONTS`.
         darts: waist darts in the front (a free hem only): their width at the hem (cm), 0 for none.
         armhole: depth of the armhole below the neck point (cm).
+        drop: a waist-length bodice's extra length (cm): the sitting ease of a jumpsuit, whose trousers would
+            otherwise be pulled up into the crotch.
     """
 
     length: float | None = 66.0
@@ -49,10 +51,13 @@ class BodiceDesign:
     front: str = "whole"
     darts: float = 0.0
     armhole: float = 24.5
+    drop: float = 0.0
 
     @classmethod
-    def sample(cls, rng: np.random.Generator, to_waist: bool = False) -> BodiceDesign:
-        """A random bodice; ``to_waist`` ends it at the natural waist (no darts: its hem is sewn)."""
+    def sample(cls, rng: np.random.Generator, to_waist: bool = False, drop: tuple[float, float] = (0.0, 0.0)
+               ) -> BodiceDesign:
+        """A random bodice; ``to_waist`` ends it at the natural waist (no darts: its hem is sewn), ``drop`` cm
+        below it (a range)."""
         fitted = bool(rng.random() < 0.4)
         neckline = NECKLINES[int(rng.integers(len(NECKLINES)))]
         return cls(
@@ -62,13 +67,14 @@ class BodiceDesign:
             neck_depth=float(rng.uniform(3.0, 6.0) if neckline == "boat" else rng.uniform(7.0, 16.0)),
             front=FRONTS[int(rng.choice(3, p=(0.6, 0.2, 0.2)))],
             darts=float(rng.uniform(2.0, 4.0)) if fitted and not to_waist and rng.random() < 0.6 else 0.0,
-            armhole=float(rng.uniform(22.0, 27.0)),
+            armhole=float(rng.uniform(22.0, 27.0)), drop=float(rng.uniform(*drop)) if to_waist else 0.0,
         )
 
 
 @dataclass(frozen=True)
 class SleeveDesign:
-    """What shapes the sleeves: ``kind`` (:data:`SLEEVES`), ``length`` below the cap, ``cap_height``, the
+    """What shapes the sleeves: ``kind`` (:data:`SLEEVES`), ``length`` below the cap (cuff included; at most to
+    the wrist), ``cap_height``, the
     circumference at the cuff (``cuff_width``; ``flare`` lets it exceed the underarm's), a cuff band ``cuff`` cm
     high (0: none) (cm)."""
 
@@ -112,7 +118,7 @@ def bodice_length(body: Body, b: BodiceDesign) -> float:
     """Neck point to hem (cm)."""
     if b.length is not None:
         return b.length
-    return body.shoulder_height - body.waist_height + BUST_PATH * body.bust
+    return body.shoulder_height - body.waist_height + BUST_PATH * body.bust + b.drop
 
 
 def _outline(name: str, body: Body, b: BodiceDesign, front: bool, part: str = "whole") -> Outline:
@@ -203,7 +209,9 @@ def add_sleeves(g: Garment, body: Body, s: SleeveDesign, edges: dict[str, list[t
     back) and ``edges["arm-"]``; with a cuff band when ``s.cuff`` > 0."""
     if s.kind == "none":
         return
-    d = Design(sleeve_length=s.length, cap_height=s.cap_height, cuff_width=s.cuff_width)
+    # a sleeve (with its cuff) ends at the wrist at the longest: the hand is wider than any cuff
+    length = min(s.length, body.arm_length - s.cap_height - 2.0) - s.cuff
+    d = Design(sleeve_length=max(length, 2.0), cap_height=s.cap_height, cuff_width=s.cuff_width)
     flare = 1.6 if s.flare else 0.95
     for side, key, f_rev, b_rev in (("left", "arm+", False, True), ("right", "arm-", True, False)):
         (front, f_edge), (back, b_edge) = edges[key]
