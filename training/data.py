@@ -19,6 +19,7 @@ from diffgi.geometry_image import GeometryImage
 from diffgi.models.gi_tensor import FRAMES, to_tensor
 
 BOUNDARIES = ("tsdf", "occupancy")
+SPLITS = ("train", "val", "test", "all", "held_out")
 
 
 def garment_folder(root: Path, entry: dict) -> Path:
@@ -28,8 +29,12 @@ def garment_folder(root: Path, entry: dict) -> Path:
     return root / "garments" / f"g{entry['index']:06d}"
 
 
-def read_split(root: str | os.PathLike[str], split: str) -> list[Path]:
-    """The ``gi.exr`` files of the garments of ``split`` (``train``, ``val``, ``test`` or ``all``).
+def read_split(root: str | os.PathLike[str], split: str, held_out: tuple[str, ...] = ()) -> list[Path]:
+    """The ``gi.exr`` files of the garments of ``split`` (``train``, ``val``, ``test``, ``all`` or ``held_out``).
+
+    ``held_out`` names tags (the manifest's per-garment ``tags``: a family such as ``jumpsuit``, a part such as
+    ``hood`` or ``godet``): garments carrying any of them leave train, val and test and make the ``held_out``
+    split, the variant that measures how a model does on what it never saw.
 
     Raises:
         FileNotFoundError: no ``manifest.json`` under ``root``.
@@ -39,11 +44,19 @@ def read_split(root: str | os.PathLike[str], split: str) -> list[Path]:
     manifest = root / "manifest.json"
     if not manifest.is_file():
         raise FileNotFoundError(f"{root}: no manifest.json; make the dataset with training/make_dataset.py")
-    if split not in ("train", "val", "test", "all"):
-        raise ValueError(f"unknown split {split!r}; choose train, val, test or all")
-    entries = json.loads(manifest.read_text())["garments"]
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; choose {', '.join(SPLITS)}")
+    if split == "held_out" and not held_out:
+        raise ValueError("the held_out split needs the tags to hold out (e.g. hood, godet, jumpsuit)")
+    entries = [e for e in json.loads(manifest.read_text())["garments"] if e.get("status") == "done"]
+
+    def out(e: dict) -> bool:
+        return bool(set(held_out) & set(e.get("tags", ())))
+
+    if split == "held_out":
+        return [garment_folder(root, e) / "gi.exr" for e in entries if out(e)]
     return [garment_folder(root, e) / "gi.exr" for e in entries
-            if e.get("status") == "done" and (split == "all" or e.get("split") == split)]
+            if not out(e) and (split == "all" or e.get("split") == split)]
 
 
 def boundary_channel(x: torch.Tensor, boundary: str) -> torch.Tensor:
@@ -67,7 +80,7 @@ class GIDataset(Dataset):
 
     Args:
         root: the dataset folder (holding ``manifest.json``).
-        split: ``train``, ``val``, ``test`` or ``all``.
+        split: ``train``, ``val``, ``test``, ``all`` or ``held_out`` (see :func:`read_split`).
         boundary: ``tsdf`` (DiffGI) or ``occupancy`` (the binary-mask ablation).
         frame: positions in each ``garment``'s own box, or in the fixed ``body``
             frame (synthetic drapes on the standard mannequin; what the drape
@@ -76,16 +89,18 @@ class GIDataset(Dataset):
         cache: keep decoded images in memory after the first read.
         with_keys: items are ``(input, reference, key)`` with ``key`` the
             ``(index, k)`` pair as a tensor (for caches of per-item results).
+        held_out: tags whose garments leave the other splits for ``held_out``.
     """
 
     def __init__(self, root: str | os.PathLike[str], split: str, boundary: str = "tsdf", limit: int = 0,
-                 cache: bool = True, frame: str = "garment", with_keys: bool = False) -> None:
+                 cache: bool = True, frame: str = "garment", with_keys: bool = False,
+                 held_out: tuple[str, ...] = ()) -> None:
         if boundary not in BOUNDARIES:
             raise ValueError(f"unknown boundary {boundary!r}; choose {' or '.join(BOUNDARIES)}")
         if frame not in FRAMES:
             raise ValueError(f"unknown position frame {frame!r}; choose {' or '.join(FRAMES)}")
         self.frame, self.with_keys = frame, with_keys
-        self.files = read_split(root, split)
+        self.files = read_split(root, split, held_out)
         if limit > 0:
             self.files = self.files[:limit]
         self.boundary, self.cache = boundary, cache

@@ -25,6 +25,24 @@ def _args(data, run, *extra):
     return ["--config", TINY, f"data.root='{data}'", f"run.out='{run}'", *extra]
 
 
+def test_held_out_tags_make_their_own_split(tmp_path):
+    import json
+
+    from training.data import read_split
+
+    garments = [{"index": i, "split": s, "status": "done", "tags": t} for i, (s, t) in
+                enumerate([("train", ["top"]), ("train", ["hoodie", "hood"]), ("test", ["dress", "godet"]),
+                           ("val", ["skirt"]), ("train", ["jumpsuit", "hood"])])]
+    (tmp_path / "manifest.json").write_text(json.dumps({"garments": garments}))
+    names = lambda files: [f.parent.name for f in files]  # noqa: E731
+    assert names(read_split(tmp_path, "train")) == ["g000000", "g000001", "g000004"]
+    assert names(read_split(tmp_path, "train", ("hood",))) == ["g000000"]
+    assert names(read_split(tmp_path, "held_out", ("hood", "godet"))) == ["g000001", "g000002", "g000004"]
+    assert names(read_split(tmp_path, "test", ("godet",))) == []
+    with pytest.raises(ValueError, match="needs the tags"):
+        read_split(tmp_path, "held_out")
+
+
 def test_dataset_items(gi_dataset):
     ds = GIDataset(gi_dataset, "train")
     assert len(ds) == 4 and len(GIDataset(gi_dataset, "val")) == 2 and len(GIDataset(gi_dataset, "all")) == 6
