@@ -89,7 +89,7 @@ class SleeveDesign:
     def sample(cls, rng: np.random.Generator, kind: str | None = None) -> SleeveDesign:
         kind = kind or SLEEVES[int(rng.choice(len(SLEEVES), p=(0.15, 0.1, 0.35, 0.15, 0.25)))]
         flare = bool(rng.random() < 0.2)
-        long = kind in ("elbow", "long")
+        long = kind == "long"  # a cuff at the elbow starts at the forearm and is stretched over the elbow
         return cls(kind=kind, length=float(rng.uniform(*SLEEVE_LENGTHS.get(kind, (0.0, 0.0)))),
                    cap_height=float(rng.uniform(6.0, 10.0)),
                    cuff_width=float(rng.uniform(40.0, 56.0) if flare else rng.uniform(24.0, 34.0)), flare=flare,
