@@ -49,21 +49,29 @@ def tee_rows() -> list[tuple[str, object, float]]:
 
 
 def spread_rows(data: Path, per_family: int) -> list[tuple[str, list[float]]]:
+    """Per family, the mean vertex distance (cm) between kept drapes and the same arranged patterns (as stored)
+    draped again from a start moved by 1 mm noise."""
+    from diffgi.garment.body import mannequin
     from diffgi.garment.designs import FAMILIES
-    from diffgi.obj_io import read_obj
-    from training.drape_spread import redrape
-    from training.make_dataset import dataset_manifest
+    from diffgi.garment.drape import cloth_mesh, drape
+    from diffgi.garment.io.native import load_pattern
+    from diffgi.garment.templates import Body
+    from training.make_dataset import dataset_manifest, drape_settings
 
     manifest = dataset_manifest(data)
+    settings = drape_settings(bool(manifest.get("coarse")))
     kept = [g for g in manifest["garments"] if g["status"] == "done"]
     out = []
     for family in FAMILIES:
         d = []
         for g in [g for g in kept if g["family"] == family][:per_family]:
-            stored = read_obj(data / "garments" / f"g{g['index']:06d}" / "drape.obj")
-            again = redrape(g, bool(manifest.get("coarse")), 0.001, 1, manifest.get("sampler", "designs"),
-                            tuple(manifest.get("families", ())))
-            d.append(float(np.linalg.norm(again.verts_v3 - stored.verts_v3, axis=1).mean() * 100))
+            folder = data / "garments" / f"g{g['index']:06d}"
+            pattern = load_pattern(folder / "pattern.json")
+            stored = np.load(folder / "cloth.npz")["verts"]
+            start = cloth_mesh(pattern, settings).xyz_v3
+            start = start + np.random.default_rng(1).normal(0.0, 0.001, start.shape)
+            again = drape(pattern, mannequin(Body(**g["design"]["body"])), settings, start_v3=start).verts_v3
+            d.append(float(np.linalg.norm(again - stored, axis=1).mean() * 100))
         out.append((family, d))
     return out
 

@@ -278,7 +278,9 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
         for entry in results:
             earlier = made.get(entry["index"], {})
             if entry["status"] == "done" and "seconds" not in entry and earlier.get("seed") == entry["seed"]:
-                entry = {**earlier, **entry}  # skipped: keep the timings of the run that made it
+                # skipped: keep what the run that made it recorded (its timings, and the design it draped, should
+                # the design space have changed since)
+                entry = {**entry, **earlier}
             entries.append(entry)
             if entry["status"] == "failed":
                 tqdm.write(f"make_dataset: garment {entry['index']} ({entry['family']}) failed: {entry['error']}",
