@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     from diffgi.atomic import atomic_path
 
     h, w = image.shape[:2]
-    fig = plt.figure(figsize=(w / 100, h / 100 + 0.2 * len(titles)), dpi=100)
+    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.imshow(image)
     ax.set_axis_off()

@@ -152,6 +152,7 @@ def _make_one(job: tuple[int, int, str, bool, int, str, tuple[str, ...]]) -> dic
     save_cloth(folder / "cloth.npz", result.verts_v3, result.faces_f3)
     gi.save(folder / "gi.exr")  # last: its presence marks the garment done
     entry.update(status="done", seconds=round(time.perf_counter() - t0, 2), particles=result.stats["particles"],
+                 frames=result.stats["frames"], settled=result.stats["settled"],
                  seam_gap_mm=round(float(result.seam_gap.mean() * 1000), 2), pushed_out=result.stats["pushed_out"])
     return entry
 
