@@ -31,7 +31,7 @@ class TrouserDesign:
         fit = tuple(WIDTHS)[int(rng.integers(len(WIDTHS)))]
         length = float(rng.choice([rng.uniform(0.3, 0.45), rng.uniform(0.55, 0.75), rng.uniform(0.85, 1.0)],
                                   p=(0.3, 0.2, 0.5)))
-        return cls(length=length, fit=fit, hem=float(rng.uniform(*WIDTHS[fit])), ease=float(rng.uniform(6.0, 14.0)))
+        return cls(length=length, fit=fit, hem=float(rng.uniform(*WIDTHS[fit])), ease=float(rng.uniform(8.0, 14.0)))
 
 
 def _crossing(p0: np.ndarray, edge: Edge, p2: np.ndarray, y: float) -> tuple[float, np.ndarray]:

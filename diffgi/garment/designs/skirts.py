@@ -17,6 +17,10 @@ from diffgi.garment.pattern import Edge
 from diffgi.garment.templates import Body
 
 KINDS = ("straight", "a_line", "pencil", "circle", "half_circle", "asymmetric", "tiered", "godet")
+# a full circle's two half rings start with the waist sagging between straight sides at the top of the
+# arrangement's cylinder, and fall off the body: it is built but not sampled until the arrangement wraps a
+# ring sector into a cone
+SAMPLED = tuple(k for k in KINDS if k != "circle")
 FLARES = {"straight": (1.0, 1.1), "a_line": (1.2, 1.8), "pencil": (0.88, 0.97), "asymmetric": (1.1, 1.6),
           "tiered": (1.0, 1.15), "godet": (0.95, 1.1)}
 
@@ -50,11 +54,11 @@ class SkirtDesign:
     def sample(cls, rng: np.random.Generator, kind: str | None = None, length: tuple[float, float] = (40.0, 80.0)
                ) -> SkirtDesign:
         """A random skirt of ``kind`` (or any), ``length`` cm in the given range."""
-        kind = kind or KINDS[int(rng.integers(len(KINDS)))]
+        kind = kind or SAMPLED[int(rng.integers(len(SAMPLED)))]
         lo, hi = FLARES.get(kind, (1.0, 1.0))
         return cls(kind=kind, length=float(rng.uniform(*length)), flare=float(rng.uniform(lo, hi)),
                    ease=float(rng.uniform(4.0, 12.0)), slant=float(rng.uniform(0.15, 0.35)),
-                   tiers=int(rng.integers(2, 4)), gather=float(rng.uniform(1.15, 1.35)),
+                   tiers=int(rng.integers(2, 4)), gather=float(rng.uniform(1.05, 1.2)),
                    godet=float(rng.uniform(0.3, 0.5)), godet_width=float(rng.uniform(16.0, 32.0)))
 
 
