@@ -2,7 +2,7 @@
 clone rebuilds its dataset (patterns, drape OBJs, geometry images) in minutes.
 
     python -m training.drape_store pack data/designs data/drapes        (after make_dataset; resumable)
-    python -m training.drape_store unpack data/drapes data/designs      (on a fresh clone)
+    python -m training.drape_store unpack data/drapes data/designs --workers 2   (on a fresh clone)
     python -m training.drape_store table data/drapes                    (families: made, kept, seconds)
 
 A store is a folder of shards ``shard-NNNN.npz`` (garments ``NNNN*100`` to ``NNNN*100+99`` of the dataset, those
@@ -133,50 +133,69 @@ def store_bytes(store: Path) -> int:
     return sum(p.stat().st_size for p in store.glob("*") if p.is_file())
 
 
-def unpack(store: Path, out: Path, resolution: int = 256) -> dict:
-    """Rebuild ``out`` (``make_dataset``'s layout: ``pattern.json``, ``drape.obj``, ``cloth.npz``, ``gi.exr`` per
-    kept garment, and ``manifest.json``) from ``store``; garments already complete in ``out`` are skipped.
-
-    Raises:
-        StoreError: no store here, or a garment whose cloth mesh the code no longer makes the same.
-    """
-    from tqdm import tqdm
-
+def _unpack_shard(job: tuple[str, str, bool, int]) -> int:
+    """Rebuild the garments of one shard (in a worker process); returns how many were made."""
     from diffgi.garment.drape import DrapeResult, cloth_mesh
     from diffgi.garment.drape_gi import drape_to_gi
     from diffgi.garment.io.native import pattern_from_dict
     from diffgi.obj_io import write_obj
     from training.make_dataset import FILES, drape_settings, faces_digest, save_cloth
 
+    path, out, coarse, resolution = Path(job[0]), Path(job[1]), job[2], job[3]
+    settings = drape_settings(coarse)
+    made = 0
+    for index, g in _read_shard(path).items():
+        folder = out / "garments" / f"g{index:06d}"
+        if all((folder / f).is_file() for f in FILES):
+            continue
+        pattern = pattern_from_dict(json.loads(g["pattern"]), f"garment {index}", validate=False)
+        cm = cloth_mesh(pattern, settings)
+        if faces_digest(cm.faces_f3) != g["digest"] or len(cm.xyz_v3) != len(g["q"]):
+            raise StoreError(f"garment {index} ({path.name}): the cloth mesh made from its pattern is not the one "
+                             "it was draped as (the triangulation changed); drape it again with make_dataset")
+        verts = dequantise(g["q"], g["lo"], g["step"])
+        mesh = DrapeResult(verts, cm.faces_f3, cm.uv_v2, cm.panel_v, pattern.panel_names, cm.seam_pairs).to_uvmesh()
+        folder.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(folder / "pattern.json", g["pattern"])
+        write_obj(folder / "drape.obj", mesh)
+        save_cloth(folder / "cloth.npz", verts, cm.faces_f3)
+        drape_to_gi(mesh, pattern, resolution).save(folder / "gi.exr")  # last: it marks the garment done
+        made += 1
+    return made
+
+
+def unpack(store: Path, out: Path, resolution: int = 256, workers: int = 1) -> dict:
+    """Rebuild ``out`` (``make_dataset``'s layout: ``pattern.json``, ``drape.obj``, ``cloth.npz``, ``gi.exr`` per
+    kept garment, and ``manifest.json``) from ``store``, a shard per process; garments already complete in ``out``
+    are skipped.
+
+    Raises:
+        StoreError: no store here, or a garment whose cloth mesh the code no longer makes the same.
+    """
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
     manifest_path = store / "manifest.json"
     if not manifest_path.is_file():
         raise StoreError(f"{store}: no manifest.json (not a drape store)")
     manifest = json.loads(manifest_path.read_text())
-    settings = drape_settings(bool(manifest.get("coarse", False)))
     out.mkdir(parents=True, exist_ok=True)
-    shards = sorted(store.glob("shard-*.npz"))
+    jobs = [(str(p), str(out), bool(manifest.get("coarse", False)), resolution)
+            for p in sorted(store.glob("shard-*.npz"))]
     t0, made = time.perf_counter(), 0
-    for path in tqdm(shards, desc="shards", unit="shard"):
-        for index, g in _read_shard(path).items():
-            folder = out / "garments" / f"g{index:06d}"
-            if all((folder / f).is_file() for f in FILES):
-                continue
-            pattern = pattern_from_dict(json.loads(g["pattern"]), f"garment {index}", validate=False)
-            cm = cloth_mesh(pattern, settings)
-            if faces_digest(cm.faces_f3) != g["digest"] or len(cm.xyz_v3) != len(g["q"]):
-                raise StoreError(f"garment {index} ({path.name}): the cloth mesh made from its pattern is not the one "
-                                 "it was draped as (the triangulation changed); drape it again with make_dataset")
-            verts = dequantise(g["q"], g["lo"], g["step"])
-            result = DrapeResult(verts, cm.faces_f3, cm.uv_v2, cm.panel_v, pattern.panel_names, cm.seam_pairs)
-            mesh = result.to_uvmesh()
-            folder.mkdir(parents=True, exist_ok=True)
-            write_text_atomic(folder / "pattern.json", g["pattern"])
-            write_obj(folder / "drape.obj", mesh)
-            save_cloth(folder / "cloth.npz", verts, cm.faces_f3)
-            drape_to_gi(mesh, pattern, resolution).save(folder / "gi.exr")
-            made += 1
-    manifest = {**manifest, "resolution": resolution}
-    write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
+    bar = tqdm(total=len(jobs), desc="shards", unit="shard")
+    if workers <= 1:
+        for job in jobs:
+            made += _unpack_shard(job)
+            bar.update(1)
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for n in pool.imap_unordered(_unpack_shard, jobs):
+                made += n
+                bar.update(1)
+    bar.close()
+    write_text_atomic(out / "manifest.json", json.dumps({**manifest, "resolution": resolution}, indent=1) + "\n")
     return {"made": made, "seconds": time.perf_counter() - t0}
 
 
@@ -211,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     u.add_argument("store", type=Path)
     u.add_argument("out", type=Path)
     u.add_argument("--resolution", type=int, default=256)
+    u.add_argument("--workers", type=int, default=1, help="processes (a shard each)")
     t = sub.add_parser("table", help="families: made, kept, seconds")
     t.add_argument("store", type=Path)
     args = parser.parse_args(argv)
@@ -220,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"added {r['added']}; the store keeps {r['kept']} of {r['garments']} garments in "
                   f"{r['bytes'] / 1e6:.1f} MB -> {args.store}")
         elif args.cmd == "unpack":
-            r = unpack(args.store, args.out, args.resolution)
+            r = unpack(args.store, args.out, args.resolution, args.workers)
             print(f"rebuilt {r['made']} garments in {r['seconds']:.0f} s -> {args.out}")
         else:
             print("| family | made | kept | kept share | s per garment | rejected because |")

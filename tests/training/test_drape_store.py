@@ -50,6 +50,10 @@ def test_pack_unpack_rebuilds_the_dataset(dataset, tmp_path):
     assert [g["index"] for g in manifest["garments"]] == [0, 1]
     # the rebuilt folder is a dataset make_dataset resumes: nothing is draped again
     assert drape_store.unpack(store, rebuilt, 64)["made"] == 0
+    two = tmp_path / "two"  # a shard per process: the same files
+    assert drape_store.unpack(store, two, 64, workers=2)["made"] == 2
+    assert (two / "garments" / "g000001" / "pattern.json").read_text() == \
+        (rebuilt / "garments" / "g000001" / "pattern.json").read_text()
 
 
 def test_a_garment_whose_mesh_changed_is_refused_by_name(dataset, tmp_path):
