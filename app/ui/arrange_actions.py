@@ -69,12 +69,18 @@ class ArrangeActions:
         """Offer seams for the unsewn edges; the ticked ones are sewn (one undoable edit). ``accept`` answers the
         dialog without showing it (tests): ``True`` sews the ticked ones, ``False`` none. Returns the seams sewn."""
         dialog = SeamSuggestionDialog(arrange_edits.seam_suggestions(self.project), self)
-        if accept is None:
-            ok = dialog.exec() == QDialog.DialogCode.Accepted
-        else:
-            ok = accept
-        chosen = dialog.chosen() if ok else []
-        dialog.deleteLater()
+        # the ticked suggestions are drawn dashed on the canvas while the dialog is open
+        dialog.list.itemChanged.connect(lambda _item: self.canvas.show_suggestions(dialog.chosen()))
+        self.canvas.show_suggestions(dialog.chosen())
+        try:
+            if accept is None:
+                ok = dialog.exec() == QDialog.DialogCode.Accepted
+            else:
+                ok = accept
+            chosen = dialog.chosen() if ok else []
+        finally:
+            self.canvas.clear_suggestions()
+            dialog.deleteLater()
         if chosen:
             self._edit(lambda: arrange_edits.add_seams(self.project, chosen), f"Sew {len(chosen)} suggested seams")
         return chosen

@@ -20,13 +20,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
-from PySide6.QtWidgets import QGraphicsScene, QGridLayout, QMenu, QWidget
+from PySide6.QtWidgets import QGraphicsPathItem, QGraphicsScene, QGridLayout, QMenu, QWidget
 
 from app.model import edits
 from app.model.project import Project
-from app.ui.canvas_items import PanelItem, edge_at, edge_parameter, edge_point, hit_test, seam_items, snap_point
+from app.ui.canvas_items import (
+    Z_PREVIEW,
+    PanelItem,
+    cosmetic_pen,
+    edge_at,
+    edge_parameter,
+    edge_point,
+    hit_test,
+    polyline_path,
+    seam_items,
+    snap_point,
+)
 from app.ui.canvas_tools import DRAG_PX, DrawTool, SewTool
-from app.ui.colours import panel_rgb, seam_rgb
+from app.ui.colours import SUGGESTION_RGB, panel_rgb, seam_rgb
 from app.ui.rulers import RULER_PX, ZOOM_RANGE, CanvasView, Ruler
 
 TOOLS = ("select", "draw", "sew")
@@ -63,6 +74,7 @@ class PatternCanvas(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.scene = QGraphicsScene(self)
+        self._suggestions: list[QGraphicsPathItem] = []
         self.view = CanvasView(self.scene, self)
         self.hruler = Ruler(self.view, Qt.Orientation.Horizontal)
         self.vruler = Ruler(self.view, Qt.Orientation.Vertical)
@@ -99,6 +111,8 @@ class PatternCanvas(QWidget):
         """Show ``project``; panels in ``flagged`` (name -> problem) or with a :meth:`Panel.problem` are drawn
         flagged. The selection is kept while its panel exists."""
         first = self.project is None
+        if self.project is not None and project.pattern.panels != self.project.pattern.panels:
+            self.clear_suggestions()  # drawn on the panels as they were
         self.project = project
         flagged = flagged or {}
         names = project.pattern.panel_names
@@ -207,6 +221,37 @@ class PatternCanvas(QWidget):
         :func:`app.model.edits.insert_vertex` takes)."""
         item = self.panel_item(panel)
         return self.cm_to_view(*(edge_point(item.panel, k, t) + np.asarray(item.offset)))
+
+    def show_suggestions(self, seams) -> None:
+        """Draw suggested seams (:class:`~diffgi.garment.pattern.Seam`) dashed: both edges, and a line between
+        their middles, until :meth:`clear_suggestions` (a new pattern clears them too)."""
+        self.clear_suggestions()
+        pen = cosmetic_pen(SUGGESTION_RGB, 2.5, Qt.PenStyle.DashLine)
+        for s in seams:
+            middles = []
+            for name, k in ((s.panel_a, s.edge_a), (s.panel_b, s.edge_b)):
+                if name not in self._items or not 0 <= k < len(self.panel_item(name).edges_cm):
+                    break
+                edge = self.panel_item(name).edges_cm[k]
+                self._suggestions.append(QGraphicsPathItem(polyline_path(edge)))
+                middles.append(edge[len(edge) // 2])
+            if len(middles) == 2:
+                self._suggestions.append(QGraphicsPathItem(polyline_path(np.asarray(middles))))
+        for item in self._suggestions:
+            item.setPen(pen)
+            item.setZValue(Z_PREVIEW)
+            self.scene.addItem(item)
+
+    def clear_suggestions(self) -> None:
+        """Remove the suggested seams drawn by :meth:`show_suggestions`."""
+        for item in self._suggestions:
+            self.scene.removeItem(item)
+        self._suggestions = []
+
+    @property
+    def suggestion_count(self) -> int:
+        """How many dashed items show suggested seams."""
+        return len(self._suggestions)
 
     def fit(self) -> None:
         """Zoom to show every panel with a margin."""

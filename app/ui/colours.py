@@ -8,6 +8,7 @@ PANEL_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148,
 # seams: a palette distinct from the panels' (Set1 without its yellow), drawn thick on both sewn edges
 SEAM_RGB = ((228, 26, 28), (55, 126, 184), (77, 175, 74), (152, 78, 163), (255, 127, 0), (166, 86, 40),
             (247, 129, 191), (0, 0, 0))
+SUGGESTION_RGB = (255, 0, 200)  # a suggested seam, drawn dashed until the designer accepts or drops it
 PROBLEM_RGB = (220, 0, 0)  # a panel that cannot be cut (self-intersecting): drawn in this, left out of the drape
 
 

@@ -77,3 +77,27 @@ def test_the_family_table_counts_made_and_kept(dataset, tmp_path, capsys):
     assert "| family | made | kept |" in capsys.readouterr().out
     assert drape_store.main(["unpack", str(tmp_path / "nowhere"), str(tmp_path / "y")]) == 2
     assert "not a drape store" in capsys.readouterr().err
+
+
+def test_the_repositorys_store_matches_the_code_that_rebuilds_it():
+    """The kept set (``data/drapes``) was draped on cloth meshes this code must make again, triangle for triangle;
+    a drifted triangulation library or mesher shows here, not on a fresh clone's unpack."""
+    import json as _json
+    from pathlib import Path
+
+    from diffgi.garment.drape import cloth_mesh
+    from diffgi.garment.io.native import pattern_from_dict
+
+    store = Path(__file__).resolve().parents[2] / "data" / "drapes"
+    shards = sorted(store.glob("shard-*.npz"))
+    if not shards:
+        pytest.skip("no drape store in this checkout")
+    manifest = _json.loads((store / "manifest.json").read_text())
+    settings = make_dataset.drape_settings(bool(manifest.get("coarse", False)))
+    garments = drape_store._read_shard(shards[0])
+    kept = {g["index"] for g in manifest["garments"] if g["status"] == "done"}
+    assert set(garments) <= kept
+    for index in sorted(garments)[:3]:
+        g = garments[index]
+        cm = cloth_mesh(pattern_from_dict(_json.loads(g["pattern"]), validate=False), settings)
+        assert make_dataset.faces_digest(cm.faces_f3) == g["digest"] and len(cm.xyz_v3) == len(g["q"]), index

@@ -143,6 +143,38 @@ def test_suggested_seams_are_sewn_when_accepted(window):
     assert window.project.pattern.seams == ()
 
 
+def test_suggestions_are_drawn_dashed_on_the_canvas_while_the_dialog_is_open(window, qtbot):
+    from PySide6.QtCore import Qt, QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from app.ui.colours import SUGGESTION_RGB
+
+    window.set_project(_drawn(replace(T.make("skirt"), seams=())))
+    window.canvas.fit()
+    seen = {}
+
+    def look_then_accept():
+        dialog = QApplication.activeModalWidget()
+        seen["ticked"] = sum(dialog.list.item(i).checkState() == Qt.CheckState.Checked
+                             for i in range(dialog.list.count()))
+        seen["drawn"] = window.canvas.suggestion_count
+        img = window.canvas.view.viewport().grab().toImage()
+        seen["magenta"] = sum(max(abs(a - b) for a, b in zip(img.pixelColor(x, y).getRgb()[:3], SUGGESTION_RGB,
+                                                              strict=True)) < 60
+                              for x in range(0, img.width(), 2) for y in range(0, img.height(), 2))
+        dialog.list.item(0).setCheckState(Qt.CheckState.Unchecked)
+        seen["after_untick"] = window.canvas.suggestion_count
+        dialog.accept()
+
+    QTimer.singleShot(0, look_then_accept)
+    sewn = window.suggest_seams_dialog()
+    assert seen["ticked"] >= 2 and seen["drawn"] == 3 * seen["ticked"]  # both edges and a link, per seam
+    assert seen["magenta"] > 20
+    assert seen["after_untick"] == seen["drawn"] - 3
+    assert len(sewn) == seen["ticked"] - 1
+    assert window.canvas.suggestion_count == 0  # gone with the dialog
+
+
 def test_the_arrangement_is_shown_in_3d_and_each_drape_checked(window, qtbot):
     window.set_project(_drawn(G.tube_skirt()))
     with qtbot.waitSignal(window.arrangement_shown, timeout=TIMEOUT) as shown:
