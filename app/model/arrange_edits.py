@@ -26,6 +26,17 @@ def point_labels(project: Project) -> dict[str, str]:
     return {name: p.label for name, p in body_points(project_body(project)).items()}
 
 
+def nearest_point(project: Project, xyz_m) -> str:
+    """The name of the project body's arrangement point nearest a point on the mannequin (metres, as a click in
+    the 3D view gives it): by the distance to each point's place on the body, ``clearance`` off it."""
+    import numpy as np
+
+    points = body_points(project_body(project))
+    names = list(points)
+    at = np.array([points[n].position for n in names]) / 100.0
+    return names[int(np.argmin(np.linalg.norm(at - np.asarray(xyz_m, float).reshape(1, 3), axis=1)))]
+
+
 def place_panel(project: Project, name: str, point: str, inside: bool = False, wrap: bool = True) -> Project:
     """Place panel ``name`` at arrangement point ``point`` (seen from inside with ``inside``, bent round the body
     with ``wrap``), its up along the body part, anchored at its centre.

@@ -2,9 +2,10 @@
 come without them.
 
 The dock lists the arrangement points of the project's body (chest, waist, hip front and back, shoulders, upper
-arms, forearms, thighs, shins, neck, head); "Place panel" puts the selected panel at the chosen point, "Seen from
-inside" turns it to face the body (front/back flipped), "Wrap" bends it round the body part; "Arrange all" places
-every panel from the seams, names and shapes. The window turns each request into one undoable edit.
+arms, forearms, thighs, shins, neck, head), or takes the one nearest a click on the mannequin; "Place panel" puts
+the selected panel at the chosen point, "Seen from inside" turns it to face the body (front/back flipped), "Wrap"
+bends it round the body part; "Arrange all" places every panel from the seams, names and shapes. The window turns
+each request into one undoable edit.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class PlacementPanel(QWidget):
     arrange_requested = Signal()
     suggest_requested = Signal()
     arrangement_toggled = Signal(bool)
+    picking_toggled = Signal(bool)
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -41,6 +43,8 @@ class PlacementPanel(QWidget):
         self.where = QLabel("No panel selected")
         self.where.setWordWrap(True)
         self.points = QComboBox()
+        self.pick = QCheckBox("Pick the point on the mannequin (click it in the 3D view)")
+        self.pick.toggled.connect(self.picking_toggled.emit)
         self.inside = QCheckBox("Seen from inside (flip front/back)")
         self.wrap = QCheckBox("Wrap around the body")
         self.wrap.setChecked(True)
@@ -50,7 +54,7 @@ class PlacementPanel(QWidget):
         self.show_arrangement = QCheckBox("Show the arrangement in 3D (not the drape)")
         self.show_arrangement.toggled.connect(self.arrangement_toggled.emit)
         lay = QVBoxLayout(self)
-        for w in (self.where, QLabel("Arrangement point:"), self.points, self.inside, self.wrap, self.place,
+        for w in (self.where, QLabel("Arrangement point:"), self.points, self.pick, self.inside, self.wrap, self.place,
                   self.arrange, self.suggest, self.show_arrangement):
             lay.addWidget(w)
         lay.addStretch(1)

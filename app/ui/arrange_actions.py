@@ -36,6 +36,7 @@ class ArrangeActions:
         p.arrange_requested.connect(self.arrange_all)
         p.suggest_requested.connect(self.suggest_seams_dialog)
         p.arrangement_toggled.connect(self.set_show_arrangement)
+        p.picking_toggled.connect(self.set_point_picking)
         self.canvas.selection_changed.connect(self._placement_selection)
         self.project_applied.connect(self._after_apply)
         self.drape_done.connect(self._check_plausibility)
@@ -52,6 +53,18 @@ class ArrangeActions:
         placed = panel is not None and (any(panel.translation) or any(panel.rotation) or wrap is not None)
         self.placement.show_panel(name or None, self._arranged_at.get(name), bool(wrap and wrap.radius < 0),
                                   wrap is not None or not placed)  # an unplaced panel: wrap it, by default
+
+    def set_point_picking(self, on: bool) -> None:
+        """While on, a left click on the mannequin chooses the arrangement point nearest it."""
+        self.viewport.set_body_picking(self.pick_point_at if on else None)
+
+    def pick_point_at(self, xyz_m) -> str:
+        """Choose the arrangement point nearest ``xyz_m`` (a point on the mannequin, metres); returns its name."""
+        self._fill_points()
+        name = arrange_edits.nearest_point(self.project, xyz_m)
+        self.placement.choose(name)
+        self.statusBar().showMessage(f"Arrangement point: {self.placement.points.currentText()}", 4000)
+        return name
 
     def place_panel(self, name: str, point: str, inside: bool = False, wrap: bool = True) -> None:
         """Place panel ``name`` at arrangement ``point`` (one undoable edit)."""

@@ -267,6 +267,16 @@ class GarmentViewport(QWidget):
             self._seam_actor.visibility = self._seams.n_lines > 0
 
     # -- camera ----------------------------------------------------------------------------------------------
+    def set_body_picking(self, callback) -> None:
+        """Call ``callback((3,) point in metres)`` with the point of the mannequin under each left click, or stop
+        (``None``)."""
+        self.plotter.disable_picking()
+        if callback is None:
+            return
+        self.plotter.enable_surface_point_picking(
+            callback=lambda point: callback(np.asarray(point, float)), show_message=False, show_point=False,
+            left_clicking=True, pickable_window=False)
+
     def camera(self, preset: str) -> None:
         """Look at the mannequin's chest from the ``front`` (+z), ``back``, ``left`` (+x) or ``right`` side,
         far enough to fit the whole body.

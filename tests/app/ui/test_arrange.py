@@ -130,6 +130,31 @@ def test_the_place_dock_puts_the_selected_panel_at_the_chosen_point(window, qtbo
     assert window.project.pattern.panel("panel 2") == p
 
 
+def test_a_click_on_the_mannequin_chooses_the_nearest_arrangement_point(window, qtbot):
+    import vtk
+
+    from diffgi.garment.arrange.auto import body_points
+
+    window.set_project(_drawn(G.tube_skirt()))
+    window.place_dock.show()
+    points = body_points(window.project.body_measurements)
+    assert window.pick_point_at(points["left_shoulder"].position / 100) == "left_shoulder"
+    assert window.placement.points.currentData() == "left_shoulder"
+    # a real click: the front hip point seen from the front, projected to the 3D view's pixels
+    window.viewport.camera("front")
+    window.placement.pick.setChecked(True)
+    target = points["front_hip"].position / 100
+    c = vtk.vtkCoordinate()
+    c.SetCoordinateSystemToWorld()
+    c.SetValue(*target)
+    x, y = c.GetComputedDisplayValue(window.viewport.plotter.renderer)
+    window.viewport.plotter.iren._mouse_left_button_click(int(x), int(y))
+    assert window.placement.points.currentData() in ("front_hip", "front_waist")  # the body under the click
+    window.placement.pick.setChecked(False)
+    window.viewport.plotter.iren._mouse_left_button_click(int(x), int(y) + 80)
+    assert window.placement.points.currentData() in ("front_hip", "front_waist")  # picking off: no change
+
+
 def test_suggested_seams_are_sewn_when_accepted(window):
     dress = T.make("dress")
     window.set_project(_drawn(replace(dress, seams=())))
