@@ -103,6 +103,8 @@ def design_tags(family: str, design) -> list[str]:
     parts = design.get("parts", {}) if isinstance(design, dict) else {}
     if "hood" in parts:
         tags.append("hood")
+    if "collar" in parts:
+        tags.append("collar")
     if "skirt" in parts:
         tags.append(parts["skirt"]["kind"])
     if parts.get("sleeves", {}).get("kind") == "none":

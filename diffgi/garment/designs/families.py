@@ -4,7 +4,7 @@
 family     what it is made of
 =========  ======================================================================================
 top        a bodice (cropped to long, loose or fitted with darts, any neckline, whole or open front)
-           with any sleeves (none to long, flared, cuffed)
+           with any sleeves (none to long, flared, cuffed), sometimes a stand collar
 hoodie     a top with elbow or long sleeves and a two-piece hood
 dress      a bodice to the waist with any sleeves, sewn to any skirt
 skirt      any skirt (:mod:`.skirts`), with or without a waistband
@@ -25,13 +25,21 @@ from diffgi.garment.designs.hoods import HoodDesign, with_hood
 from diffgi.garment.designs.outline import Garment
 from diffgi.garment.designs.perturb import perturbed
 from diffgi.garment.designs.skirts import SkirtDesign, add_skirt
-from diffgi.garment.designs.tops import BodiceDesign, SleeveDesign, add_band, add_bodice, add_sleeves
+from diffgi.garment.designs.tops import (
+    BodiceDesign,
+    CollarDesign,
+    SleeveDesign,
+    add_band,
+    add_bodice,
+    add_collar,
+    add_sleeves,
+)
 from diffgi.garment.pattern import Pattern
 from diffgi.garment.templates import Body
 
 FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit")
-PARTS = {"bodice": BodiceDesign, "sleeves": SleeveDesign, "hood": HoodDesign, "skirt": SkirtDesign,
-         "trousers": TrouserDesign}
+PARTS = {"bodice": BodiceDesign, "sleeves": SleeveDesign, "hood": HoodDesign, "collar": CollarDesign,
+         "skirt": SkirtDesign, "trousers": TrouserDesign}
 
 
 @dataclass(frozen=True)
@@ -64,6 +72,8 @@ def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
     if family in ("top", "hoodie", "dress", "jumpsuit"):
         edges = add_bodice(g, body, parts["bodice"])
         add_sleeves(g, body, parts["sleeves"], edges)
+        if "collar" in parts:
+            add_collar(g, parts["collar"], edges, parts["bodice"].front == "opening")
         fronts = _front_hem_parts(edges)
         back_hem = ("back", "hem")
         if family == "dress":
@@ -170,5 +180,10 @@ def sample(family: str | None = None, seed: int = 0) -> Sample:
         parts["trousers"] = TrouserDesign.sample(rng)
     waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers") and rng.random() < 0.4 else 0.0
     amount = float(rng.uniform(0.0, 0.06))
+    # drawn last, so that a seed's other parts are what they were before collars; not on an open front (its
+    # collar bunches behind the neck: 4.3% sharp folds)
+    if fam in ("top", "dress", "jumpsuit") and "hood" not in parts and rng.random() < 0.25 \
+            and parts["bodice"].front != "opening":
+        parts["collar"] = CollarDesign.sample(rng)
     pattern = make(fam, body, parts, waistband, amount, seed)
     return Sample(fam, seed, body, parts, waistband, amount, pattern)

@@ -1,5 +1,6 @@
-"""Bodices and sleeves (cm): necklines round, V, boat and square; cropped to long, loose or fitted, with waist darts;
-a front opening or a centre-front seam; sleeveless, cap, short to long, flared, with cuffs.
+"""Bodices, collars and sleeves (cm): necklines round, V, boat and square; cropped to long, loose or fitted, with
+waist darts; a front opening or a centre-front seam; stand collars; sleeveless, cap, short to long, flared, with
+cuffs.
 
 A bodice panel is drawn from outside with its hem on ``y = 0``; a front's ``+x`` is the wearer's left, a back's the
 wearer's right. Its edges are named ``hem``, ``side+``, ``arm+``, ``shoulder+``, ``neck``, ``shoulder-``, ``arm-``,
@@ -232,10 +233,33 @@ def _named(panel: Panel, names: tuple[str, ...]) -> Outline:
     return Outline(panel.name, list(panel.vertices), list(names), list(panel.edges))
 
 
-def add_band(g: Garment, name: str, edges: list[tuple[str, str]], height: float, sewn: str = "top") -> None:
+@dataclass(frozen=True)
+class CollarDesign:
+    """A stand collar ``height`` cm high, sewn round the neckline (open at the centre front of an open front)."""
+
+    height: float = 5.0
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> CollarDesign:
+        return cls(height=float(rng.uniform(3.0, 7.0)))
+
+
+def add_collar(g: Garment, c: CollarDesign, edges: dict[str, list[tuple[str, str]]], open_front: bool) -> None:
+    """Sew a stand collar round the neckline ``edges["neck_front"]`` + ``edges["neck_back"]``: a band closed at
+    the shoulder for a whole front, open at the centre front for a split one."""
+    fronts, back = edges["neck_front"], edges["neck_back"]
+    if len(fronts) == 1:
+        add_band(g, "collar", fronts + back, c.height, sewn="bottom")
+        return
+    # from the centre front round the wearer's right, the back, the left, to the centre front again
+    add_band(g, "collar", [fronts[1], *back, fronts[0]], c.height, sewn="bottom", closed=not open_front)
+
+
+def add_band(g: Garment, name: str, edges: list[tuple[str, str]], height: float, sewn: str = "top",
+             closed: bool = True) -> None:
     """A band ``height`` cm high sewn round ``edges``: one rectangle whose ``sewn`` edge (``"top"`` for a cuff
-    hanging below a sleeve, ``"bottom"`` for a waistband standing above a waist) takes each edge in turn, its two
-    ends sewn together."""
+    hanging below a sleeve, ``"bottom"`` for a waistband or a collar standing above its edge) takes each edge in
+    turn, its two ends sewn together (unless not ``closed``: an open collar)."""
     lengths = [g.outlines[p].panel().edge_length(g.edge(p, e)) for p, e in edges]
     total = float(sum(lengths))
     o = Outline(name)
@@ -248,4 +272,5 @@ def add_band(g: Garment, name: str, edges: list[tuple[str, str]], height: float,
     for (p, e), n in zip(edges, lengths, strict=True):
         g.sew((name, sewn), (p, e), range_a=(at / total, (at + n) / total))
         at += n
-    g.sew((name, "end+"), (name, "end-"))
+    if closed:
+        g.sew((name, "end+"), (name, "end-"))

@@ -39,8 +39,8 @@ def test_any_family_is_drawn_when_none_is_given():
 def test_unknown_families_and_parts_are_refused():
     with pytest.raises(ValueError, match="unknown design family 'cape'"):
         make("cape")
-    with pytest.raises(ValueError, match="unknown part 'collar'"):
-        make("top", parts={"collar": {}})
+    with pytest.raises(ValueError, match="unknown part 'belt'"):
+        make("top", parts={"belt": {}})
     with pytest.raises(ValueError, match="unknown field"):
         make("skirt", parts={"skirt": {"colour": "red"}})
 
@@ -50,7 +50,7 @@ def test_every_panel_is_arranged_where_it_belongs(family):
     from diffgi.garment.arrange.auto import auto_arrange
     from diffgi.garment.layout import panel_positions
 
-    for seed in range(4):
+    for seed in range(6):
         s = sample(family, seed)
         arranged = auto_arrange(s.pattern, s.body).pattern
         for p in arranged.panels:
@@ -59,6 +59,8 @@ def test_every_panel_is_arranged_where_it_belongs(family):
             if "sleeve" in p.name or "cuff" in p.name:
                 side = 1.0 if p.name.startswith("left") else -1.0
                 assert side * centre[0] > 10.0, (family, seed, p.name, centre)  # on its own arm
+            if p.name == "collar":
+                assert centre[1] > s.body.shoulder_height - 10.0, (family, seed, p.name, centre)
             if p.name.startswith("hood"):
                 assert centre[1] > s.body.shoulder_height, (family, seed, p.name, centre)
             if p.name.endswith("back") and "sleeve" not in p.name:

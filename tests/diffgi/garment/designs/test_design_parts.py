@@ -131,6 +131,22 @@ def test_a_cuff_band_closes_round_the_sleeve_hem():
     assert any(s.panel_a == s.panel_b == "left_cuff" for s in p.seams)
 
 
+@pytest.mark.parametrize("front", ["whole", "centre_seam", "opening"])
+def test_a_collar_goes_round_the_neckline_open_only_at_an_open_front(front):
+    from diffgi.garment.designs.tops import CollarDesign
+
+    p = make("top", parts={"bodice": BodiceDesign(front=front), "collar": CollarDesign(5.0)})
+    assert _valid(p) == []
+    collar = p.panel("collar")
+    sewn = [s for s in p.seams if s.panel_a == "collar" and s.panel_b != "collar"]
+    neck = sum(p.panel(s.panel_b).edge_length(s.edge_b) for s in sewn)
+    assert max(collar.edge_length(k) for k in range(4)) == pytest.approx(neck, rel=1e-6)
+    assert {s.panel_b for s in sewn} == ({"front", "back"} if front == "whole" else {"left_front", "right_front",
+                                                                                     "back"})
+    closed = any(s.panel_a == s.panel_b == "collar" for s in p.seams)
+    assert closed == (front != "opening")
+
+
 def test_cutting_a_hem_keeps_the_edges_on_their_curves():
     o = Outline("leg")
     o.add((-10.0, 0.0), "hem").add((10.0, 0.0), "side", Edge("quadratic", ((16.0, 50.0),))).add(
