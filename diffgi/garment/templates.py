@@ -281,6 +281,13 @@ def make(family: str, body: Body = Body(), design: Design = Design()) -> Pattern
     return TEMPLATES[family](body, design)
 
 
+def sample_body(rng: np.random.Generator) -> Body:
+    """A body around the default's measurements (each within +-8%), arms 35-55 degrees out."""
+    b0 = Body()
+    return Body(**{f.name: getattr(b0, f.name) * (1 + rng.uniform(-0.08, 0.08)) for f in fields(Body)
+                   if f.name != "arm_angle"}, arm_angle=float(rng.uniform(35, 55)))
+
+
 def sample(family: str | None = None, seed: int = 0) -> tuple[str, Body, Design, Pattern]:
     """A random, valid garment: a family (or the given one), a body and a design, seeded.
 
@@ -289,9 +296,7 @@ def sample(family: str | None = None, seed: int = 0) -> tuple[str, Body, Design,
     """
     rng = np.random.default_rng(seed)
     fam = family or FAMILIES[int(rng.integers(len(FAMILIES)))]
-    b0 = Body()
-    body = Body(**{f.name: getattr(b0, f.name) * (1 + rng.uniform(-0.08, 0.08)) for f in fields(Body)
-                   if f.name != "arm_angle"}, arm_angle=float(rng.uniform(35, 55)))
+    body = sample_body(rng)
     design = Design(
         body_length=rng.uniform(58, 75), dress_length=rng.uniform(85, 120), skirt_length=rng.uniform(40, 75),
         sleeve_length=rng.uniform(12, 35), sleeve_width=rng.uniform(32, 42), cuff_width=rng.uniform(26, 36),

@@ -35,7 +35,7 @@ from diffgi.garment.designs.tops import (
     add_sleeves,
 )
 from diffgi.garment.pattern import Pattern
-from diffgi.garment.templates import Body
+from diffgi.garment.templates import Body, sample_body
 
 FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit")
 PARTS = {"bodice": BodiceDesign, "sleeves": SleeveDesign, "hood": HoodDesign, "collar": CollarDesign,
@@ -150,13 +150,6 @@ def _part(name: str, values: dict) -> Any:
     if unknown:
         raise ValueError(f"part {name!r}: unknown field(s) {', '.join(sorted(unknown))}")
     return PARTS[name](**values)
-
-
-def sample_body(rng: np.random.Generator) -> Body:
-    """A body around the default's measurements (each within +-8%), arms 35-55 degrees out."""
-    b0 = Body()
-    return Body(**{f.name: getattr(b0, f.name) * (1 + rng.uniform(-0.08, 0.08)) for f in fields(Body)
-                   if f.name != "arm_angle"}, arm_angle=float(rng.uniform(35, 55)))
 
 
 def sample(family: str | None = None, seed: int = 0) -> Sample:

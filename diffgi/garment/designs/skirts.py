@@ -89,9 +89,10 @@ def _gore(g: Garment, name: str, body: Body, s: SkirtDesign, top_half: float, le
     return g.add(o)
 
 
-def _sides(g: Garment, front: str, back: str, **kw) -> None:
-    """Sew a front and a back half at both sides (front's left to back's right, and the other way)."""
-    ra, rb = kw.get("range_front", (0.0, 1.0)), kw.get("range_back", (0.0, 1.0))
+def _sides(g: Garment, front: str, back: str, ra: tuple[float, float] = (0.0, 1.0),
+           rb: tuple[float, float] = (0.0, 1.0)) -> None:
+    """Sew a front and a back half at both sides (front's left to back's right, and the other way), over the
+    ranges ``ra`` of the front's sides and ``rb`` of the back's (from the hem on the front's left)."""
     g.sew((front, "left"), (back, "right"), range_a=ra, range_b=rb)
     g.sew((front, "right"), (back, "left"), range_a=(1.0 - ra[1], 1.0 - ra[0]), range_b=(1.0 - rb[1], 1.0 - rb[0]))
 
@@ -151,7 +152,7 @@ def add_skirt(g: Garment, body: Body, s: SkirtDesign, prefix: str = "") -> list[
     else:  # godet: the side seams open below, a triangle set into each opening
         _gore(g, f, body, s, w, s.length, hip * s.flare)
         _gore(g, b, body, s, w, s.length, hip * s.flare)
-        _sides(g, f, b, range_front=(s.godet, 1.0), range_back=(0.0, 1.0 - s.godet))
+        _sides(g, f, b, ra=(s.godet, 1.0), rb=(0.0, 1.0 - s.godet))
         side = g.outlines[f].panel().edge_length(g.edge(f, "left"))
         reach = s.godet * side
         half = min(s.godet_width / 2, 0.8 * reach)
