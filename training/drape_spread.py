@@ -43,15 +43,19 @@ SPREAD_COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm
 
 
 def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: str = "templates",
-            families: tuple[str, ...] = ()):
+            families: tuple[str, ...] = (), folder: Path | None = None):
     """A garment of a dataset draped again, its start moved by ``N(0, jitter_m^2)`` per coordinate.
 
     Args:
-        entry: the garment's manifest entry (its ``seed`` gives its pattern and body).
+        entry: the garment's manifest entry: the pattern in ``folder`` and the body its design records are draped
+            again where both are there (what the dataset draped, whatever the design space has become since);
+            otherwise its ``seed`` gives them.
         coarse: the dataset's ``coarse`` flag (its drape settings).
         jitter_m: the noise's standard deviation in metres (``0``: the stored drape's own start).
         seed: the noise seed.
-        sampler, families: the dataset's (its manifest's ``sampler`` and ``families``).
+        sampler, families: the dataset's sampler and the families of the garment's range
+            (:func:`training.make_dataset.families_of`).
+        folder: the garment's folder (its ``pattern.json``).
 
     Returns:
         The drape as a :class:`~diffgi.mesh.UVMesh` (pattern-cm UVs, one group per panel).
@@ -66,7 +70,14 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: 
 
     if not jitter_m >= 0:
         raise ValueError(f"the jitter must be >= 0 metres, got {jitter_m}")
-    _, body, _, pattern = sampled_garment(int(entry["seed"]), sampler, families)
+    body_params = (entry.get("design") or {}).get("body") if isinstance(entry.get("design"), dict) else None
+    if folder is not None and body_params and (Path(folder) / "pattern.json").is_file():
+        from diffgi.garment.io.native import load_pattern
+        from diffgi.garment.templates import Body
+
+        body, pattern = Body(**body_params), load_pattern(Path(folder) / "pattern.json")
+    else:
+        _, body, _, pattern = sampled_garment(int(entry["seed"]), sampler, families)
     settings = drape_settings(coarse)
     start = cloth_mesh(pattern, settings).xyz_v3
     start = start + np.random.default_rng(seed).normal(scale=jitter_m, size=start.shape)
@@ -96,6 +107,7 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
     from diffgi.obj_io import read_obj
     from diffgi.pipeline import DrapePipeline
     from training.drape_eval import encoded_mesh, held_out, score_drape, vertex_columns
+    from training.make_dataset import families_of, family_ranges
     from training.recon import mean_scores
 
     if not jitter_mm >= 0:
@@ -105,13 +117,14 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
     garments = held_out(data, split, limit)  # checks the dataset and the split
     manifest = json.loads((Path(data) / "manifest.json").read_text())
     coarse = bool(manifest.get("coarse", False))
-    sampler, families = manifest.get("sampler", "templates"), tuple(manifest.get("families", ()))
+    sampler, ranges = manifest.get("sampler", "templates"), family_ranges(manifest)
     pipe = None if through is None else DrapePipeline.from_pretrained(through)
     rows = []
     for folder, entry in tqdm(garments, desc=f"physics spread ({split})", unit="garment",
                               disable=not progress):
         reference = read_obj(folder / "drape.obj")
-        drapes = [redrape(entry, coarse, jitter_mm / 1000.0, seed + k, sampler, families) for k in range(mean_of)]
+        fams = families_of(ranges, entry.get("index", 0))
+        drapes = [redrape(entry, coarse, jitter_mm / 1000.0, seed + k, sampler, fams, folder) for k in range(mean_of)]
         mesh = replace(drapes[0], verts_v3=np.mean([d.verts_v3 for d in drapes], axis=0))
         if sorted(mesh.group_names) != sorted(reference.group_names):
             raise ValueError(f"{folder}: its seed makes the panels {mesh.group_names}, the stored drape has "

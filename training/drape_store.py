@@ -117,11 +117,19 @@ def pack(data: Path, store: Path) -> dict:
 
 def _merged_manifest(store: Path, manifest: dict) -> dict:
     """The store's manifest grown by a dataset's: entries by index, the newer run's where both have one."""
+    from training.make_dataset import family_ranges
+
     path = store / "manifest.json"
     old = json.loads(path.read_text()) if path.is_file() else {"garments": []}
-    for key in ("sampler", "families", "coarse", "seed"):
+    for key in ("sampler", "coarse", "seed"):
         if key in old and key in manifest and old[key] != manifest[key]:
             raise StoreError(f"{store} holds a dataset with {key} {old[key]!r}, this one has {manifest[key]!r}")
+    if "n" in old:  # the dataset's family ranges grow the store's: the same families for every index both have
+        have, new = family_ranges(old), family_ranges(manifest)
+        if len(new) < len(have) or any((a["start"], a["families"]) != (b["start"], b["families"])
+                                       for a, b in zip(have, new, strict=False)):
+            raise StoreError(f"{store} holds a dataset whose garments are drawn from the families {have}; this one "
+                             f"draws them from {new}")
     entries = {g["index"]: g for g in old["garments"]}
     entries.update({g["index"]: g for g in manifest["garments"]})
     head = {k: v for k, v in manifest.items() if k not in ("garments", "counts", "shard")}

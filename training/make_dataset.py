@@ -7,7 +7,8 @@
 Per garment ``g`` (seeded by ``seed`` and ``g``, so any garment can be made
 again alone) a design is sampled from the design space
 (:mod:`diffgi.garment.designs`; ``--families`` restricts it, ``--sampler
-templates`` draws the five templates instead), auto-arranged on the realistic
+templates`` draws the five templates instead; a set grows by index ranges,
+each with its families, see :func:`family_ranges`), auto-arranged on the realistic
 mannequin of its body (:mod:`diffgi.garment.arrange`) and draped there by
 Newton; the folder ``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the native
 pattern, with its arrangement), ``drape.obj`` (``vt`` = pattern cm, one ``g``
@@ -46,6 +47,8 @@ from diffgi.atomic import write_text_atomic
 
 FILES = ("pattern.json", "drape.obj", "cloth.npz", "gi.exr")
 SAMPLERS = ("designs", "templates")
+# the design space's families when a manifest recorded no ranges ("families": [] then meant these)
+FIRST_FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit")
 SPLITS = (("train", 0.90), ("val", 0.95), ("test", 1.0))
 
 
@@ -76,7 +79,8 @@ def sampled_garment(gseed: int, sampler: str = "templates", families: tuple[str,
         sampler: ``"designs"`` (:func:`diffgi.garment.designs.sample`; ``design`` is its parameters, a dict) or
             ``"templates"`` (the five templates; ``design`` a :class:`~diffgi.garment.templates.Design`), as the
             dataset's manifest says (``templates`` for manifests from before the design space).
-        families: the design families to draw from (all when empty).
+        families: the design families to draw from (:data:`FIRST_FAMILIES` when empty); a dataset's are those of
+            the range its garment's index lies in (:func:`families_of`).
     """
     from diffgi.garment.arrange.auto import auto_arrange
 
@@ -87,7 +91,7 @@ def sampled_garment(gseed: int, sampler: str = "templates", families: tuple[str,
     elif sampler == "designs":
         from diffgi.garment import designs
 
-        fams = families or designs.FAMILIES
+        fams = families or FIRST_FAMILIES
         pick = fams[int(np.random.default_rng([gseed, 5]).integers(len(fams)))]
         smp = designs.sample(pick, gseed)
         family, body, design, pattern = smp.family, smp.body, smp.params(), smp.pattern
@@ -232,18 +236,64 @@ def _earlier_entries(out: Path) -> dict[int, dict]:
     return found
 
 
+def family_ranges(manifest: dict) -> list[dict]:
+    """The index ranges of a dataset and the families each is drawn from: ``[{"start", "stop", "families"}]``.
+
+    A dataset grows by ranges: garments ``start`` to ``stop - 1`` pick their family (by seed) among that range's
+    ``families``, so that adding families to a set (``--n`` beyond the last range with other ``--families``) leaves
+    every earlier garment what it was. Manifests from before ranges hold one range over all ``n`` garments.
+    """
+    if "ranges" in manifest:
+        return [dict(r) for r in manifest["ranges"]]
+    fams = list(manifest.get("families", ()))
+    if not fams and manifest.get("sampler", "templates") == "designs":
+        fams = list(FIRST_FAMILIES)
+    return [{"start": 0, "stop": int(manifest["n"]), "families": fams}]
+
+
+def families_of(ranges: list[dict], index: int) -> tuple[str, ...]:
+    """The families garment ``index`` is drawn from (the last range's beyond them all)."""
+    return tuple(next((r for r in ranges if r["start"] <= index < r["stop"]), ranges[-1])["families"])
+
+
+def _grown_ranges(was: dict | None, n: int, families: tuple[str, ...], every: tuple[str, ...]) -> list[dict]:
+    """The ranges after a run asking for ``n`` garments of ``families`` (``()``: as the dataset has them, or
+    ``every`` beyond its end)."""
+    if was is None:
+        return [{"start": 0, "stop": n, "families": list(families or every)}]
+    ranges = family_ranges(was)
+    last = ranges[-1]
+    if n <= last["stop"]:
+        if families and set(families) != set(families_of(ranges, n - 1)):
+            drawn = "; ".join(f"{r['start']}-{r['stop'] - 1}: {','.join(r['families']) or '(all)'}" for r in ranges)
+            raise ValueError(f"its garments are drawn from these families ({drawn}); to add families, ask for more "
+                             f"garments than {last['stop']} (--n) with the new --families")
+        return ranges
+    wanted = list(families or every)
+    if wanted == list(last["families"]):
+        last["stop"] = n
+    else:
+        ranges.append({"start": last["stop"], "stop": n, "families": wanted})
+    return ranges
+
+
 def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
              coarse: bool = False, resolution: int = 256, sampler: str = "designs",
              families: tuple[str, ...] = ()) -> dict:
     """Make (or resume) this shard's garments; returns the merged manifest.
 
+    ``families`` (all when empty) are those the garments beyond the dataset already under ``out`` are drawn from
+    (a new range, :func:`family_ranges`); the garments it has keep theirs.
+
     Raises:
-        ValueError: a sampler, or families, other than those of the dataset already under ``out``.
+        ValueError: a sampler other than that of the dataset already under ``out``, or other families for garments
+            it has ranges for.
     """
     from tqdm import tqdm
 
     if sampler not in SAMPLERS:
         raise ValueError(f"unknown sampler {sampler!r}; choose one of {', '.join(SAMPLERS)}")
+    every: tuple[str, ...] = ()
     if sampler == "designs":
         from diffgi.garment.designs import FAMILIES
 
@@ -251,21 +301,26 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
         if unknown:
             raise ValueError(f"unknown design famil{'ies' if len(unknown) > 1 else 'y'} {', '.join(unknown)}; "
                              f"choose from {', '.join(FAMILIES)}")
+        every = FAMILIES
+    elif families:
+        raise ValueError("--families is for the design space (--sampler designs)")
     out.mkdir(parents=True, exist_ok=True)
     old = out / "manifest.json"
-    if old.is_file():
-        was = json.loads(old.read_text())
-        if was.get("sampler", "templates") != sampler or tuple(was.get("families", ())) != tuple(families):
-            raise ValueError(f"{out} holds a dataset sampled with --sampler {was.get('sampler', 'templates')} "
-                             f"--families {','.join(was.get('families', ())) or '(all)'}; grow it with the same, "
-                             "or choose another --out")
+    was = json.loads(old.read_text()) if old.is_file() else None
+    if was is not None and was.get("sampler", "templates") != sampler:
+        raise ValueError(f"{out} holds a dataset sampled with --sampler {was.get('sampler', 'templates')}; grow it "
+                         "with the same, or choose another --out")
+    if was is not None and bool(was.get("coarse", False)) != coarse:
+        raise ValueError(f"{out} holds a dataset of {'coarse' if was.get('coarse') else 'full'} cloth; grow it "
+                         f"{'with' if was.get('coarse') else 'without'} --coarse, or choose another --out")
+    ranges = _grown_ranges(was, n, tuple(families), every)
     i, k = shard
-    jobs = [(g, seed, str(out), coarse, resolution, sampler, tuple(families)) for g in range(n) if g % k == i]
+    jobs = [(g, seed, str(out), coarse, resolution, sampler, families_of(ranges, g)) for g in range(n) if g % k == i]
     manifest_path = out / f"manifest-{i}-of-{k}.json"
     entries: list[dict] = []
     made = _earlier_entries(out)
-    header = {"seed": seed, "n": n, "shard": [i, k], "coarse": coarse, "resolution": resolution,
-              "sampler": sampler, "families": list(families)}
+    header = {"seed": seed, "n": max(n, ranges[-1]["stop"]), "shard": [i, k], "coarse": coarse,
+              "resolution": resolution, "sampler": sampler, "ranges": ranges}
 
     def save():
         write_text_atomic(manifest_path, json.dumps({**header, "garments": sorted(entries, key=lambda e: e["index"])},

@@ -101,3 +101,22 @@ def test_the_repositorys_store_matches_the_code_that_rebuilds_it():
         g = garments[index]
         cm = cloth_mesh(pattern_from_dict(_json.loads(g["pattern"]), validate=False), settings)
         assert make_dataset.faces_digest(cm.faces_f3) == g["digest"] and len(cm.xyz_v3) == len(g["q"]), index
+
+
+def test_a_store_grows_by_family_ranges_and_refuses_others(tmp_path):
+    """Adding families to a kept set: the dataset's ranges must begin with the store's (same starts, same
+    families), or its garments' indices would mean other garments."""
+    six = list(make_dataset.FIRST_FAMILIES)
+    store = tmp_path / "store"
+    store.mkdir()
+    old = {"sampler": "designs", "n": 4, "families": [], "seed": 0, "coarse": False,
+           "garments": [{"index": 0, "family": "top", "status": "done"}]}
+    (store / "manifest.json").write_text(json.dumps(old))
+    grown = {"sampler": "designs", "n": 6, "seed": 0, "coarse": False,
+             "ranges": [{"start": 0, "stop": 4, "families": six}, {"start": 4, "stop": 6, "families": ["top"]}],
+             "garments": [{"index": 5, "family": "top", "status": "done"}]}
+    merged = drape_store._merged_manifest(store, grown)
+    assert [g["index"] for g in merged["garments"]] == [0, 5] and merged["ranges"] == grown["ranges"]
+    other = {**grown, "ranges": [{"start": 0, "stop": 6, "families": ["top"]}]}
+    with pytest.raises(drape_store.StoreError, match="drawn from the families"):
+        drape_store._merged_manifest(store, other)

@@ -54,18 +54,49 @@ def test_a_design_dataset_records_families_parameters_and_tags(tmp_path, capsys)
     assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--resolution", "64",
                               "--families", "skirt,trousers"]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["sampler"] == "designs" and manifest["families"] == ["skirt", "trousers"]
+    assert manifest["sampler"] == "designs"
+    assert manifest["ranges"] == [{"start": 0, "stop": 2, "families": ["skirt", "trousers"]}]
     for g in manifest["garments"]:
         assert g["family"] in ("skirt", "trousers") and g["design"]["family"] == g["family"]
         assert g["tags"][0] == g["family"]
         if g["family"] == "skirt":
             assert g["design"]["parts"]["skirt"]["kind"] in g["tags"]
         assert g["status"] == "done" or g["error"].startswith(("implausible", "pattern"))
-    # growing it with another sampler or other families is refused: one dataset, one distribution
+    # growing it with another sampler, or other families for the garments it has, is refused
     assert make_dataset.main(["--n", "3", "--out", str(out), "--coarse", "--sampler", "templates"]) == 2
     assert "grow it with the same" in capsys.readouterr().err
+    assert make_dataset.main(["--n", "2", "--out", str(out), "--coarse", "--families", "dress"]) == 2
+    assert "to add families, ask for more garments than 2" in capsys.readouterr().err
+    # adding a family: the next garments are drawn from it alone, the first two stay what they were
+    assert make_dataset.main(["--n", "3", "--out", str(out), "--coarse", "--resolution", "64",
+                              "--families", "top"]) == 0
+    grown = json.loads((out / "manifest.json").read_text())
+    assert grown["ranges"] == [{"start": 0, "stop": 2, "families": ["skirt", "trousers"]},
+                               {"start": 2, "stop": 3, "families": ["top"]}]
+    assert [g["design"] for g in grown["garments"][:2]] == [g["design"] for g in manifest["garments"]]
+    assert grown["garments"][2]["family"] == "top"
     assert make_dataset.main(["--n", "3", "--out", str(tmp_path / "x"), "--families", "cape"]) == 2
     assert "unknown design family cape" in capsys.readouterr().err
+
+
+def test_family_ranges_grow_and_read_old_manifests():
+    grow = make_dataset._grown_ranges
+    six = make_dataset.FIRST_FAMILIES
+    first = grow(None, 10, (), six)
+    assert first == [{"start": 0, "stop": 10, "families": list(six)}]
+    was = {"ranges": first, "n": 10}
+    assert grow(was, 6, (), six) == first  # resuming a shorter run changes nothing
+    assert grow(was, 20, (), six) == [{"start": 0, "stop": 20, "families": list(six)}]  # the same: grown
+    added = grow(was, 15, ("top",), six + ("top",))
+    assert added[1] == {"start": 10, "stop": 15, "families": ["top"]}
+    assert make_dataset.families_of(added, 9) == six and make_dataset.families_of(added, 12) == ("top",)
+    assert make_dataset.families_of(added, 99) == ("top",)
+    with pytest.raises(ValueError, match="to add families"):
+        grow(was, 10, ("top",), six)
+    # a manifest from before ranges: "families": [] was the design space's six families then
+    assert make_dataset.family_ranges({"sampler": "designs", "n": 338, "families": []}) == \
+        [{"start": 0, "stop": 338, "families": list(six)}]
+    assert make_dataset.family_ranges({"n": 5})[0]["families"] == []  # the templates sampler: no families
 
 
 def test_design_tags():
