@@ -255,6 +255,53 @@ def add_collar(g: Garment, c: CollarDesign, edges: dict[str, list[tuple[str, str
     add_band(g, "collar", [fronts[1], *back, fronts[0]], c.height, sewn="bottom", closed=not open_front)
 
 
+def _joined_corners(g: Garment) -> dict[tuple[str, int], set[tuple[str, int]]]:
+    """Which panel corners the seams of ``g`` sew together (``(panel, corner index)``; the ends of whole edges)."""
+    out: dict[tuple[str, int], set[tuple[str, int]]] = {}
+
+    def ends(panel: str, edge: int, rng: tuple[float, float]) -> dict[float, tuple[str, int]]:
+        n = len(g.outlines[panel].corners)
+        return {t: (panel, (edge + int(t)) % n) for t in (0.0, 1.0) if t in rng}
+
+    for sm in g.seams:
+        a, b = ends(sm.panel_a, sm.edge_a, sm.range_a), ends(sm.panel_b, sm.edge_b, sm.range_b)
+        for ta, ca in a.items():
+            u = (ta - sm.range_a[0]) / (sm.range_a[1] - sm.range_a[0])
+            tb = sm.range_b[0] + ((1.0 - u) if sm.reverse else u) * (sm.range_b[1] - sm.range_b[0])
+            if tb in b:
+                out.setdefault(ca, set()).add(b[tb])
+                out.setdefault(b[tb], set()).add(ca)
+    return out
+
+
+def ring_directions(g: Garment, edges: list[tuple[str, str]]) -> list[bool]:
+    """The ``reverse`` flag each of ``edges`` is sewn to a band with, so that the band runs round them as one ring
+    (each edge's first sewn corner is sewn to the last of the edge before it), not twisted between them."""
+    joined = _joined_corners(g)
+
+    def corners(i: int) -> tuple[tuple[str, int], tuple[str, int]]:
+        """Edge ``i``'s first and last corner."""
+        p, e = edges[i]
+        k, n = g.edge(p, e), len(g.outlines[p].corners)
+        return (p, k), (p, (k + 1) % n)
+
+    def near(c: tuple[str, int]) -> set[tuple[str, int]]:
+        return joined.get(c, set()) | {c}
+
+    flags: list[bool] = []
+    last: tuple[str, int] | None = None
+    for i in range(len(edges)):
+        first, second = corners(i)  # with reverse the band meets ``second`` first
+        if last is None:  # the first edge: the way whose last corner meets the next edge (a ring's first, any)
+            nxt = set(corners(i + 1)) if len(edges) > 1 else set()
+            reverse = not (near(second) & nxt) or bool(near(first) & nxt)
+        else:
+            reverse = second in near(last) or first not in near(last)
+        flags.append(reverse)
+        last = first if reverse else second
+    return flags
+
+
 def add_band(g: Garment, name: str, edges: list[tuple[str, str]], height: float, sewn: str = "top",
              closed: bool = True) -> None:
     """A band ``height`` cm high sewn round ``edges``: one rectangle whose ``sewn`` edge (``"top"`` for a cuff
@@ -269,8 +316,8 @@ def add_band(g: Garment, name: str, edges: list[tuple[str, str]], height: float,
     o.add((0.0, height), "end-")
     g.add(o)
     at = 0.0
-    for (p, e), n in zip(edges, lengths, strict=True):
-        g.sew((name, sewn), (p, e), range_a=(at / total, (at + n) / total))
+    for (p, e), n, reverse in zip(edges, lengths, ring_directions(g, edges), strict=True):
+        g.sew((name, sewn), (p, e), reverse=reverse, range_a=(at / total, (at + n) / total))
         at += n
     if closed:
         g.sew((name, "end+"), (name, "end-"))
