@@ -10,7 +10,8 @@ sleeve drawn either way round or pieces named in no known way still start with t
 Where each part goes (cm): bodices hang from the shoulders (their top :data:`LIFT_CM` above the shoulder points),
 wrapped round the chest; skirts and trouser legs from the waist, wrapped round the hips; sleeves along the upper
 arm with their cap at the shoulder; hoods behind the head; collars round the neck; bands at the waist; cuffs at
-the wrist; pockets on the front at the hip.
+the wrist, or, sewn to a trouser leg, along the thigh and shin at the height that meets its hem; pockets on the
+front at the hip.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from diffgi.garment.templates import Body
 LIFT_CM = 8.0  # upper-body pieces start this far above their place (as the templates do)
 SLEEVE_LIFT_CM = 3.0
 LOWER_START_CM = (0.0, 8.0, 16.0, 24.0)  # a skirt's or leg's top: this far below the waist (+1 cm), tried in turn
+LEG_CUFF_SHIFTS_CM = (-24.0, -16.0, -8.0, 0.0, 8.0, 16.0)  # a leg's cuff: tried this far along its thigh and shin
+RING_PHASES = 8  # a band sewn round a ring is tried with its anchor at this many places along it
 SWEEPS = 3
 SEAM_SAMPLES = 7
 MAX_WRAP_DEG = 65.0  # a bodice piece wraps at most this far either side of its point (wider: a wider cylinder),
@@ -68,8 +71,9 @@ def _edge_samples(panel: Panel, edge: int, lo: float, hi: float, reverse: bool) 
     return pts
 
 
-def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> list[tuple[str, Placement]]:
-    """``(point name, placement)`` for each way this panel could start."""
+def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], on_leg: bool = False
+                ) -> list[tuple[str, Placement]]:
+    """``(point name, placement)`` for each way this panel could start (``on_leg``: a cuff sewn to a leg)."""
     o = panel.outline()
     lo, hi = o.min(axis=0), o.max(axis=0)
     cx, cy = bounding_centre(panel)
@@ -101,7 +105,21 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
                     anchor = (float(x), float(top))
                     for inside in (False, True):
                         add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift, radius=radius)
-    elif role.part in ("sleeve", "cuff"):
+    elif role.part == "cuff" and on_leg:  # a ring round the leg: its phase and direction are tried, not its face
+        for side in sides:
+            for name in (f"{side}_thigh_front", f"{side}_shin_front"):
+                for anchor, up in _ring_anchors(o):
+                    for shift in LEG_CUFF_SHIFTS_CM:
+                        for inside in (False, True):
+                            add(name, anchor=anchor, up_2d=up, inside=inside, shift_up=shift)
+    elif role.part == "cuff":
+        for side in sides:
+            p = pts[f"{side}_forearm_front"]
+            for anchor, up in _ring_anchors(o):
+                ext = o @ np.asarray(up)
+                for inside in (False, True):
+                    add(p.name, anchor=anchor, up_2d=up, inside=inside, shift_up=-float(np.ptp(ext)) / 2)
+    elif role.part == "sleeve":
         faces = [role.face] if role.face else ["front", "back"]
         for side in sides:
             for f in faces:
@@ -112,8 +130,7 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
                     u = np.asarray(up)
                     ext = o @ u
                     anchor = tuple(float(v) for v in np.array([cx, cy]) + (ext.max() - np.array([cx, cy]) @ u) * u)
-                    shift = float((sh - p.centre) @ p.up) - 2.0 + SLEEVE_LIFT_CM if role.part == "sleeve" else \
-                        -float(np.ptp(ext)) / 2
+                    shift = float((sh - p.centre) @ p.up) - 2.0 + SLEEVE_LIFT_CM
                     for inside in (False, True):
                         add(name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift)
     else:
@@ -121,13 +138,19 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint]) -> l
         if role.part == "hood" and role.side:  # a hood half lies on its side of the head
             point = f"head_{role.side}"
         p = pts[point]
-        for up in ((0.0, 1.0), (0.0, -1.0)):
-            bottom = lo[1] if up[1] > 0 else hi[1]
-            # a hood's neck edge starts at the neck; other pieces are centred on their point
-            shift = float(pts["neck_back"].position[1]) + LIFT_CM - float(p.position[1]) if role.part == "hood" else 0.0
-            for inside in (False, True):
-                add(point, anchor=(cx, float(bottom)) if role.part == "hood" else (cx, cy), up_2d=up, inside=inside,
-                    shift_up=shift)
+        if role.part in ("collar", "band"):  # a ring round the neck or the waist: its phase and direction are tried
+            for anchor, up in _ring_anchors(o):
+                for inside in (False, True):
+                    add(point, anchor=anchor, up_2d=up, inside=inside)
+        else:
+            for up in ((0.0, 1.0), (0.0, -1.0)):
+                bottom = lo[1] if up[1] > 0 else hi[1]
+                # a hood's neck edge starts at the neck; a pocket is centred on its point
+                shift = float(pts["neck_back"].position[1]) + LIFT_CM - float(p.position[1]) \
+                    if role.part == "hood" else 0.0
+                for inside in (False, True):
+                    add(point, anchor=(cx, float(bottom)) if role.part == "hood" else (cx, cy), up_2d=up,
+                        inside=inside, shift_up=shift)
     if role.side:  # a panel named left or right stays on that side of the body (x > 0 is the wearer's left)
         sign = 1.0 if role.side == "left" else -1.0
         sided = [(n, c) for n, c in out if sign * float(c.positions(o[::8])[:, 0].mean()) > 0]
@@ -163,6 +186,26 @@ def _kept(panel: Panel) -> Placement:
 
     return Placement(Rotation.from_euler("xyz", panel.rotation, degrees=True).as_matrix(),
                      np.asarray(panel.translation, dtype=np.float64), panel.wrap)
+
+
+def _ring_anchors(outline: np.ndarray, phases: int = RING_PHASES) -> list[tuple[tuple[float, float],
+                                                                                tuple[float, float]]]:
+    """``(anchor, up)`` candidates for a band sewn round a ring (a cuff, a collar, a waistband): its long side goes
+    round the body part, so its up is either way along its short side, and its anchor (what lands on the point,
+    e.g. the front of the waist) is one of ``phases`` places along its length: where the garment's edge it meets
+    lies there, which its seams decide."""
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    along = 0 if hi[0] - lo[0] >= hi[1] - lo[1] else 1
+    mid = 0.5 * (lo + hi)
+    out = []
+    for k in range(phases):
+        a = mid.copy()
+        a[along] = lo[along] + (k + 0.5) / phases * (hi[along] - lo[along])
+        for sign in (1.0, -1.0):
+            up = [0.0, 0.0]
+            up[1 - along] = sign
+            out.append(((float(a[0]), float(a[1])), (up[0], up[1])))
+    return out
 
 
 def _sleeve_ups(outline: np.ndarray) -> list[tuple[float, float]]:
@@ -202,9 +245,12 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
     names = pattern.panel_names
     keep = {p.name for p in pattern.panels
             if not reset and (any(p.translation) or any(p.rotation) or p.wrap is not None)}
+    legs = {n for n, r in roles.items() if r.part == "leg"}
+    on_leg = {n for s in pattern.seams for n, m in ((s.panel_a, s.panel_b), (s.panel_b, s.panel_a)) if m in legs}
     cands: dict[str, list[tuple[str, Placement]]] = {}
     for p in pattern.panels:
-        cands[p.name] = [("kept", _kept(p))] if p.name in keep else _candidates(p, roles[p.name], pts)
+        cands[p.name] = [("kept", _kept(p))] if p.name in keep else \
+            _candidates(p, roles[p.name], pts, p.name in on_leg)
     # the sewn points of every candidate, in 3D
     seams = [s for s in pattern.seams if s.panel_a != s.panel_b]
     ends: dict[tuple[int, str], list[np.ndarray]] = {}
