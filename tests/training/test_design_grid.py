@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from diffgi.garment.arrange.auto import auto_arrange
-from diffgi.garment.designs import sample
+from diffgi.garment.designs import FAMILIES, sample
 from diffgi.garment.drape import DrapeResult, DrapeSettings, cloth_mesh
 from diffgi.obj_io import write_obj
 from training import design_grid
@@ -36,8 +36,7 @@ def test_one_row_per_family_with_its_kept_garments(tmp_path, capsys):
     assert design_grid.main(["--data", str(tmp_path), "--out", str(out), "--per-family", "2"]) == 0
     img = np.asarray(Image.open(out).convert("RGB")).astype(float)
     w, h = design_grid.CELL
-    assert img.shape == (6 * h, 4 * w, 3)  # six families, two garments of two views each
-    from diffgi.garment.designs import FAMILIES
+    assert img.shape == (len(FAMILIES) * h, 4 * w, 3)  # a row per family, two garments of two views each
 
     def cell(row: int, col: int) -> np.ndarray:
         return img[row * h + 20:(row + 1) * h, col * w:(col + 1) * w]

@@ -1,4 +1,4 @@
-"""Trousers from shorts to full length, slim to wide (cm)."""
+"""Trousers from shorts to full length, slim to wide or flared, with or without cuffs (cm)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from diffgi.garment import curves
 from diffgi.garment.designs.outline import Garment, Outline, lowest_edge, of_pattern
 from diffgi.garment.pattern import Edge
 from diffgi.garment.templates import Body, Design, trousers
 
 # circumference at a full-length hem: a hem must pass round the foot it rests on (a 31 cm slim hem crumples there)
-WIDTHS = {"slim": (35.0, 39.0), "straight": (40.0, 48.0), "wide": (50.0, 64.0)}
+WIDTHS = {"slim": (35.0, 39.0), "straight": (40.0, 48.0), "wide": (50.0, 64.0), "flared": (50.0, 66.0)}
+KNEE = (40.0, 46.0)  # a flared leg's circumference at the knee (cm): the knee's own is about 36
+KNEE_HEIGHT = 0.55  # the knee's height above the floor, a share of the inseam
 # named as legs: shorts are not long enough for the arrangement to tell them from a skirt by their shape
 LEGS = ("left_leg_front", "left_leg_back", "right_leg_front", "right_leg_back")
 
@@ -19,19 +22,28 @@ LEGS = ("left_leg_front", "left_leg_back", "right_leg_front", "right_leg_back")
 @dataclass(frozen=True)
 class TrouserDesign:
     """What shapes trousers: ``length``, the share of the full outseam kept (0.3 shorts .. 1 full length); ``fit``
-    (:data:`WIDTHS`) and ``hem``, the circumference at a full-length hem; ``ease`` over the hip (cm)."""
+    (:data:`WIDTHS`) and ``hem``, the circumference at a full-length hem; ``ease`` over the hip; ``knee``, a flared
+    leg's circumference at the knee (the leg narrows to it, then flares to ``hem``); ``cuff``, the height of a cuff
+    band round each hem (0: none) (cm)."""
 
     length: float = 1.0
     fit: str = "straight"
     hem: float = 42.0
     ease: float = 10.0
+    knee: float = 40.0
+    cuff: float = 0.0
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> TrouserDesign:
         fit = tuple(WIDTHS)[int(rng.integers(len(WIDTHS)))]
         length = float(rng.choice([rng.uniform(0.3, 0.45), rng.uniform(0.55, 0.75), rng.uniform(0.85, 1.0)],
                                   p=(0.3, 0.2, 0.5)))
-        return cls(length=length, fit=fit, hem=float(rng.uniform(*WIDTHS[fit])), ease=float(rng.uniform(8.0, 14.0)))
+        if fit == "flared":  # a flare starts at the knee: long legs only
+            length = float(rng.uniform(0.9, 1.0))
+        hem, ease = float(rng.uniform(*WIDTHS[fit])), float(rng.uniform(8.0, 14.0))
+        knee = float(rng.uniform(*KNEE)) if fit == "flared" else cls.knee
+        cuff = float(rng.uniform(3.0, 6.0)) if fit in ("slim", "straight") and rng.random() < 0.3 else 0.0
+        return cls(length=length, fit=fit, hem=hem, ease=ease, knee=knee, cuff=cuff)
 
 
 def _crossing(p0: np.ndarray, edge: Edge, p2: np.ndarray, y: float) -> tuple[float, np.ndarray]:
@@ -66,16 +78,69 @@ def cut_hem(o: Outline, y: float) -> None:
     o.corners[nxt] = (float(pn[0]), float(pn[1]))
 
 
+def _smoothstep(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def flare(o: Outline, crotch_y: float, knee_y: float, knee_width: float, hem_width: float) -> None:
+    """Reshape the leg ``o`` below the crotch (height ``crotch_y``): its two seams move in smoothly until the leg
+    is ``knee_width`` wide at ``knee_y``, then out (by the square of the depth below the knee) until its hem is
+    ``hem_width`` wide (cm). Both seams become polylines (1 cm steps); what lies above the crotch is unchanged."""
+    n = len(o.corners)
+    k = o.names.index(lowest_edge(o))
+    v = [np.asarray(c, float) for c in o.corners]
+    a, b = v[k], v[(k + 1) % n]
+    hem_y = min(a[1], b[1])
+    if knee_y - hem_y <= 1.0 or crotch_y - knee_y <= 1.0:
+        return
+    panel = o.panel()
+    seams = {((k - 1) % n): (-1, np.sign(a[0] - b[0])), ((k + 1) % n): (0, np.sign(b[0] - a[0]))}
+    pts = {e: curves.resample(panel.edge_points(e, 0.5), np.linspace(0.0, 1.0, int(panel.edge_length(e)) + 2))
+           for e in seams}  # about 1 cm apart (a straight edge's own points are its two ends)
+
+    def x_at(e: int, y: float) -> float:
+        q = pts[e][np.argsort(pts[e][:, 1])]
+        return float(np.interp(y, q[:, 1], q[:, 0]))
+
+    width_at_knee = abs(x_at((k - 1) % n, knee_y) - x_at((k + 1) % n, knee_y))
+    width_at_hem = float(np.linalg.norm(b - a))
+    narrow = (width_at_knee - knee_width) / 2  # each seam moves in this far at the knee
+    wide = (hem_width - width_at_hem) / 2 + narrow  # and from there out this far more at the hem
+    for e, (end, away) in seams.items():
+        q = pts[e]
+        above = _smoothstep((crotch_y - q[:, 1]) / (crotch_y - knee_y))
+        below = np.clip((knee_y - q[:, 1]) / (knee_y - hem_y), 0.0, 1.0) ** 2
+        q[:, 0] += away * (-narrow * above + wide * below)
+        o.edges[e] = Edge("polyline", tuple((float(x), float(y)) for x, y in q[1:-1]))
+        corner = k if end == -1 else (k + 1) % n
+        o.corners[corner] = (float(q[end][0]), float(q[end][1]))
+
+
 def trouser_garment(body: Body, t: TrouserDesign) -> Garment:
-    """Trousers (panels :data:`LEGS`) cut to ``t.length``."""
+    """Trousers (panels :data:`LEGS`) cut to ``t.length``, flared below the knee (``t.fit == "flared"``), with
+    cuff bands ``left_cuff_leg``, ``right_cuff_leg`` when ``t.cuff`` > 0."""
+    from diffgi.garment.designs.tops import add_band
+
+    flared = t.fit == "flared"
     g = of_pattern(trousers(body, Design(ease=t.ease, trouser_hem=t.hem)))
     g.rename({"left_f": LEGS[0], "left_b": LEGS[1], "right_f": LEGS[2], "right_b": LEGS[3]})
-    if t.length < 0.999:
-        top = max(max(c[1] for c in g.outlines[leg].corners) for leg in LEGS)
-        crotch = body.waist_height - body.inseam  # the rise: the legs start this far below the waist
-        keep = max(t.length * top, crotch + 6.0)
+    top = max(max(c[1] for c in g.outlines[leg].corners) for leg in LEGS)
+    # a cuff hangs below the hem: a full-length leg is shortened by it (the legs' y = 0 is 3 cm above the floor)
+    cut = max(top - max(t.length * top, body.waist_height - body.inseam + 6.0), t.cuff)  # shorts cover the crotch
+    if cut > 1e-3:
         for leg in LEGS:
-            cut_hem(g.outlines[leg], top - keep)
+            cut_hem(g.outlines[leg], cut)
+    if flared:
+        crotch_y = top - (body.waist_height - body.inseam)
+        knee_y = top - (body.waist_height - KNEE_HEIGHT * body.inseam)
+        for leg in LEGS:
+            flare(g.outlines[leg], crotch_y, knee_y, t.knee / 2, t.hem / 2)
+    if t.cuff > 0:
+        for side in ("left", "right"):
+            front, back = f"{side}_leg_front", f"{side}_leg_back"
+            add_band(g, f"{side}_cuff_leg", [(front, lowest_edge(g.outlines[front])),
+                                             (back, lowest_edge(g.outlines[back]))], t.cuff)
     return g
 
 

@@ -10,12 +10,14 @@ dress      a bodice to the waist with any sleeves, sewn to any skirt
 skirt      any skirt (:mod:`.skirts`), with or without a waistband
 trousers   shorts to full length, slim to wide, cuffs, with or without a waistband
 jumpsuit   a bodice to the waist with sleeves sewn to trousers, sometimes hooded
+outfit     a top ending above the waist (any sleeves, sometimes a collar) worn over a skirt or trousers:
+           two garments in one pattern, not sewn together
 =========  ======================================================================================
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, is_dataclass
+from dataclasses import asdict, dataclass, fields, is_dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -33,11 +35,14 @@ from diffgi.garment.designs.tops import (
     add_bodice,
     add_collar,
     add_sleeves,
+    bodice_length,
 )
 from diffgi.garment.pattern import Pattern
 from diffgi.garment.templates import Body, sample_body
 
-FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit")
+FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit", "outfit")
+TOPS = ("top", "hoodie", "dress", "jumpsuit", "outfit")  # the families with a bodice
+COLLAR_NECKLINES = ("round", "v")  # what a stand collar is sampled on: necklines that hug the neck
 PARTS = {"bodice": BodiceDesign, "sleeves": SleeveDesign, "hood": HoodDesign, "collar": CollarDesign,
          "skirt": SkirtDesign, "trousers": TrouserDesign}
 
@@ -69,7 +74,7 @@ def _front_hem_parts(edges: dict, key: str = "hem") -> list[tuple[str, str]]:
 
 def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
     g = Garment(family)
-    if family in ("top", "hoodie", "dress", "jumpsuit"):
+    if family in TOPS:
         edges = add_bodice(g, body, parts["bodice"])
         add_sleeves(g, body, parts["sleeves"], edges)
         if "collar" in parts:
@@ -98,6 +103,8 @@ def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
                 g.sew(fronts[1], rf)
             g.sew(back_hem, lb, range_a=(0.0, 0.5))
             g.sew(back_hem, rb, range_a=(0.5, 1.0))
+        elif family == "outfit":  # the bottom: its own garment below the top's hem
+            _add_bottom(g, body, parts, waistband)
         pattern = g.pattern()
         if "hood" in parts:
             neck = [(name, g.edge(name, "neck")) for name, _ in edges["neck_front"]]
@@ -105,18 +112,24 @@ def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
                 else ((neck[0][0], neck[0][1], (0.0, 1.0)), (neck[1][0], neck[1][1], (0.0, 1.0)))
             pattern = with_hood(pattern, front, ("back", g.edge("back", "neck")), parts["hood"])
         return pattern
-    if family == "skirt":
-        waists = add_skirt(g, body, parts["skirt"], prefix="skirt_")  # named: sewn at its top, it is still a skirt
-        if waistband > 0:
-            add_band(g, "waistband", waists, waistband, sewn="bottom")
-        return g.pattern()
-    if family == "trousers":
-        g = trouser_garment(body, parts["trousers"])
-        g.name = "trousers"
-        if waistband > 0:
-            add_band(g, "waistband", waist_edges(g), waistband, sewn="bottom")
+    if family in ("skirt", "trousers"):
+        _add_bottom(g, body, parts, waistband)
         return g.pattern()
     raise ValueError(f"unknown design family {family!r}; choose one of {', '.join(FAMILIES)}")
+
+
+def _add_bottom(g: Garment, body: Body, parts: dict, waistband: float) -> None:
+    """Add the skirt or the trousers of ``parts`` to ``g``, with a waistband ``waistband`` cm high (0: none)."""
+    if "skirt" in parts:
+        waists = add_skirt(g, body, parts["skirt"], prefix="skirt_")  # named: sewn at its top, it is still a skirt
+    else:
+        legs = trouser_garment(body, parts["trousers"])
+        for o in legs.outlines.values():
+            g.add(o)
+        g.seams += legs.seams
+        waists = waist_edges(legs)
+    if waistband > 0:
+        add_band(g, "waistband", waists, waistband, sewn="bottom")
 
 
 def make(family: str, body: Body = Body(), parts: dict | None = None, waistband: float = 0.0,
@@ -132,7 +145,8 @@ def make(family: str, body: Body = Body(), parts: dict | None = None, waistband:
     parts = {k: (v if is_dataclass(v) else _part(k, v)) for k, v in (parts or {}).items()}
     defaults = {"top": ("bodice", "sleeves"), "hoodie": ("bodice", "sleeves", "hood"),
                 "dress": ("bodice", "sleeves", "skirt"), "skirt": ("skirt",), "trousers": ("trousers",),
-                "jumpsuit": ("bodice", "sleeves", "trousers")}[family]
+                "jumpsuit": ("bodice", "sleeves", "trousers"),
+                "outfit": ("bodice", "sleeves") + (() if "trousers" in parts else ("skirt",))}[family]
     for k in defaults:
         if k not in parts:
             parts[k] = PARTS[k](length=None) if k == "bodice" and family in ("dress", "jumpsuit") else PARTS[k]()
@@ -160,9 +174,12 @@ def sample(family: str | None = None, seed: int = 0) -> Sample:
         raise ValueError(f"unknown design family {fam!r}; choose one of {', '.join(FAMILIES)}")
     body = sample_body(rng)
     parts: dict[str, Any] = {}
-    if fam in ("top", "hoodie", "dress", "jumpsuit"):
+    if fam in TOPS:
         parts["bodice"] = BodiceDesign.sample(rng, to_waist=fam in ("dress", "jumpsuit"),
                                               drop=(2.0, 5.0) if fam == "jumpsuit" else (0.0, 0.0))
+        if fam == "outfit":  # cropped 1-6 cm above the waist: the bottom's waist is not under it
+            waist = bodice_length(body, BodiceDesign(length=None))
+            parts["bodice"] = replace(parts["bodice"], length=float(rng.uniform(waist - 6.0, waist - 1.0)))
         kind = str(rng.choice(["elbow", "long"])) if fam == "hoodie" else None
         parts["sleeves"] = SleeveDesign.sample(rng, kind)
         if fam == "hoodie" or (fam == "jumpsuit" and rng.random() < 0.2):
@@ -171,12 +188,18 @@ def sample(family: str | None = None, seed: int = 0) -> Sample:
         parts["skirt"] = SkirtDesign.sample(rng, length=(45.0, 90.0) if fam == "dress" else (35.0, 80.0))
     if fam in ("trousers", "jumpsuit"):
         parts["trousers"] = TrouserDesign.sample(rng)
-    waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers") and rng.random() < 0.4 else 0.0
+    if fam == "outfit":
+        if rng.random() < 0.6:
+            parts["skirt"] = SkirtDesign.sample(rng, length=(35.0, 80.0))
+        else:
+            parts["trousers"] = TrouserDesign.sample(rng)
+    waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers", "outfit") and rng.random() < 0.4 else 0.0
     amount = float(rng.uniform(0.0, 0.06))
     # drawn last, so that a seed's other parts are what they were before collars; not on an open front (its
-    # collar bunches behind the neck: 4.3% sharp folds)
-    if fam in ("top", "dress", "jumpsuit") and "hood" not in parts and rng.random() < 0.25 \
-            and parts["bodice"].front != "opening":
+    # collar bunches behind the neck: 4.3% sharp folds), nor on a boat or square neckline (wider than the neck: the
+    # collar crumples at the front; 4 of 6 such drapes were rejected)
+    if fam in ("top", "dress", "jumpsuit", "outfit") and "hood" not in parts and rng.random() < 0.25 \
+            and parts["bodice"].front != "opening" and parts["bodice"].neckline in COLLAR_NECKLINES:
         parts["collar"] = CollarDesign.sample(rng)
     pattern = make(fam, body, parts, waistband, amount, seed)
     return Sample(fam, seed, body, parts, waistband, amount, pattern)

@@ -36,6 +36,18 @@ def test_any_family_is_drawn_when_none_is_given():
     assert {sample(None, seed).family for seed in range(60)} == set(FAMILIES)
 
 
+def test_collars_only_on_closed_necklines_that_hug_the_neck():
+    from diffgi.garment.designs.families import COLLAR_NECKLINES
+
+    collared = 0
+    for seed in range(120):
+        s = sample(("top", "dress", "outfit")[seed % 3], seed)
+        if "collar" in s.parts:
+            collared += 1
+            assert s.parts["bodice"].neckline in COLLAR_NECKLINES and s.parts["bodice"].front != "opening"
+    assert collared >= 5
+
+
 def test_unknown_families_and_parts_are_refused():
     with pytest.raises(ValueError, match="unknown design family 'cape'"):
         make("cape")
@@ -47,6 +59,7 @@ def test_unknown_families_and_parts_are_refused():
 
 @pytest.mark.parametrize("family", FAMILIES)
 def test_every_panel_is_arranged_where_it_belongs(family):
+    from diffgi.garment import curves
     from diffgi.garment.arrange.auto import auto_arrange
     from diffgi.garment.layout import panel_positions
 
@@ -54,10 +67,14 @@ def test_every_panel_is_arranged_where_it_belongs(family):
         s = sample(family, seed)
         arranged = auto_arrange(s.pattern, s.body).pattern
         for p in arranged.panels:
-            xyz = panel_positions(p, p.outline()[::4], 1.0)  # cm
+            ring = np.concatenate([curves.resample(p.edge_points(k), np.linspace(0.0, 1.0, 12))
+                                   for k in range(len(p.edges))])  # along every edge, straight ones too
+            xyz = panel_positions(p, ring, 1.0)  # cm
             centre = xyz.mean(axis=0)
-            if "sleeve" in p.name or "cuff" in p.name:
-                side = 1.0 if p.name.startswith("left") else -1.0
+            side = 1.0 if p.name.startswith("left") else -1.0
+            if p.name.endswith("cuff_leg"):  # round its own leg, below the waist
+                assert side * centre[0] > 2.0 and centre[1] < s.body.waist_height - 20, (family, seed, p.name, centre)
+            elif "sleeve" in p.name or "cuff" in p.name:
                 assert side * centre[0] > 10.0, (family, seed, p.name, centre)  # on its own arm
             if p.name == "collar":
                 assert centre[1] > s.body.shoulder_height - 10.0, (family, seed, p.name, centre)

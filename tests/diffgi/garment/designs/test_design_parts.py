@@ -181,3 +181,120 @@ def test_perturbation_bows_free_edges_only_and_is_seeded():
     assert changed and changed <= free
     for s in p.seams:
         assert q.panel(s.panel_a).edge_length(s.edge_a) == pytest.approx(p.panel(s.panel_a).edge_length(s.edge_a))
+
+
+def _width_at(panel, y: float) -> float:
+    """The panel's width (cm) across height ``y``."""
+    from shapely.geometry import LineString, Polygon
+
+    cut = Polygon(panel.outline(0.5)).intersection(LineString([(-200.0, y), (200.0, y)]))
+    return float(cut.length)
+
+
+def test_flared_trousers_narrow_to_the_knee_and_widen_to_the_hem():
+    from diffgi.garment.designs.bottoms import KNEE_HEIGHT
+
+    body = Body()
+    flared = trouser_garment(body, TrouserDesign(fit="flared", hem=62.0, knee=42.0)).pattern()
+    straight = trouser_garment(body, TrouserDesign(fit="straight", hem=44.0)).pattern()
+    assert _valid(flared) == []
+    knee = KNEE_HEIGHT * body.inseam - 3.0
+    for name in ("left_leg_front", "right_leg_back"):
+        leg = flared.panel(name)
+        lo = leg.outline()[:, 1].min()
+        assert _width_at(leg, knee) == pytest.approx(42.0 / 2, abs=0.5)  # the knee as designed
+        assert _width_at(leg, lo + 0.5) == pytest.approx(62.0 / 2, abs=1.0)  # the hem as designed
+        assert _width_at(leg, knee + 20) > _width_at(leg, knee)  # above the knee the leg widens to the thigh
+        plain = straight.panel(name)
+        assert _width_at(plain, lo + 0.5) < _width_at(plain, knee)  # a straight leg tapers all the way
+    for s in flared.seams:  # the flared seams still meet their partners' length
+        assert flared.panel(s.panel_a).edge_length(s.edge_a) * (s.range_a[1] - s.range_a[0]) == pytest.approx(
+            flared.panel(s.panel_b).edge_length(s.edge_b) * (s.range_b[1] - s.range_b[0]), rel=0.02)
+
+
+def test_trouser_cuffs_close_round_the_leg_hems_and_start_at_them():
+    from diffgi.garment import curves
+    from diffgi.garment.arrange.auto import auto_arrange
+    from diffgi.garment.designs.outline import lowest_edge, of_pattern
+    from diffgi.garment.layout import panel_positions
+
+    body = Body()
+    for length in (1.0, 0.65, 0.4):
+        p = trouser_garment(body, TrouserDesign(length=length, cuff=5.0)).pattern()
+        assert {"left_cuff_leg", "right_cuff_leg"} <= set(p.panel_names) and _valid(p) == []
+        g = of_pattern(p)
+        hems = sum(p.panel(n).edge_length(g.edge(n, lowest_edge(g.outlines[n]))) for n in ("left_leg_front",
+                                                                                          "left_leg_back"))
+        assert max(p.panel("left_cuff_leg").edge_length(k) for k in range(4)) == pytest.approx(hems, rel=1e-6)
+        arranged = auto_arrange(p, body).pattern
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            leg = arranged.panel(f"{side}_leg_front")
+            hem_y = panel_positions(leg, leg.outline(), 1.0)[:, 1].min()
+            cuff = arranged.panel(f"{side}_cuff_leg")
+            ring = np.concatenate([curves.resample(cuff.edge_points(k), np.linspace(0.0, 1.0, 30)) for k in range(4)])
+            centre = panel_positions(cuff, ring, 1.0).mean(axis=0)
+            assert sign * centre[0] > 2.0, (length, side, centre)  # round its own leg
+            assert abs(centre[1] - hem_y) < 15.0, (length, side, centre, hem_y)  # at the hem, not the wrist
+
+
+def test_an_outfit_is_a_cropped_top_over_a_separate_skirt_or_trousers():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from diffgi.garment.designs import sample
+    from diffgi.garment.designs.tops import bodice_length
+
+    kinds = set()
+    for seed in range(12):
+        s = sample("outfit", seed)
+        names = s.pattern.panel_names
+        ij = np.array([(names.index(x.panel_a), names.index(x.panel_b)) for x in s.pattern.seams])
+        graph = coo_matrix((np.ones(len(ij)), (ij[:, 0], ij[:, 1])), shape=(len(names), len(names)))
+        assert connected_components(graph, directed=False)[0] == 2, (seed, names)  # two garments
+        kinds.add("skirt" if "skirt" in s.parts else "trousers")
+        assert bodice_length(s.body, s.parts["bodice"]) < bodice_length(s.body, BodiceDesign(length=None)) - 0.9
+    assert kinds == {"skirt", "trousers"}
+
+
+def _band_ring_breaks(p, band: str) -> list[str]:
+    """Where the ring a band is sewn round breaks: consecutive sewn edges whose meeting corners (the partner's point
+    at the end of one seam's range on the band and at the start of the next) are neither one point nor sewn
+    together by another seam (a twisted band)."""
+    from diffgi.garment import curves
+
+    def at(panel, edge, t):
+        return tuple(np.round(curves.resample(p.panel(panel).edge_points(edge, 0.2), np.array([t]))[0], 3))
+
+    def partner(s, ta):
+        u = (ta - s.range_a[0]) / (s.range_a[1] - s.range_a[0])
+        tb = s.range_b[0] + ((1.0 - u) if s.reverse else u) * (s.range_b[1] - s.range_b[0])
+        return s.panel_b, at(s.panel_b, s.edge_b, tb)
+
+    joined = set()
+    for s in p.seams:
+        for ta, tb in (((0.0, 1.0) if s.reverse else (0.0, 0.0)), ((1.0, 0.0) if s.reverse else (1.0, 1.0))):
+            a, b = (s.panel_a, at(s.panel_a, s.edge_a, ta)), (s.panel_b, at(s.panel_b, s.edge_b, tb))
+            joined |= {(a, b), (b, a)}
+    sewn = sorted((s for s in p.seams if s.panel_a == band and s.panel_b != band), key=lambda s: s.range_a[0])
+    breaks = []
+    for s, t in zip(sewn, sewn[1:], strict=False):
+        end, start = partner(s, s.range_a[1]), partner(t, t.range_a[0])
+        if end != start and (end, start) not in joined:
+            breaks.append(f"{s.panel_b} -> {t.panel_b}")
+    return breaks
+
+
+def test_bands_run_round_their_edges_as_one_ring_not_twisted():
+    from diffgi.garment.designs.tops import CollarDesign
+
+    cases = [make("top", parts={"sleeves": SleeveDesign(kind="long", length=50.0, cuff=6.0)}),
+             make("top", parts={"collar": CollarDesign(5.0)}),
+             make("top", parts={"bodice": BodiceDesign(front="opening"), "collar": CollarDesign(5.0)}),
+             make("skirt", waistband=4.0),
+             make("trousers", parts={"trousers": TrouserDesign(cuff=5.0)}, waistband=4.0)]
+    checked = 0
+    for p in cases:
+        for band in (n for n in p.panel_names if n.endswith(("cuff", "cuff_leg", "collar", "waistband"))):
+            assert _band_ring_breaks(p, band) == [], (p.name, band)
+            checked += 1
+    assert checked == 8
