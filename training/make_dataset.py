@@ -327,6 +327,12 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
                                                     indent=1) + "\n")
 
     bar = tqdm(total=len(jobs), desc=f"drapes (shard {i}/{k})", unit="garment")
+    # garments finished by an earlier run keep its entry: no need to sample and arrange them again
+    finished = {j[0] for j in jobs if j[0] in made and made[j[0]].get("seed") == garment_seed(seed, j[0])
+                and all((out / "garments" / f"g{j[0]:06d}" / f).is_file() for f in FILES)}
+    entries += [made[g] for g in sorted(finished)]
+    bar.update(len(finished))
+    jobs = [j for j in jobs if j[0] not in finished]
     if workers <= 1:
         results = map(_make_one, jobs)
     else:
