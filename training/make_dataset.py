@@ -118,9 +118,10 @@ def design_tags(family: str, design) -> list[str]:
     return tags
 
 
-def _make_one(job: tuple[int, int, str, bool, int, str, tuple[str, ...]]) -> dict:
-    """Make garment ``index`` (in a worker process); returns its manifest entry."""
-    index, seed, out, coarse, resolution, sampler, families = job
+def _make_one(job: tuple[int, int, str, bool, int, str, tuple[str, ...], dict | None]) -> dict:
+    """Make garment ``index`` (in a worker process); returns its manifest entry. ``failed``, an earlier run's entry
+    for it that failed, is returned again when its seed still makes the same design (the drape would fail again)."""
+    index, seed, out, coarse, resolution, sampler, families, failed = job
     from diffgi.garment.body import mannequin
     from diffgi.garment.drape import DrapeError, drape
     from diffgi.garment.drape_gi import drape_to_gi
@@ -135,6 +136,9 @@ def _make_one(job: tuple[int, int, str, bool, int, str, tuple[str, ...]]) -> dic
     entry["family"] = family
     if isinstance(design, dict):
         entry.update(design=design, tags=design_tags(family, design))
+        if failed is not None and json.loads(json.dumps(design)) == failed.get("design") \
+                and failed.get("seed") == gseed:
+            return failed
     if all((folder / f).is_file() for f in FILES):
         entry["status"] = "done"
         return entry
@@ -226,12 +230,13 @@ def dataset_manifest(out: Path) -> dict:
     return {**head, "garments": [garments[k] for k in sorted(garments)]}
 
 
-def _earlier_entries(out: Path) -> dict[int, dict]:
-    """The done entries of the manifests already under ``out``, by garment index."""
+def _earlier_entries(out: Path, status: str = "done") -> dict[int, dict]:
+    """The entries of the manifests already under ``out`` with ``status`` (done ones: with their timings), by
+    garment index."""
     found: dict[int, dict] = {}
     for path in sorted(out.glob("manifest*.json")):
         for g in json.loads(path.read_text()).get("garments", []):
-            if g.get("status") == "done" and "seconds" in g:
+            if g.get("status") == status and (status != "done" or "seconds" in g):
                 found[g["index"]] = g
     return found
 
@@ -279,8 +284,11 @@ def _grown_ranges(was: dict | None, n: int, families: tuple[str, ...], every: tu
 
 def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
              coarse: bool = False, resolution: int = 256, sampler: str = "designs",
-             families: tuple[str, ...] = ()) -> dict:
+             families: tuple[str, ...] = (), retry_failed: bool = False) -> dict:
     """Make (or resume) this shard's garments; returns the merged manifest.
+
+    A garment an earlier run rejected is draped again only when its seed now makes another design, or with
+    ``retry_failed`` (after a change to the physics).
 
     ``families`` (all when empty) are those the garments beyond the dataset already under ``out`` are drawn from
     (a new range, :func:`family_ranges`); the garments it has keep theirs.
@@ -315,7 +323,9 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
                          f"{'with' if was.get('coarse') else 'without'} --coarse, or choose another --out")
     ranges = _grown_ranges(was, n, tuple(families), every)
     i, k = shard
-    jobs = [(g, seed, str(out), coarse, resolution, sampler, families_of(ranges, g)) for g in range(n) if g % k == i]
+    failed = {} if retry_failed else _earlier_entries(out, "failed")
+    jobs = [(g, seed, str(out), coarse, resolution, sampler, families_of(ranges, g), failed.get(g))
+            for g in range(n) if g % k == i]
     manifest_path = out / f"manifest-{i}-of-{k}.json"
     entries: list[dict] = []
     made = _earlier_entries(out)
@@ -417,6 +427,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sampler", choices=SAMPLERS, default="designs",
                         help="the design space (default) or the five templates")
     parser.add_argument("--families", default="", help="comma-separated design families (default: all)")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="drape rejected garments again even if their design is unchanged (after a physics fix)")
     parser.add_argument("--from-meshes", type=Path, help="convert a folder of garment meshes instead")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", UserWarning)
@@ -430,7 +442,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--n must be at least 1")
         families = tuple(f for f in args.families.split(",") if f)
         m = generate(args.n, args.out, args.seed, args.workers, args.shard, args.coarse, args.resolution,
-                     args.sampler, families)
+                     args.sampler, families, args.retry_failed)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"make_dataset: error: {exc}", file=sys.stderr)
         return 2

@@ -147,3 +147,23 @@ def test_bad_arguments(tmp_path, capsys):
         make_dataset.main(["--n", "2", "--out", str(tmp_path), "--shard", "3/2"])
     assert make_dataset.main(["--from-meshes", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2
     assert "none" in capsys.readouterr().err
+
+
+def test_a_rejected_garment_is_not_draped_again_unless_asked(tmp_path):
+    out = tmp_path / "ds"
+    out.mkdir()
+    gseed = make_dataset.garment_seed(0, 0)
+    family, _, design, _ = make_dataset.sampled_garment(gseed, "designs", ("skirt",))
+    rejected = {"index": 0, "seed": gseed, "split": make_dataset.split_of(gseed), "family": family,
+                "design": json.loads(json.dumps(design)), "status": "failed", "error": "implausible drape: earlier"}
+    (out / "manifest.json").write_text(json.dumps({
+        "seed": 0, "n": 1, "sampler": "designs", "coarse": True, "resolution": 64,
+        "ranges": [{"start": 0, "stop": 1, "families": ["skirt"]}], "garments": [rejected]}))
+    args = ["--n", "1", "--out", str(out), "--coarse", "--resolution", "64"]
+    assert make_dataset.main(args) == 0
+    again = json.loads((out / "manifest.json").read_text())["garments"][0]
+    assert again["error"] == "implausible drape: earlier" and not (out / "garments").exists()  # not draped again
+    assert make_dataset.main([*args, "--retry-failed"]) == 0  # after a physics fix: draped again
+    redone = json.loads((out / "manifest.json").read_text())["garments"][0]
+    assert redone.get("error") != "implausible drape: earlier"
+    assert (redone["status"] == "done") == (out / "garments" / "g000000" / "gi.exr").is_file()
