@@ -30,7 +30,10 @@ from diffgi.garment.templates import Body
 
 LIFT_CM = 8.0  # upper-body pieces start this far above their place (as the templates do)
 SLEEVE_LIFT_CM = 3.0
-LOWER_START_CM = (0.0, 8.0, 16.0, 24.0)  # a skirt's or leg's top: this far below the waist (+1 cm), tried in turn
+# a skirt's or leg's top: this far below the waist (+1 cm), tried in turn (a lower tier of a skirt starts deep)
+LOWER_START_CM = (0.0, 8.0, 16.0, 24.0, 32.0, 40.0, 48.0, 56.0)
+UPSIDE_DOWN_CM = 5.0  # what a body piece (bodice, skirt, leg) placed upside down adds to its seams' distance: a
+# lower skirt tier turned over sits its waist at the hem above it as closely as one hung in its place
 LEG_CUFF_SHIFTS_CM = (-24.0, -16.0, -8.0, 0.0, 8.0, 16.0)  # a leg's cuff: tried this far along its thigh and shin
 RING_PHASES = 8  # a band sewn round a ring is tried with its anchor at this many places along it
 SWEEPS = 3
@@ -158,16 +161,36 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], on_l
     return out
 
 
-def _seam_order(pattern: Pattern, seams) -> list[str]:
-    """The panels in the order they are placed: the largest first, then breadth-first along the seams (larger
-    neighbours first); panels sewn to nothing placed already start again from the largest left."""
+def _hanging(pattern: Pattern, seams, roles: dict[str, Role]) -> set[str]:
+    """The body pieces (bodices, skirts, legs) sewn by their top edge to another's bottom edge: a skirt on a
+    bodice, a lower tier on the one above it. They are placed after what they hang from."""
+    body = {n for n, r in roles.items() if r.part in ("bodice", "skirt", "leg")}
+    out = set()
+    for s in seams:
+        for (a, ea), (b, eb) in (((s.panel_a, s.edge_a), (s.panel_b, s.edge_b)),
+                                 ((s.panel_b, s.edge_b), (s.panel_a, s.edge_a))):
+            if a in body and b in body:
+                pa, pb = pattern.panel(a), pattern.panel(b)
+                ya, yb = pa.outline()[:, 1], pb.outline()[:, 1]
+                top = pa.edge_points(ea)[:, 1].mean() > ya.max() - 0.15 * np.ptp(ya)
+                bottom = pb.edge_points(eb)[:, 1].mean() < yb.min() + 0.15 * np.ptp(yb)
+                if top and bottom:
+                    out.add(a)
+    return out
+
+
+def _seam_order(pattern: Pattern, seams, roles: dict[str, Role] | None = None) -> list[str]:
+    """The panels in the order they are placed: the largest that hangs from no other first (:func:`_hanging`),
+    then breadth-first along the seams (larger neighbours first); panels sewn to nothing placed already start
+    again from the largest left."""
     area = {p.name: float(np.ptp(p.outline(), axis=0).prod()) for p in pattern.panels}
     nbrs: dict[str, set[str]] = {n: set() for n in area}
     for s in seams:
         nbrs[s.panel_a].add(s.panel_b)
         nbrs[s.panel_b].add(s.panel_a)
+    hangs = _hanging(pattern, seams, roles) if roles is not None else set()
     order: list[str] = []
-    left = sorted(area, key=lambda n: -area[n])
+    left = sorted(area, key=lambda n: (n in hangs, -area[n]))
     while left:
         queue = [left[0]]
         while queue:
@@ -263,8 +286,13 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
     choice = {n: 0 for n in names}
     decided: set[str] = set(keep)
 
+    def upside_down(n: str, c: Placement) -> bool:
+        return roles[n].part in ("bodice", "skirt", "leg") and float(c.rotation[1, 1]) < 0.0
+
+    prior = {n: [UPSIDE_DOWN_CM if upside_down(n, c) else 0.0 for _, c in cands[n]] for n in names}
+
     def cost(n: str, i: int) -> float:
-        total = 0.0
+        total = prior[n][i]
         for j, s in enumerate(seams):
             other = s.panel_b if s.panel_a == n else s.panel_a if s.panel_b == n else None
             if other is not None and other in decided:
@@ -275,7 +303,7 @@ def auto_arrange(pattern: Pattern, body: Body = Body(), reset: bool = False) -> 
 
     # largest first, then outwards along the seams (each panel fitted, in the first sweep, to the panels placed
     # before it only: so a sewn pair is placed together, not each alone into two halves of a compromise)
-    order = _seam_order(pattern, seams)
+    order = _seam_order(pattern, seams, roles)
     for sweep in range(SWEEPS):
         changed = False
         for n in order:

@@ -123,3 +123,25 @@ def test_twelve_panels_arrange_fast():
 def test_an_empty_pattern_is_refused():
     with pytest.raises(ValueError, match="no panels"):
         auto_arrange(Pattern("empty", (), ()))
+
+
+@pytest.mark.parametrize("family", ["skirt", "dress"])
+def test_skirt_tiers_hang_one_below_the_other_upright(family):
+    """A lower tier is larger than the one above it: placed first, it took the waist; turned over, its waist sat at
+    the hem above as closely as hung in its place. Both started tiers inside each other (a bunched hem)."""
+    from diffgi.garment import curves
+    from diffgi.garment.designs import make
+    from diffgi.garment.designs.skirts import SkirtDesign
+
+    body = T.Body()
+    skirt = SkirtDesign(kind="tiered", length=66.0, tiers=3, gather=1.2, flare=1.1)
+    a = auto_arrange(make(family, body, {"skirt": skirt}), body, reset=True).pattern
+    tops = []
+    for tier in ("skirt_front", "skirt_tier2_front", "skirt_tier3_front"):
+        p = a.panel(tier)
+        ring = np.concatenate([curves.resample(p.edge_points(k), np.linspace(0.0, 1.0, 10)) for k in range(4)])
+        y = panel_positions(p, ring, 1.0)[:, 1]
+        tops.append(y.max())
+        low, high = panel_positions(p, np.array([[0.0, 0.0], [0.0, 10.0]]), 1.0)[:, 1]
+        assert high > low, tier  # upright: its own up is up
+    assert tops[0] > tops[1] + 15 > tops[2] + 30, tops  # each tier starts about a tier's length below the last
