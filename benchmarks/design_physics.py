@@ -1,7 +1,7 @@
 """The physics of the design-space data: the Newton tee before and after the new body and sewing schedule, and
 Newton's own spread per design family.
 
-    python benchmarks/design_physics.py --data out/designs [--per-family 2]
+    python benchmarks/design_physics.py --data out/designs [--per-family 2] [--families outfit,trousers]
 
 - The tee (``templates.make("tee")``): its plausibility report draped as the data were before (the manifold3d
   dress form, the old sewing schedule: no drag, full friction), on the realistic mannequin with the old schedule,
@@ -48,9 +48,9 @@ def tee_rows() -> list[tuple[str, object, float]]:
     return rows
 
 
-def spread_rows(data: Path, per_family: int) -> list[tuple[str, list[float]]]:
-    """Per family, the mean vertex distance (cm) between kept drapes and the same arranged patterns (as stored)
-    draped again from a start moved by 1 mm noise."""
+def spread_rows(data: Path, per_family: int, families: tuple[str, ...] = ()) -> list[tuple[str, list[float]]]:
+    """Per family (``families``, or all), the mean vertex distance (cm) between kept drapes and the same arranged
+    patterns (as stored) draped again from a start moved by 1 mm noise."""
     from diffgi.garment.body import mannequin
     from diffgi.garment.designs import FAMILIES
     from diffgi.garment.drape import cloth_mesh, drape
@@ -62,7 +62,7 @@ def spread_rows(data: Path, per_family: int) -> list[tuple[str, list[float]]]:
     settings = drape_settings(bool(manifest.get("coarse")))
     kept = [g for g in manifest["garments"] if g["status"] == "done"]
     out = []
-    for family in FAMILIES:
+    for family in families or FAMILIES:
         d = []
         for g in [g for g in kept if g["family"] == family][:per_family]:
             folder = data / "garments" / f"g{g['index']:06d}"
@@ -80,6 +80,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=None, help="a design-space dataset (for the spread)")
     ap.add_argument("--per-family", type=int, default=2)
+    ap.add_argument("--families", default="", help="comma-separated families for the spread (default: all)")
     ap.add_argument("--skip-tee", action="store_true")
     args = ap.parse_args()
     if not args.skip_tee:
@@ -92,7 +93,7 @@ def main() -> int:
     if args.data is not None:
         print("\n| family | garments | Newton spread, 1 mm jitter (cm, mean vertex distance) |")
         print("|---|---|---|")
-        for family, d in spread_rows(args.data, args.per_family):
+        for family, d in spread_rows(args.data, args.per_family, tuple(f for f in args.families.split(",") if f)):
             print(f"| {family} | {len(d)} | {np.mean(d):.2f} ({', '.join(f'{x:.2f}' for x in d)}) |" if d else
                   f"| {family} | 0 | - |")
     return 0
