@@ -51,7 +51,11 @@ def read_split(root: str | os.PathLike[str], split: str, held_out: tuple[str, ..
     entries = [e for e in json.loads(manifest.read_text())["garments"] if e.get("status") == "done"]
 
     def out(e: dict) -> bool:
-        return bool(set(held_out) & set(e.get("tags", ())))
+        from training.make_dataset import design_tags
+
+        # tags from the recorded design where there is one: garments made before a tag existed carry it too
+        tags = design_tags(e["family"], e["design"]) if isinstance(e.get("design"), dict) else e.get("tags", ())
+        return bool(set(held_out) & set(tags))
 
     if split == "held_out":
         return [garment_folder(root, e) / "gi.exr" for e in entries if out(e)]

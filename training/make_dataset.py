@@ -102,7 +102,8 @@ def sampled_garment(gseed: int, sampler: str = "templates", families: tuple[str,
 
 def design_tags(family: str, design) -> list[str]:
     """What a held-out split can leave out of training: the family and the distinctive parts of a design
-    (``hood``, a skirt's kind, ``sleeveless``, ``open_front``...)."""
+    (``hood``, ``collar``, a skirt's kind, ``sleeveless``, ``open_front``, ``cuffs`` on the sleeves,
+    ``flared`` or ``cuffed`` trousers)."""
     tags = [family]
     parts = design.get("parts", {}) if isinstance(design, dict) else {}
     if "hood" in parts:
@@ -113,8 +114,14 @@ def design_tags(family: str, design) -> list[str]:
         tags.append(parts["skirt"]["kind"])
     if parts.get("sleeves", {}).get("kind") == "none":
         tags.append("sleeveless")
+    if parts.get("sleeves", {}).get("cuff", 0.0) > 0:
+        tags.append("cuffs")
     if parts.get("bodice", {}).get("front") == "opening":
         tags.append("open_front")
+    if parts.get("trousers", {}).get("fit") == "flared":
+        tags.append("flared")
+    if parts.get("trousers", {}).get("cuff", 0.0) > 0:
+        tags.append("cuffed")
     return tags
 
 

@@ -102,6 +102,9 @@ def test_family_ranges_grow_and_read_old_manifests():
 def test_design_tags():
     d = {"parts": {"skirt": {"kind": "godet"}, "hood": {}, "sleeves": {"kind": "none"}, "bodice": {"front": "opening"}}}
     assert make_dataset.design_tags("dress", d) == ["dress", "hood", "godet", "sleeveless", "open_front"]
+    d = {"parts": {"sleeves": {"kind": "long", "cuff": 5.0}, "trousers": {"fit": "flared", "cuff": 0.0}}}
+    assert make_dataset.design_tags("jumpsuit", d) == ["jumpsuit", "cuffs", "flared"]
+    assert "cuffed" in make_dataset.design_tags("trousers", {"parts": {"trousers": {"fit": "slim", "cuff": 4.0}}})
     assert make_dataset.design_tags("tee", None) == ["tee"]
 
 

@@ -41,6 +41,11 @@ def test_held_out_tags_make_their_own_split(tmp_path):
     assert names(read_split(tmp_path, "test", ("godet",))) == []
     with pytest.raises(ValueError, match="needs the tags"):
         read_split(tmp_path, "held_out")
+    # a garment made before a tag existed: its recorded design decides
+    old = {"index": 5, "split": "train", "status": "done", "family": "top", "tags": ["top"],
+           "design": {"parts": {"sleeves": {"kind": "long", "cuff": 5.0}}}}
+    (tmp_path / "manifest.json").write_text(json.dumps({"garments": garments + [old]}))
+    assert names(read_split(tmp_path, "held_out", ("cuffs",))) == ["g000005"]
 
 
 def test_dataset_items(gi_dataset):
