@@ -21,8 +21,6 @@ KINDS = ("straight", "a_line", "pencil", "circle", "half_circle", "asymmetric", 
 # arrangement's cylinder, and fall off the body: it is built but not sampled until the arrangement wraps a
 # ring sector into a cone
 SAMPLED = tuple(k for k in KINDS if k != "circle")
-HALF_CIRCLE_MAX_CM = 60.0  # the longest half-circle skirt sampled: its quarter rings start wrapped on a cylinder,
-# their waist sagging, and the longer ones' weight pulls them off the hips
 FLARES = {"straight": (1.0, 1.1), "a_line": (1.2, 1.8), "pencil": (0.88, 0.97), "asymmetric": (1.1, 1.6),
           "tiered": (1.0, 1.15), "godet": (0.95, 1.1)}
 
@@ -58,8 +56,6 @@ class SkirtDesign:
         """A random skirt of ``kind`` (or any), ``length`` cm in the given range."""
         kind = kind or SAMPLED[int(rng.integers(len(SAMPLED)))]
         lo, hi = FLARES.get(kind, (1.0, 1.0))
-        if kind == "half_circle":  # longer ones fell off the body (3 of 3 drapes at 61-76 cm)
-            length = (min(length[0], HALF_CIRCLE_MAX_CM), min(length[1], HALF_CIRCLE_MAX_CM))
         return cls(kind=kind, length=float(rng.uniform(*length)), flare=float(rng.uniform(lo, hi)),
                    ease=float(rng.uniform(4.0, 12.0)), slant=float(rng.uniform(0.15, 0.35)),
                    tiers=int(rng.integers(2, 4)), gather=float(rng.uniform(1.05, 1.2)),

@@ -298,12 +298,3 @@ def test_bands_run_round_their_edges_as_one_ring_not_twisted():
             assert _band_ring_breaks(p, band) == [], (p.name, band)
             checked += 1
     assert checked == 8
-
-
-def test_sampled_half_circle_skirts_stay_short_enough_to_hang_on_the_hips():
-    from diffgi.garment.designs.skirts import HALF_CIRCLE_MAX_CM
-
-    rng = np.random.default_rng(0)
-    lengths = [SkirtDesign.sample(rng, "half_circle", length=(45.0, 90.0)).length for _ in range(50)]
-    assert max(lengths) <= HALF_CIRCLE_MAX_CM and min(lengths) >= 45.0
-    assert max(SkirtDesign.sample(rng, "a_line", length=(45.0, 90.0)).length for _ in range(50)) > 70.0
