@@ -46,19 +46,30 @@ class Wrap:
     panel (its ``-z``, towards the body); points on that line stay where the flat placement puts them. The
     bend is isometric: lengths along the panel are kept.
 
+    With ``cone`` (``sin`` of a cone's half angle, in ``(0, 1]``) the panel is rolled onto a cone instead, the
+    start of a ring sector (a circle skirt's piece): ``through`` is the ring's centre (the cone's apex) and
+    ``angle`` the direction from it along the piece's middle (``-90``: down). The cone's axis runs that way,
+    ``radius`` cm behind the point ``radius / cone`` cm from the apex on that middle line, which stays put; a
+    ring about the apex becomes a circle about the axis (``cone`` times as wide: ``1`` lays it flat). Also
+    isometric.
+
     Attributes:
         radius: cm; negative bends the panel towards its ``+z`` instead (a panel placed seen from inside).
-        through: ``(x, y)`` cm, a point of the panel's 2D frame on the line that stays put.
+        through: ``(x, y)`` cm, a point of the panel's 2D frame on the line that stays put (a cone: its apex).
         angle: degrees; 90 bends the panel's ``x`` around a vertical (``y``) axis.
+        cone: ``0`` for a cylinder, else the sine of the cone's half angle.
     """
 
     radius: float
     through: tuple[float, float] = (0.0, 0.0)
     angle: float = 90.0
+    cone: float = 0.0
 
     def bend(self, uv_n2: np.ndarray) -> np.ndarray:
         """``(N, 3)`` the bent positions (cm, the panel's own 3D frame: ``z = 0`` is the flat panel) of ``(N, 2)``
         pattern points."""
+        if self.cone > 0:
+            return self._cone(np.asarray(uv_n2, dtype=np.float64))
         a = np.radians(self.angle)
         axis, across = np.array([np.cos(a), np.sin(a)]), np.array([np.sin(a), -np.cos(a)])
         q = np.asarray(uv_n2, dtype=np.float64) - self.through
@@ -66,6 +77,20 @@ class Wrap:
         phi = s / self.radius
         flat = self.through + t[:, None] * axis + (self.radius * np.sin(phi))[:, None] * across
         return np.c_[flat, -self.radius * (1.0 - np.cos(phi))]
+
+    def _cone(self, uv: np.ndarray) -> np.ndarray:
+        a = np.radians(self.angle)
+        d, e = np.array([np.cos(a), np.sin(a)]), np.array([np.sin(a), -np.cos(a)])
+        s, sign, r = min(float(self.cone), 1.0), float(np.sign(self.radius) or 1.0), abs(self.radius)
+        c = float(np.sqrt(max(1.0 - s * s, 0.0)))
+        rho0 = r / s
+        q = uv - self.through
+        rho = np.linalg.norm(q, axis=1)
+        phi = np.arctan2(q @ e, q @ d) / s  # the angle about the apex, spread round the axis
+        along = rho0 * (1.0 - c) + rho * c  # along d from the apex
+        out_ = rho * s * np.cos(phi) - rho0 * s  # towards +z from the panel (0 on the middle line's fixed point)
+        flat = np.asarray(self.through) + along[:, None] * d + (rho * s * np.sin(phi))[:, None] * e
+        return np.c_[flat, sign * out_]
 
 
 @dataclass(frozen=True)

@@ -108,6 +108,15 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], on_l
                     anchor = (float(x), float(top))
                     for inside in (False, True):
                         add(p.name, up_2d=up, inside=inside, anchor=anchor, shift_up=shift, radius=radius)
+        sector = _ring_sector(panel) if role.part == "skirt" and not half else None
+        if sector is not None:  # a circle skirt's piece: rolled onto a cone hanging from the waist
+            (ax, ay), r_in = sector
+            w = pts[f"{face}_waist"]
+            sine = min(w.radius / r_in, 1.0)
+            for y in tuple(top_y - d for d in LOWER_START_CM[:3]):
+                for inside in (False, True):
+                    add(w.name, anchor=(ax, ay - r_in), inside=inside, shift_up=y - float(w.position[1]),
+                        cone=((ax, ay), sine))
     elif role.part == "cuff" and on_leg:  # a ring round the leg: its phase and direction are tried, not its face
         for side in sides:
             for name in (f"{side}_thigh_front", f"{side}_shin_front"):
@@ -209,6 +218,25 @@ def _kept(panel: Panel) -> Placement:
 
     return Placement(Rotation.from_euler("xyz", panel.rotation, degrees=True).as_matrix(),
                      np.asarray(panel.translation, dtype=np.float64), panel.wrap)
+
+
+def _ring_sector(panel: Panel) -> tuple[tuple[float, float], float] | None:
+    """``((x, y), radius)``: the centre and radius of the circle a skirt piece's top edge (its waist) follows, when
+    it is a ring sector's inner arc (centred above it, bowed by more than 1.5 cm, within 3 mm of the circle)."""
+    n = len(panel.edges)
+    tops = [float(panel.edge_points(k, 1.0)[:, 1].mean()) for k in range(n)]
+    pts = curves.resample(panel.edge_points(int(np.argmax(tops)), 0.5), np.linspace(0.0, 1.0, 24))
+    # the circle through them, by least squares: x^2 + y^2 = 2 a x + 2 b y + c
+    a_mat = np.c_[2 * pts, np.ones(len(pts))]
+    (a, b, c), *_ = np.linalg.lstsq(a_mat, (pts**2).sum(axis=1), rcond=None)
+    r = float(np.sqrt(max(c + a * a + b * b, 0.0)))
+    chord = np.linalg.norm(pts[-1] - pts[0])
+    u, v = pts[-1] - pts[0], pts - pts[0]
+    sag = float(np.abs(u[0] * v[:, 1] - u[1] * v[:, 0]).max() / max(chord, 1e-9))  # its bow off the chord
+    off = float(np.abs(np.linalg.norm(pts - [a, b], axis=1) - r).max())
+    if sag < 1.5 or off > 0.3 or b <= pts[:, 1].max() or not np.isfinite(r):
+        return None
+    return (float(a), float(b)), r
 
 
 def _ring_anchors(outline: np.ndarray, phases: int = RING_PHASES) -> list[tuple[tuple[float, float],

@@ -97,9 +97,23 @@ def place(panel: Panel, point: ArrangementPoint, *, up_2d=(0.0, 1.0), inside: bo
 
 
 def placement(point: ArrangementPoint, anchor: tuple[float, float], *, up_2d=(0.0, 1.0), inside: bool = False,
-              wrap: bool = True, shift_up: float = 0.0, radius: float | None = None) -> Placement:
+              wrap: bool = True, shift_up: float = 0.0, radius: float | None = None,
+              cone: tuple[tuple[float, float], float] | None = None) -> Placement:
     """The :class:`Placement` :func:`place` gives a panel whose ``anchor`` goes on ``point``; ``radius`` (cm, at
-    least the point's) widens its cylinder, e.g. so that a wide panel does not wrap past the body's sides."""
+    least the point's) widens its cylinder, e.g. so that a wide panel does not wrap past the body's sides.
+
+    ``cone = (apex, sine)`` rolls a ring sector onto a cone instead (:class:`~diffgi.garment.pattern.Wrap`): its
+    axis along the point's up, through the point's cylinder axis, ``anchor`` (on the ring's middle, below the
+    apex) staying put."""
+    if cone is not None:
+        apex, sine = cone
+        u2 = np.asarray(up_2d, dtype=np.float64)
+        r = float(np.linalg.norm(np.asarray(anchor) - np.asarray(apex))) * float(sine)
+        rot = frame(point, up_2d, inside)
+        translation = point.position + shift_up * point.up - rot @ np.array([anchor[0], anchor[1], 0.0])
+        angle = float(np.degrees(np.arctan2(-u2[1], -u2[0])))  # from the apex down the piece's middle
+        return Placement(rot, translation, Wrap(-r if inside else r, (float(apex[0]), float(apex[1])), angle,
+                                                float(sine)))
     if radius is not None and radius > point.radius:
         point = replace(point, radius=float(radius), position=point.centre + float(radius) * point.normal)
     rot = frame(point, up_2d, inside)

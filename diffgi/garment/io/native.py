@@ -5,7 +5,7 @@
                  "translation", "rotation", "grain_line", "notches",
                  "internal_lines", "label", and for CAD pieces "drill_holes", "mirror_line",
                  "quantity", "mirror_of", "annotation", and for panels bent around the body
-                 "wrap": {"radius", "through", "angle"}}],
+                 "wrap": {"radius", "through", "angle", "cone"}}],
      "seams": [{"panel_a", "edge_a", "panel_b", "edge_b", "reverse", "range_a", "range_b"}]}
 
 Lengths are centimetres, angles degrees. ``load_pattern(save_pattern(p)) == p``. The reader checks every entry's
@@ -80,6 +80,8 @@ def _cad_marks(p: Panel) -> dict:
         out["annotation"] = list(p.annotation)
     if p.wrap is not None:
         out["wrap"] = {"radius": p.wrap.radius, "through": list(p.wrap.through), "angle": p.wrap.angle}
+        if p.wrap.cone > 0:
+            out["wrap"]["cone"] = p.wrap.cone
     return out
 
 
@@ -237,7 +239,10 @@ def _wrap(d: object) -> Wrap | None:
         raise ValueError(f"wrap radius is {radius:g} cm; a body part is at least {MIN_WRAP_RADIUS_CM:g} cm round "
                          f"(negative: the panel bends towards its front)")
     x, y = (finite(v, "wrap point", LIMIT_CM) for v in _list(d.get("through", [0, 0]), "wrap through", 2))
-    return Wrap(radius, (x, y), finite(d.get("angle", 90.0), "wrap angle (degrees)", ROTATION_LIMIT_DEG))
+    cone = finite(d.get("cone", 0.0), "wrap cone", 1.0)
+    if not 0.0 <= cone <= 1.0:
+        raise ValueError(f"wrap cone is {cone:g}; it is the sine of the cone's half angle, 0 (a cylinder) to 1 (flat)")
+    return Wrap(radius, (x, y), finite(d.get("angle", 90.0), "wrap angle (degrees)", ROTATION_LIMIT_DEG), cone)
 
 
 def _seam(d: object) -> Seam:

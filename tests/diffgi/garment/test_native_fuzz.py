@@ -264,3 +264,17 @@ def test_a_mutated_file_reads_as_a_sound_pattern_or_fails_cleanly(ops, rng):
             return
     _assert_sound(got)
     got.validate()
+
+
+def test_a_cone_wrap_round_trips_and_an_impossible_cone_is_refused(tmp_path):
+    from dataclasses import replace
+
+    coned = replace(_pattern(), panels=tuple(replace(p, wrap=Wrap(15.0, (0.0, 24.0), -90.0, 0.625))
+                                             for p in _pattern().panels))
+    d = pattern_to_dict(coned)
+    assert d["panels"][0]["wrap"]["cone"] == 0.625
+    assert pattern_from_dict(json.loads(json.dumps(d))) == coned
+    assert "cone" not in pattern_to_dict(_pattern())["panels"][2]["wrap"]  # a cylinder's entry is as it was
+    d["panels"][0]["wrap"]["cone"] = 1.5
+    with pytest.raises(ValueError, match="wrap cone"):
+        load_pattern(_write(tmp_path, {**d}))

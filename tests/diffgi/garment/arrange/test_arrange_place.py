@@ -99,3 +99,31 @@ def test_the_wrap_is_an_isometry(radius, angle, cx, cy):
 def test_a_zero_up_direction_is_refused(points):
     with pytest.raises(ValueError, match="up direction"):
         place(SQUARE, points["front_hip"], up_2d=(0.0, 0.0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(5.0, 40.0), st.floats(0.2, 1.0), st.floats(-180.0, 180.0), st.floats(-30.0, 30.0))
+def test_the_cone_wrap_is_an_isometry_that_makes_rings_circles(radius, sine, angle, cx):
+    """A ring sector (a circle skirt's piece) rolled onto a cone: lengths kept, every ring about the apex a circle
+    about the cone's axis, ``sine`` times its radius, and the middle line's fixed point where it was."""
+    w = Wrap(radius, (cx, 3.0), angle, sine)
+    d = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+    e = np.array([d[1], -d[0]])
+    rho0 = radius / sine
+    rng = np.random.default_rng(1)
+    for rho in (0.6 * rho0, rho0, 2.5 * rho0):
+        th = np.linspace(-0.5, 0.5, 2001) * min(np.pi * sine, 2.0)  # within the sector the cone can hold
+        ring = np.array([cx, 3.0]) + rho * (np.cos(th)[:, None] * d + np.sin(th)[:, None] * e)
+        bent = w.bend(ring)
+        assert np.linalg.norm(np.diff(bent, axis=0), axis=1).sum() == pytest.approx(rho * np.ptp(th), rel=1e-4)
+        along = (bent[:, :2] - [cx, 3.0]) @ d
+        assert np.ptp(along) < 1e-6  # a plane across the axis
+        axis_pt = np.r_[np.array([cx, 3.0]) + along[0] * d, -radius]
+        off = bent - axis_pt
+        off -= np.outer(off[:, :2] @ d, np.r_[d, 0.0])
+        assert np.allclose(np.linalg.norm(off, axis=1), rho * sine, atol=1e-6)
+    a, b = np.array([cx, 3.0]) + rho0 * d + rng.uniform(-5, 5, (2, 2))  # a straight cut near the middle
+    seg = a + np.linspace(0, 1, 4001)[:, None] * (b - a)
+    assert np.linalg.norm(np.diff(w.bend(seg), axis=0), axis=1).sum() == pytest.approx(np.linalg.norm(b - a), rel=1e-4)
+    fixed = np.array([[cx, 3.0]]) + rho0 * d
+    assert np.allclose(w.bend(fixed), np.c_[fixed, [0.0]], atol=1e-9)

@@ -145,3 +145,32 @@ def test_skirt_tiers_hang_one_below_the_other_upright(family):
         low, high = panel_positions(p, np.array([[0.0, 0.0], [0.0, 10.0]]), 1.0)[:, 1]
         assert high > low, tier  # upright: its own up is up
     assert tops[0] > tops[1] + 15 > tops[2] + 30, tops  # each tier starts about a tier's length below the last
+
+
+def test_a_circle_skirts_pieces_start_on_a_cone_round_the_waist():
+    """A ring sector wrapped on a cylinder starts as a spiral whose sides cross at the hips; on a cone it hangs
+    from the waist: its waist a circle about the body's axis, its hem wider and lower."""
+    from diffgi.garment import curves
+    from diffgi.garment.designs import make
+    from diffgi.garment.designs.outline import of_pattern
+    from diffgi.garment.designs.skirts import SkirtDesign
+
+    body = T.Body()
+    skirt = make("skirt", body, {"skirt": SkirtDesign(kind="half_circle", length=60.0)})
+    a = auto_arrange(skirt, body, reset=True)
+    pts = body_points(body)
+    g = of_pattern(skirt)
+    for name in ("skirt_front", "skirt_back"):
+        p = a.pattern.panel(name)
+        assert p.wrap is not None and 0.3 < p.wrap.cone < 1.0, name
+        waist_edge = g.outlines[name].names.index("e2")  # the ring's inner arc (hem, side, waist, side)
+        waist = panel_positions(p, curves.resample(p.edge_points(waist_edge), np.linspace(0, 1, 40)), 1.0)
+        hem = panel_positions(p, curves.resample(p.edge_points(0), np.linspace(0, 1, 40)), 1.0)
+        axis = pts["front_waist"].centre
+        r_waist = np.linalg.norm((waist - axis)[:, [0, 2]], axis=1)
+        r_hem = np.linalg.norm((hem - axis)[:, [0, 2]], axis=1)
+        assert np.ptp(waist[:, 1]) < 0.5 and abs(waist[:, 1].mean() - pts["front_waist"].position[1]) < 2.0
+        assert np.ptp(r_waist) < 2.0 and r_waist.mean() == pytest.approx(pts["front_waist"].radius, abs=2.0)
+        assert r_hem.min() > r_waist.max() + 20 and hem[:, 1].max() < waist[:, 1].min() - 30
+    straight = auto_arrange(make("skirt", body, {"skirt": SkirtDesign(kind="straight")}), body, reset=True)
+    assert all(p.wrap.cone == 0.0 for p in straight.pattern.panels)  # a straight waist: a cylinder, as before
