@@ -54,7 +54,7 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: 
         jitter_m: the noise's standard deviation in metres (``0``: the stored drape's own start).
         seed: the noise seed.
         sampler, families: the dataset's sampler and the families of the garment's range
-            (:func:`training.make_dataset.families_of`).
+            (:func:`training.family_ranges.families_of`).
         folder: the garment's folder (its ``pattern.json``).
 
     Returns:
@@ -107,7 +107,7 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
     from diffgi.obj_io import read_obj
     from diffgi.pipeline import DrapePipeline
     from training.drape_eval import encoded_mesh, held_out, score_drape, vertex_columns
-    from training.make_dataset import families_of, family_ranges
+    from training.family_ranges import families_of, family_ranges
     from training.recon import mean_scores
 
     if not jitter_mm >= 0:

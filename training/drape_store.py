@@ -117,7 +117,7 @@ def pack(data: Path, store: Path) -> dict:
 
 def _merged_manifest(store: Path, manifest: dict) -> dict:
     """The store's manifest grown by a dataset's: entries by index, the newer run's where both have one."""
-    from training.make_dataset import family_ranges
+    from training.family_ranges import family_ranges
 
     path = store / "manifest.json"
     old = json.loads(path.read_text()) if path.is_file() else {"garments": []}

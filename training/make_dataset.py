@@ -8,7 +8,7 @@ Per garment ``g`` (seeded by ``seed`` and ``g``, so any garment can be made
 again alone) a design is sampled from the design space
 (:mod:`diffgi.garment.designs`; ``--families`` restricts it, ``--sampler
 templates`` draws the five templates instead; a set grows by index ranges,
-each with its families, see :func:`family_ranges`), auto-arranged on the realistic
+each with its families, see :mod:`training.family_ranges`), auto-arranged on the realistic
 mannequin of its body (:mod:`diffgi.garment.arrange`) and draped there by
 Newton; the folder ``OUT/garments/gNNNNNN/`` gets ``pattern.json`` (the native
 pattern, with its arrangement), ``drape.obj`` (``vt`` = pattern cm, one ``g``
@@ -44,11 +44,10 @@ from pathlib import Path
 import numpy as np
 
 from diffgi.atomic import write_text_atomic
+from training.family_ranges import FIRST_FAMILIES, families_of, grown_ranges
 
 FILES = ("pattern.json", "drape.obj", "cloth.npz", "gi.exr")
 SAMPLERS = ("designs", "templates")
-# the design space's families when a manifest recorded no ranges ("families": [] then meant these)
-FIRST_FAMILIES = ("top", "hoodie", "dress", "skirt", "trousers", "jumpsuit")
 SPLITS = (("train", 0.90), ("val", 0.95), ("test", 1.0))
 
 
@@ -248,47 +247,6 @@ def _earlier_entries(out: Path, status: str = "done") -> dict[int, dict]:
     return found
 
 
-def family_ranges(manifest: dict) -> list[dict]:
-    """The index ranges of a dataset and the families each is drawn from: ``[{"start", "stop", "families"}]``.
-
-    A dataset grows by ranges: garments ``start`` to ``stop - 1`` pick their family (by seed) among that range's
-    ``families``, so that adding families to a set (``--n`` beyond the last range with other ``--families``) leaves
-    every earlier garment what it was. Manifests from before ranges hold one range over all ``n`` garments.
-    """
-    if "ranges" in manifest:
-        return [dict(r) for r in manifest["ranges"]]
-    fams = list(manifest.get("families", ()))
-    if not fams and manifest.get("sampler", "templates") == "designs":
-        fams = list(FIRST_FAMILIES)
-    return [{"start": 0, "stop": int(manifest["n"]), "families": fams}]
-
-
-def families_of(ranges: list[dict], index: int) -> tuple[str, ...]:
-    """The families garment ``index`` is drawn from (the last range's beyond them all)."""
-    return tuple(next((r for r in ranges if r["start"] <= index < r["stop"]), ranges[-1])["families"])
-
-
-def _grown_ranges(was: dict | None, n: int, families: tuple[str, ...], every: tuple[str, ...]) -> list[dict]:
-    """The ranges after a run asking for ``n`` garments of ``families`` (``()``: as the dataset has them, or
-    ``every`` beyond its end)."""
-    if was is None:
-        return [{"start": 0, "stop": n, "families": list(families or every)}]
-    ranges = family_ranges(was)
-    last = ranges[-1]
-    if n <= last["stop"]:
-        if families and set(families) != set(families_of(ranges, n - 1)):
-            drawn = "; ".join(f"{r['start']}-{r['stop'] - 1}: {','.join(r['families']) or '(all)'}" for r in ranges)
-            raise ValueError(f"its garments are drawn from these families ({drawn}); to add families, ask for more "
-                             f"garments than {last['stop']} (--n) with the new --families")
-        return ranges
-    wanted = list(families or every)
-    if wanted == list(last["families"]):
-        last["stop"] = n
-    else:
-        ranges.append({"start": last["stop"], "stop": n, "families": wanted})
-    return ranges
-
-
 def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
              coarse: bool = False, resolution: int = 256, sampler: str = "designs",
              families: tuple[str, ...] = (), retry_failed: bool = False) -> dict:
@@ -298,7 +256,7 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
     ``retry_failed`` (after a change to the physics).
 
     ``families`` (all when empty) are those the garments beyond the dataset already under ``out`` are drawn from
-    (a new range, :func:`family_ranges`); the garments it has keep theirs.
+    (a new range, :mod:`training.family_ranges`); the garments it has keep theirs.
 
     Raises:
         ValueError: a sampler other than that of the dataset already under ``out``, or other families for garments
@@ -328,7 +286,7 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
     if was is not None and bool(was.get("coarse", False)) != coarse:
         raise ValueError(f"{out} holds a dataset of {'coarse' if was.get('coarse') else 'full'} cloth; grow it "
                          f"{'with' if was.get('coarse') else 'without'} --coarse, or choose another --out")
-    ranges = _grown_ranges(was, n, tuple(families), every)
+    ranges = grown_ranges(was, n, tuple(families), every)
     i, k = shard
     failed = {} if retry_failed else _earlier_entries(out, "failed")
     jobs = [(g, seed, str(out), coarse, resolution, sampler, families_of(ranges, g), failed.get(g))

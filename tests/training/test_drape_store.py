@@ -9,7 +9,7 @@ import pytest
 
 from diffgi.geometry_image import GeometryImage
 from diffgi.obj_io import read_obj
-from training import drape_store, make_dataset
+from training import drape_store, family_ranges, make_dataset
 
 pytest.importorskip("newton")
 
@@ -106,7 +106,7 @@ def test_the_repositorys_store_matches_the_code_that_rebuilds_it():
 def test_a_store_grows_by_family_ranges_and_refuses_others(tmp_path):
     """Adding families to a kept set: the dataset's ranges must begin with the store's (same starts, same
     families), or its garments' indices would mean other garments."""
-    six = list(make_dataset.FIRST_FAMILIES)
+    six = list(family_ranges.FIRST_FAMILIES)
     store = tmp_path / "store"
     store.mkdir()
     old = {"sampler": "designs", "n": 4, "families": [], "seed": 0, "coarse": False,

@@ -79,26 +79,6 @@ def test_a_design_dataset_records_families_parameters_and_tags(tmp_path, capsys)
     assert "unknown design family cape" in capsys.readouterr().err
 
 
-def test_family_ranges_grow_and_read_old_manifests():
-    grow = make_dataset._grown_ranges
-    six = make_dataset.FIRST_FAMILIES
-    first = grow(None, 10, (), six)
-    assert first == [{"start": 0, "stop": 10, "families": list(six)}]
-    was = {"ranges": first, "n": 10}
-    assert grow(was, 6, (), six) == first  # resuming a shorter run changes nothing
-    assert grow(was, 20, (), six) == [{"start": 0, "stop": 20, "families": list(six)}]  # the same: grown
-    added = grow(was, 15, ("top",), six + ("top",))
-    assert added[1] == {"start": 10, "stop": 15, "families": ["top"]}
-    assert make_dataset.families_of(added, 9) == six and make_dataset.families_of(added, 12) == ("top",)
-    assert make_dataset.families_of(added, 99) == ("top",)
-    with pytest.raises(ValueError, match="to add families"):
-        grow(was, 10, ("top",), six)
-    # a manifest from before ranges: "families": [] was the design space's six families then
-    assert make_dataset.family_ranges({"sampler": "designs", "n": 338, "families": []}) == \
-        [{"start": 0, "stop": 338, "families": list(six)}]
-    assert make_dataset.family_ranges({"n": 5})[0]["families"] == []  # the templates sampler: no families
-
-
 def test_design_tags():
     d = {"parts": {"skirt": {"kind": "godet"}, "hood": {}, "sleeves": {"kind": "none"}, "bodice": {"front": "opening"}}}
     assert make_dataset.design_tags("dress", d) == ["dress", "hood", "godet", "sleeveless", "open_front"]
