@@ -1,10 +1,10 @@
 """A grid of kept drapes across the design families (front and side of each), from a dataset folder.
 
-    python -m training.design_grid --data out/designs --out docs/designs.png [--per-family 4]
+    python -m training.design_grid --data out/designs --out docs/designs.png [--per-family 4] [--start 368]
 
 Rows are families, in :data:`diffgi.garment.designs.FAMILIES` order; each row shows the first kept garments of
-the family (by index), each on the mannequin of its own body, front then side. The title of a cell names the
-garment and its distinctive parts (its manifest tags).
+the family (by index, from ``--start``), each on the mannequin of its own body, front then side. The title of a
+cell names the garment and its distinctive parts (its manifest tags).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from training.drape_pictures import render
-from training.make_dataset import dataset_manifest
+from training.make_dataset import dataset_manifest, design_tags
 
 CELL = (240, 360)
 # whole figures, feet included: further back and lower than the drape pictures' cameras
@@ -24,8 +24,8 @@ FRONT = [(0.0, 0.95, 3.4), (0.0, 0.88, 0.0), (0.0, 1.0, 0.0)]
 SIDE = [(3.4, 0.95, 0.7), (0.0, 0.88, 0.0), (0.0, 1.0, 0.0)]
 
 
-def grid(data: Path, per_family: int = 4) -> tuple[np.ndarray, list[list[str]]]:
-    """``(image (H, W, 3) uint8, titles per row)`` of the kept drapes of ``data``."""
+def grid(data: Path, per_family: int = 4, start: int = 0) -> tuple[np.ndarray, list[list[str]]]:
+    """``(image (H, W, 3) uint8, titles per row)`` of the kept drapes of ``data`` (garments ``start`` on)."""
     from tqdm import tqdm
 
     from diffgi.garment.body import mannequin
@@ -34,7 +34,7 @@ def grid(data: Path, per_family: int = 4) -> tuple[np.ndarray, list[list[str]]]:
     from diffgi.obj_io import read_obj
 
     manifest = dataset_manifest(data)
-    kept = [g for g in manifest["garments"] if g["status"] == "done" and "design" in g]
+    kept = [g for g in manifest["garments"] if g["status"] == "done" and "design" in g and g["index"] >= start]
     rows, titles = [], []
     picks = [(f, [g for g in kept if g["family"] == f][:per_family]) for f in FAMILIES]
     total = sum(len(p) for _, p in picks)
@@ -49,7 +49,7 @@ def grid(data: Path, per_family: int = 4) -> tuple[np.ndarray, list[list[str]]]:
             body = mannequin(Body(**g["design"]["body"]))
             for camera in (FRONT, SIDE):
                 cells.append(render(mesh, body, mesh.group_names, CELL, camera))
-            names.append(f"g{g['index']}: " + ", ".join(g.get("tags", [g["family"]])))
+            names.append(f"g{g['index']}: " + ", ".join(design_tags(g["family"], g["design"])))
             bar.update(1)
         cells += [blank] * (2 * per_family - len(cells))
         rows.append(np.concatenate(cells, axis=1))
@@ -64,9 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, required=True, help="a dataset folder (manifest.json, garments/)")
     parser.add_argument("--out", type=Path, default=Path("docs/designs.png"))
     parser.add_argument("--per-family", type=int, default=4)
+    parser.add_argument("--start", type=int, default=0, help="the first garment index shown (e.g. a newer range)")
     args = parser.parse_args(argv)
     try:
-        image, titles = grid(args.data, args.per_family)
+        image, titles = grid(args.data, args.per_family, args.start)
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"design_grid: error: {exc}", file=sys.stderr)
         return 2

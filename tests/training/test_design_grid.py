@@ -45,5 +45,9 @@ def test_one_row_per_family_with_its_kept_garments(tmp_path, capsys):
     assert all(cell(skirt, c).std() > 10 for c in range(4))  # two skirts, front and side
     assert cell(top, 0).std() > 10 and cell(top, 2).std() < 1  # one top; the rest of its row is blank
     assert cell(FAMILIES.index("dress"), 0).std() < 1  # the failed dress is not shown
+    later, _ = design_grid.grid(tmp_path, per_family=2, start=1)  # garments 1 on: one top, one skirt
+    later = later.astype(float)
+    assert later[skirt * h + 20:(skirt + 1) * h, 2 * w:3 * w].std() < 1  # the first skirt (g0) is left out
+    assert later[skirt * h + 20:(skirt + 1) * h, 0:w].std() > 10
     assert design_grid.main(["--data", str(tmp_path / "none"), "--out", str(out)]) == 2
     assert "no manifest" in capsys.readouterr().err
