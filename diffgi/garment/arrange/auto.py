@@ -97,8 +97,10 @@ def _candidates(panel: Panel, role: Role, pts: dict[str, ArrangementPoint], on_l
         # a whole-width piece wider than its cylinder allows gets a wider one (a half piece reaches only one side)
         limit = None if half else {"bodice": MAX_WRAP_DEG, "skirt": MAX_SKIRT_WRAP_DEG}.get(role.part)
         radius = max(p.radius, reach / np.radians(limit)) if limit else p.radius
-        # a skirt or a leg may start below the waist: where the bodice it is sewn to ends (a long bodice)
-        tops = (top_y,) if role.part == "bodice" else tuple(top_y - d for d in LOWER_START_CM)
+        # a skirt or a leg may start below the waist: where the bodice it is sewn to ends (a long bodice), a
+        # leg at most 24 cm lower, a skirt's lower tier deeper
+        depths = LOWER_START_CM if role.part == "skirt" else LOWER_START_CM[:4]
+        tops = (top_y,) if role.part == "bodice" else tuple(top_y - d for d in depths)
         for up in ((0.0, 1.0), (0.0, -1.0)):
             top = hi[1] if up[1] > 0 else lo[1]
             xs = (lo[0], hi[0]) if half else (cx,)
