@@ -193,7 +193,11 @@ def sample(family: str | None = None, seed: int = 0) -> Sample:
             parts["skirt"] = SkirtDesign.sample(rng, length=(35.0, 80.0))
         else:
             parts["trousers"] = TrouserDesign.sample(rng)
-    waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers", "outfit") and rng.random() < 0.4 else 0.0
+    # a half-circle skirt always has one: its waist runs on the bias, and the long ones without a band stretched
+    # it over the hips and fell (5 of 7 from 58 cm; none of 4 with a band)
+    half_circle = "skirt" in parts and parts["skirt"].kind == "half_circle"
+    waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers", "outfit") and \
+        (rng.random() < 0.4 or half_circle) else 0.0
     amount = float(rng.uniform(0.0, 0.06))
     # drawn last, so that a seed's other parts are what they were before collars; not on an open front (its
     # collar bunches behind the neck: 4.3% sharp folds), nor on a boat or square neckline (wider than the neck: the

@@ -110,3 +110,13 @@ def test_a_sample_of_each_family_drapes_plausibly(family):
     report = plausibility(result.to_uvmesh(), body, result.seam_gap)
     assert report.plausible, (s.params()["parts"], report.problems)
     assert np.isfinite(result.verts_v3).all()
+
+
+def test_a_sampled_half_circle_skirt_has_a_waistband():
+    found = 0
+    for seed in range(200):
+        s = sample(("skirt", "outfit")[seed % 2], seed)
+        if "skirt" in s.parts and s.parts["skirt"].kind == "half_circle":
+            found += 1
+            assert s.waistband >= 3.0 and "waistband" in s.pattern.panel_names, seed
+    assert found >= 5
