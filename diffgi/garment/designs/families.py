@@ -194,7 +194,7 @@ def sample(family: str | None = None, seed: int = 0) -> Sample:
         else:
             parts["trousers"] = TrouserDesign.sample(rng)
     # a half-circle skirt always has one: its waist runs on the bias, and the long ones without a band stretched
-    # it over the hips and fell (5 of 7 from 58 cm; none of 4 with a band)
+    # it over the hips and fell (4 of 6 from 60 cm, and one of 58 cm; none of the 5 with a band)
     half_circle = "skirt" in parts and parts["skirt"].kind == "half_circle"
     waistband = float(rng.uniform(3.0, 6.0)) if fam in ("skirt", "trousers", "outfit") and \
         (rng.random() < 0.4 or half_circle) else 0.0
