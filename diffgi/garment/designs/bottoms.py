@@ -15,6 +15,7 @@ from diffgi.garment.templates import Body, Design, trousers
 WIDTHS = {"slim": (35.0, 39.0), "straight": (40.0, 48.0), "wide": (50.0, 64.0), "flared": (50.0, 66.0)}
 KNEE = (40.0, 46.0)  # a flared leg's circumference at the knee (cm): the knee's own is about 36
 KNEE_HEIGHT = 0.55  # the knee's height above the floor, a share of the inseam
+FLARED_HEM_LIFT_CM = 3.0  # a full-length flared leg ends this much higher (6 cm above the floor)
 # named as legs: shorts are not long enough for the arrangement to tell them from a skirt by their shape
 LEGS = ("left_leg_front", "left_leg_back", "right_leg_front", "right_leg_back")
 
@@ -128,6 +129,8 @@ def trouser_garment(body: Body, t: TrouserDesign) -> Garment:
     top = max(max(c[1] for c in g.outlines[leg].corners) for leg in LEGS)
     # a cuff hangs below the hem: a full-length leg is shortened by it (the legs' y = 0 is 3 cm above the floor)
     cut = max(top - max(t.length * top, body.waist_height - body.inseam + 6.0), t.cuff)  # shorts cover the crotch
+    if flared:  # a flared hem ends higher: hung from a jumpsuit's shoulders, 3 of 16 reached the floor
+        cut = max(cut, FLARED_HEM_LIFT_CM)
     if cut > 1e-3:
         for leg in LEGS:
             cut_hem(g.outlines[leg], cut)

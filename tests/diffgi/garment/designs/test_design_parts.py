@@ -207,6 +207,10 @@ def test_flared_trousers_narrow_to_the_knee_and_widen_to_the_hem():
         assert _width_at(leg, knee + 20) > _width_at(leg, knee)  # above the knee the leg widens to the thigh
         plain = straight.panel(name)
         assert _width_at(plain, lo + 0.5) < _width_at(plain, knee)  # a straight leg tapers all the way
+    from diffgi.garment.designs.bottoms import FLARED_HEM_LIFT_CM
+
+    lowest = lambda p: min(p.panel(n).outline()[:, 1].min() for n in ("left_leg_front", "left_leg_back"))  # noqa: E731
+    assert lowest(flared) == pytest.approx(lowest(straight) + FLARED_HEM_LIFT_CM, abs=0.05)  # clear of the floor
     for s in flared.seams:  # the flared seams still meet their partners' length
         assert flared.panel(s.panel_a).edge_length(s.edge_a) * (s.range_a[1] - s.range_a[0]) == pytest.approx(
             flared.panel(s.panel_b).edge_length(s.edge_b) * (s.range_b[1] - s.range_b[0]), rel=0.02)
