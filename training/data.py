@@ -50,9 +50,9 @@ def read_split(root: str | os.PathLike[str], split: str, held_out: tuple[str, ..
         raise ValueError("the held_out split needs the tags to hold out (e.g. hood, godet, jumpsuit)")
     entries = [e for e in json.loads(manifest.read_text())["garments"] if e.get("status") == "done"]
 
-    def out(e: dict) -> bool:
-        from training.make_dataset import design_tags
+    from training.make_dataset import design_tags
 
+    def out(e: dict) -> bool:
         # tags from the recorded design where there is one: garments made before a tag existed carry it too
         tags = design_tags(e["family"], e["design"]) if isinstance(e.get("design"), dict) else e.get("tags", ())
         return bool(set(held_out) & set(tags))

@@ -70,7 +70,8 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: 
 
     if not jitter_m >= 0:
         raise ValueError(f"the jitter must be >= 0 metres, got {jitter_m}")
-    body_params = (entry.get("design") or {}).get("body") if isinstance(entry.get("design"), dict) else None
+    design = entry.get("design")
+    body_params = design.get("body") if isinstance(design, dict) else None
     if folder is not None and body_params and (Path(folder) / "pattern.json").is_file():
         from diffgi.garment.io.native import load_pattern
         from diffgi.garment.templates import Body

@@ -236,15 +236,18 @@ def dataset_manifest(out: Path) -> dict:
     return {**head, "garments": [garments[k] for k in sorted(garments)]}
 
 
-def _earlier_entries(out: Path, status: str = "done") -> dict[int, dict]:
-    """The entries of the manifests already under ``out`` with ``status`` (done ones: with their timings), by
-    garment index."""
-    found: dict[int, dict] = {}
+def _earlier_entries(out: Path) -> tuple[dict[int, dict], dict[int, dict]]:
+    """``(done, failed)``: the entries of the manifests already under ``out`` that finished (with their timings)
+    and that were rejected, by garment index."""
+    done: dict[int, dict] = {}
+    failed: dict[int, dict] = {}
     for path in sorted(out.glob("manifest*.json")):
         for g in json.loads(path.read_text()).get("garments", []):
-            if g.get("status") == status and (status != "done" or "seconds" in g):
-                found[g["index"]] = g
-    return found
+            if g.get("status") == "done" and "seconds" in g:
+                done[g["index"]] = g
+            elif g.get("status") == "failed":
+                failed[g["index"]] = g
+    return done, failed
 
 
 def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[int, int] = (0, 1),
@@ -288,12 +291,13 @@ def generate(n: int, out: Path, seed: int = 0, workers: int = 1, shard: tuple[in
                          f"{'with' if was.get('coarse') else 'without'} --coarse, or choose another --out")
     ranges = grown_ranges(was, n, tuple(families), every)
     i, k = shard
-    failed = {} if retry_failed else _earlier_entries(out, "failed")
+    made, failed = _earlier_entries(out)
+    if retry_failed:
+        failed = {}
     jobs = [(g, seed, str(out), coarse, resolution, sampler, families_of(ranges, g), failed.get(g))
             for g in range(n) if g % k == i]
     manifest_path = out / f"manifest-{i}-of-{k}.json"
     entries: list[dict] = []
-    made = _earlier_entries(out)
     header = {"seed": seed, "n": max(n, ranges[-1]["stop"]), "shard": [i, k], "coarse": coarse,
               "resolution": resolution, "sampler": sampler, "ranges": ranges}
 

@@ -190,7 +190,7 @@ def _hanging(pattern: Pattern, seams, roles: dict[str, Role]) -> set[str]:
     return out
 
 
-def _seam_order(pattern: Pattern, seams, roles: dict[str, Role] | None = None) -> list[str]:
+def _seam_order(pattern: Pattern, seams, roles: dict[str, Role]) -> list[str]:
     """The panels in the order they are placed: the largest that hangs from no other first (:func:`_hanging`),
     then breadth-first along the seams (larger neighbours first); panels sewn to nothing placed already start
     again from the largest left."""
@@ -199,7 +199,7 @@ def _seam_order(pattern: Pattern, seams, roles: dict[str, Role] | None = None) -
     for s in seams:
         nbrs[s.panel_a].add(s.panel_b)
         nbrs[s.panel_b].add(s.panel_a)
-    hangs = _hanging(pattern, seams, roles) if roles is not None else set()
+    hangs = _hanging(pattern, seams, roles)
     order: list[str] = []
     left = sorted(area, key=lambda n: (n in hangs, -area[n]))
     while left:

@@ -105,23 +105,19 @@ def placement(point: ArrangementPoint, anchor: tuple[float, float], *, up_2d=(0.
     ``cone = (apex, sine)`` rolls a ring sector onto a cone instead (:class:`~diffgi.garment.pattern.Wrap`): its
     axis along the point's up, through the point's cylinder axis, ``anchor`` (on the ring's middle, below the
     apex) staying put."""
-    if cone is not None:
-        apex, sine = cone
-        u2 = np.asarray(up_2d, dtype=np.float64)
-        r = float(np.linalg.norm(np.asarray(anchor) - np.asarray(apex))) * float(sine)
-        rot = frame(point, up_2d, inside)
-        translation = point.position + shift_up * point.up - rot @ np.array([anchor[0], anchor[1], 0.0])
-        angle = float(np.degrees(np.arctan2(-u2[1], -u2[0])))  # from the apex down the piece's middle
-        return Placement(rot, translation, Wrap(-r if inside else r, (float(apex[0]), float(apex[1])), angle,
-                                                float(sine)))
-    if radius is not None and radius > point.radius:
+    if cone is None and radius is not None and radius > point.radius:
         point = replace(point, radius=float(radius), position=point.centre + float(radius) * point.normal)
     rot = frame(point, up_2d, inside)
     target = point.position + shift_up * point.up
     translation = target - rot @ np.array([anchor[0], anchor[1], 0.0])
+    u2 = np.asarray(up_2d, dtype=np.float64)
     bend = None
-    if wrap:
-        u2 = np.asarray(up_2d, dtype=np.float64)
+    if cone is not None:
+        apex, sine = cone
+        r = float(np.linalg.norm(np.asarray(anchor) - np.asarray(apex))) * float(sine)
+        angle = float(np.degrees(np.arctan2(-u2[1], -u2[0])))  # from the apex down the piece's middle
+        bend = Wrap(-r if inside else r, (float(apex[0]), float(apex[1])), angle, float(sine))
+    elif wrap:
         bend = Wrap(-point.radius if inside else point.radius, (float(anchor[0]), float(anchor[1])),
                     float(np.degrees(np.arctan2(u2[1], u2[0]))))
     return Placement(rot, translation, bend)

@@ -90,11 +90,7 @@ def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
                 g.sew(fronts[1], waists[0], range_b=(0.5, 1.0))
             g.sew(back_hem, waists[1])
         elif family == "jumpsuit":
-            legs = trouser_garment(body, parts["trousers"])
-            for o in legs.outlines.values():
-                g.add(o)
-            g.seams += legs.seams
-            rf, lf, lb, rb = waist_edges(legs)
+            rf, lf, lb, rb = _add_legs(g, body, parts["trousers"])
             if len(fronts) == 1:
                 g.sew(fronts[0], rf, range_a=(0.0, 0.5))
                 g.sew(fronts[0], lf, range_a=(0.5, 1.0))
@@ -118,16 +114,21 @@ def _build(family: str, body: Body, parts: dict, waistband: float) -> Pattern:
     raise ValueError(f"unknown design family {family!r}; choose one of {', '.join(FAMILIES)}")
 
 
+def _add_legs(g: Garment, body: Body, t: TrouserDesign) -> list[tuple[str, str]]:
+    """Add the trousers ``t`` to ``g``; returns their waist edges (:func:`~.bottoms.waist_edges`)."""
+    legs = trouser_garment(body, t)
+    for o in legs.outlines.values():
+        g.add(o)
+    g.seams += legs.seams
+    return waist_edges(legs)
+
+
 def _add_bottom(g: Garment, body: Body, parts: dict, waistband: float) -> None:
     """Add the skirt or the trousers of ``parts`` to ``g``, with a waistband ``waistband`` cm high (0: none)."""
     if "skirt" in parts:
         waists = add_skirt(g, body, parts["skirt"], prefix="skirt_")  # named: sewn at its top, it is still a skirt
     else:
-        legs = trouser_garment(body, parts["trousers"])
-        for o in legs.outlines.values():
-            g.add(o)
-        g.seams += legs.seams
-        waists = waist_edges(legs)
+        waists = _add_legs(g, body, parts["trousers"])
     if waistband > 0:
         add_band(g, "waistband", waists, waistband, sewn="bottom")
 
