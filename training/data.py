@@ -49,18 +49,27 @@ def read_split(root: str | os.PathLike[str], split: str, held_out: tuple[str, ..
     if split == "held_out" and not held_out:
         raise ValueError("the held_out split needs the tags to hold out (e.g. hood, godet, jumpsuit)")
     entries = [e for e in json.loads(manifest.read_text())["garments"] if e.get("status") == "done"]
+    return [garment_folder(root, e) / "gi.exr" for e in entries if in_split(e, split, held_out)]
 
-    from training.make_dataset import design_tags
 
-    def out(e: dict) -> bool:
-        # tags from the recorded design where there is one: garments made before a tag existed carry it too
-        tags = design_tags(e["family"], e["design"]) if isinstance(e.get("design"), dict) else e.get("tags", ())
-        return bool(set(held_out) & set(tags))
+def in_split(entry: dict, split: str, held_out: tuple[str, ...] = ()) -> bool:
+    """Whether a finished manifest entry belongs to ``split`` (see :func:`read_split`) with ``held_out`` tags out.
 
-    if split == "held_out":
-        return [garment_folder(root, e) / "gi.exr" for e in entries if out(e)]
-    return [garment_folder(root, e) / "gi.exr" for e in entries
-            if not out(e) and (split == "all" or e.get("split") == split)]
+    The tags come from the recorded design where there is one, so garments made before a tag existed carry it too.
+    """
+    if held_out:
+        from training.make_dataset import design_tags
+
+        d = entry.get("design")
+        tags = design_tags(entry.get("family", ""), d) if isinstance(d, dict) else entry.get("tags", ())
+        if set(held_out) & set(tags):
+            return split == "held_out"
+    return split != "held_out" and (split == "all" or entry.get("split") == split)
+
+
+def split_tags(text: str) -> tuple[str, ...]:
+    """``"outfit, hood"`` -> ``("outfit", "hood")``: a command line's comma-separated held-out tags."""
+    return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
 def boundary_channel(x: torch.Tensor, boundary: str) -> torch.Tensor:

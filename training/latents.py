@@ -44,11 +44,11 @@ import torch
 from diffgi.atomic import atomic_path, write_text_atomic
 from diffgi.geometry_image import GeometryImage
 from diffgi.models.gi_tensor import to_tensor
-from training.data import garment_folder
+from training.data import garment_folder, in_split, split_tags
 
 TENSORS, META = "latents.safetensors", "cache.json"
 DEFAULT_FAMILY = "garment"  # the class of manifest entries without a "family" (converted meshes)
-BUILD_KEYS = ("split", "variants", "seed", "limit", "image_size")
+BUILD_KEYS = ("split", "variants", "seed", "limit", "image_size", "held_out")
 
 
 def vocabulary(entries: list[dict]) -> list[str]:
@@ -125,7 +125,7 @@ def placement_of(gi: GeometryImage, pattern, frame: str, folder: Path) -> torch.
 
 def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike[str], out: str | os.PathLike[str],
                 split: str = "train", variants: int = 1, seed: int = 0, limit: int = 0, image_size: int = 224,
-                batch: int = 8, device: str = "cpu", progress: bool = True) -> Path:
+                batch: int = 8, device: str = "cpu", progress: bool = True, held_out: tuple[str, ...] = ()) -> Path:
     """Encode a split into a latent cache folder (see the module docstring); returns the folder.
 
     Args:
@@ -138,6 +138,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         limit: at most this many garments (0: all).
         image_size: side ``S`` of the front normal maps.
         batch: garments per VAE call.
+        held_out: tags whose garments are left out (:func:`~training.data.read_split`'s ``held_out``).
 
     Raises:
         FileNotFoundError: no manifest, VAE or ``gi.exr``.
@@ -162,8 +163,8 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         raise FileNotFoundError(f"{root}: no manifest.json; make the dataset with training/make_dataset.py")
     entries = json.loads(manifest.read_text())["garments"]
     labels = vocabulary(entries)
-    chosen = [(pos, e) for pos, e in enumerate(entries)
-              if e.get("status") == "done" and (split == "all" or e.get("split") == split)]
+    held_out = tuple(held_out)
+    chosen = [(pos, e) for pos, e in enumerate(entries) if e.get("status") == "done" and in_split(e, split, held_out)]
     chosen = chosen[:limit] if limit > 0 else chosen
     if not chosen:
         raise ValueError(f"{root}: the {split!r} split has no finished garments")
@@ -223,7 +224,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     shift, scale = latent_stats(tensors["mean"])
     meta = {
         "version": 1, "data_root": str(root.resolve()), "split": split, "variants": variants, "seed": seed,
-        "limit": limit, "image_size": image_size, "resolution": resolution, "frame": frame,
+        "limit": limit, "image_size": image_size, "held_out": list(held_out), "resolution": resolution, "frame": frame,
         "latent_size": int(tensors["mean"].shape[-1]), "rows": int(tensors["mean"].shape[0]),
         "garments": len(chosen), "relaid_out": len(chosen) - plain if variants > 1 else 0,
         "placement_missing": missing,
@@ -302,11 +303,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--limit", type=int, default=0, help="at most this many garments (0: all)")
     parser.add_argument("--image-size", type=int, default=224, help="side of the front normal maps")
+    parser.add_argument("--held-out", default="", metavar="TAGS",
+                        help="comma-separated tags (families, parts) whose garments are left out, e.g. outfit")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = parser.parse_args(argv)
     try:
         out = build_cache(args.data, args.vae, args.out, args.split, args.variants, args.seed, args.limit,
-                          args.image_size, device=args.device)
+                          args.image_size, device=args.device, held_out=split_tags(args.held_out))
     except (ValueError, FileNotFoundError) as exc:
         print(f"latents: error: {exc}", file=sys.stderr)
         return 2

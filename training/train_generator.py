@@ -15,7 +15,8 @@ placement on the body with ``data.condition = "tsdf+placement"``).
 
 The latents come from the cache in ``data.cache`` (default ``RUN/latents``,
 see :mod:`training.latents`); when it is missing and ``data.vae`` names a VAE
-it is built first from ``data.root``. Each step draws ``z = mean + exp(logvar / 2) eps``,
+it is built first from ``data.root`` (without the garments of the tags in
+``data.held_out``, e.g. ``["outfit"]``). Each step draws ``z = mean + exp(logvar / 2) eps``,
 normalises it with the cache's statistics and takes the flow-matching loss
 (:func:`diffgi.flow.flow_loss`). All randomness of a step (which rows,
 ``eps``, dropped conditions, noise and times) is a function of
@@ -72,7 +73,7 @@ from training.train_vae import learning_rate
 DEFAULTS: dict = {
     "run": {"task": "", "out": "runs/gen", "device": "auto", "seed": 0},
     "data": {"cache": "", "vae": "", "root": "data/synthetic", "split": "train", "variants": 1, "seed": 0,
-             "limit": 0, "image_size": 224, "condition": "tsdf", "cache_tokens": False},
+             "limit": 0, "image_size": 224, "condition": "tsdf", "cache_tokens": False, "held_out": []},
     "model": {"preset": "", "hidden_size": 0, "depth": 0, "num_heads": 0, "patch_size": 0, "dino_path": "",
               "dino_tiny": False, "dino_size": 224},
     "train": {"steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500, "grad_clip": 1.0,
@@ -104,10 +105,11 @@ def prepare_cache(cfg: dict, ctx: distributed.Context) -> latents.LatentCache:
                                     f"from data.root, or point data.cache at one (python -m training.latents)")
         if ctx.main:
             latents.build_cache(d["root"], d["vae"], folder, d["split"], d["variants"], d["seed"], d["limit"],
-                                d["image_size"], device=str(ctx.device))
+                                d["image_size"], device=str(ctx.device), held_out=tuple(d["held_out"]))
         distributed.barrier(ctx)
     cache = latents.load_cache(folder)
-    differ = [f"data.{k} = {d[k]!r} (cache: {cache.meta[k]!r})" for k in latents.BUILD_KEYS if cache.meta[k] != d[k]]
+    built = {k: cache.meta.get(k, []) for k in latents.BUILD_KEYS}  # caches from before held_out hold none out
+    differ = [f"data.{k} = {d[k]!r} (cache: {built[k]!r})" for k in latents.BUILD_KEYS if built[k] != d[k]]
     if differ:
         raise ValueError(f"{folder} was built with other settings: {'; '.join(differ)}; match them, or point "
                          f"data.cache at a new folder")

@@ -21,6 +21,8 @@ valid while the decoder improves. ``loss.pos_outside = w`` weighs the
 position loss of the dilated background (pixels more than ``loss.pos_band``
 outside a chart, in TSDF-over-truncation units) by ``w`` instead of 1, so the
 decoder spends its capacity on the pixels that become vertices.
+``data.held_out = ["outfit"]`` leaves the garments carrying those tags out of
+training and validation (:func:`~training.data.read_split`).
 
 Into ``run.out``: TensorBoard events (losses, learning rate, gradient norm,
 validation CD/NC of the EMA weights, pictures of the geometry images and of the
@@ -56,7 +58,7 @@ from training.data import GIDataset
 DEFAULTS: dict = {
     "run": {"out": "runs/vae", "device": "auto", "seed": 0},
     "data": {"root": "data/synthetic", "boundary": "tsdf", "frame": "garment", "rot90": True, "limit": 0,
-             "workers": 0},
+             "held_out": [], "workers": 0},
     "model": {"layout": "small", "sd15_path": ""},
     "loss": {"l_tsdf": 1.0, "l_normal": 0.1, "l_kl": 1e-6, "render_size": 128, "normal_start": 0,
              "cache_targets": True, "pos_outside": 1.0, "pos_band": 0.6},
@@ -183,10 +185,13 @@ def train(cfg: dict, resume: bool = False) -> Path:
     boundary = cfg["data"]["boundary"]
     torch.manual_seed(cfg["run"]["seed"] + ctx.rank)
     frame = cfg["data"]["frame"]
-    train_set = GIDataset(cfg["data"]["root"], "train", boundary, cfg["data"]["limit"], frame=frame, with_keys=True)
+    held = tuple(cfg["data"]["held_out"])
+    train_set = GIDataset(cfg["data"]["root"], "train", boundary, cfg["data"]["limit"], frame=frame, with_keys=True,
+                          held_out=held)
     if len(train_set) == 0:
         raise ValueError(f"{cfg['data']['root']}: the train split is empty; make a dataset first")
-    val_set = GIDataset(cfg["data"]["root"], "val", boundary, log["val_limit"], frame=frame) if ctx.main else None
+    val_set = (GIDataset(cfg["data"]["root"], "val", boundary, log["val_limit"], frame=frame, held_out=held)
+               if ctx.main else None)
     vae = build_model(cfg).to(ctx.device).train()
     if t_cfg["init_from"]:
         vae.load_state_dict(DiffGIVAE.from_pretrained(model_folder(t_cfg["init_from"])).state_dict())
@@ -203,7 +208,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
     if ctx.main:
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg, indent=1) + "\n")
-        where = f"resumed at step {start} from {found}" if found is not None else "from scratch"
+        fresh = f"from the weights of {t_cfg['init_from']}" if t_cfg["init_from"] else "from scratch"
+        where = f"resumed at step {start} from {found}" if found is not None else fresh
         print(f"train_vae: {cfg['model']['layout']} VAE, {boundary}, {len(train_set)} train garments, "
               f"{ctx.world} process(es) on {ctx.device}, {where}", file=sys.stderr)
     if t_cfg["precision"] not in ("fp32", "bf16"):

@@ -33,7 +33,8 @@ def write_pattern_dataset(root: Path, resolution: int = 64) -> Path:
         save_pattern(folder / "pattern.json", pattern)
         write_obj(folder / "drape.obj", mesh)
         drape_to_gi(mesh, pattern, resolution, 4 * resolution).save(folder / "gi.exr")
-        entries.append({"index": i, "seed": seed, "split": split, "family": family, "status": "done"})
+        entries.append({"index": i, "seed": seed, "split": split, "family": family, "status": "done",
+                        "tags": [family]})
     entries.append({"index": len(GARMENTS), "seed": 99, "split": "train", "family": "dress", "status": "failed"})
     (root / "manifest.json").write_text(json.dumps({"seed": 0, "garments": entries}))
     return root

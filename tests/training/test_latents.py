@@ -82,6 +82,21 @@ def test_rebuild_is_deterministic(cache, tmp_path):
     assert len(other) == 2 and other.labels == c.labels
 
 
+def test_held_out_tags_leave_the_cache(cache, tmp_path, capsys):
+    """``held_out``: the garments carrying those tags are not encoded, and the cache records the tags."""
+    data, vae, _, c = cache
+    out = latents.build_cache(data, vae, tmp_path / "c", "train", variants=1, image_size=16, progress=False,
+                              held_out=("tee",))
+    kept = latents.load_cache(out)
+    train = [i for i, g in enumerate(GARMENTS) if g[1] == "train" and g[0] != "tee"]
+    assert kept.tensors["garment"].tolist() == train and kept.meta["held_out"] == ["tee"]
+    assert kept.labels == c.labels  # the vocabulary is the whole set's: label ids stay comparable
+    assert c.meta["held_out"] == []
+    assert latents.main(["--data", str(data), "--vae", str(vae), "--out", str(tmp_path / "d"), "--image-size", "16",
+                         "--held-out", "tee, skirt"]) == 2  # nothing left of the train split
+    assert "'train' split has no finished garments" in capsys.readouterr().err
+
+
 def test_without_drapes_there_is_no_augmentation(gi_dataset, tmp_path_factory, tmp_path, capsys):
     out = latents.build_cache(gi_dataset, tiny_vae(tmp_path_factory), tmp_path / "c", "val", variants=2,
                               image_size=16, progress=False)

@@ -230,6 +230,8 @@ def test_bad_inputs_exit_2(runs, tmp_path, capsys):
     _one_line_error(capsys, "--task image, but")
     assert train_generator.main(_args("label", data, tmp_path / "r", cache, "data.variants=3")) == 2
     _one_line_error(capsys, "data.variants = 3 (cache: 2)")
+    assert train_generator.main(_args("label", data, tmp_path / "r", cache, 'data.held_out=["tee"]')) == 2
+    _one_line_error(capsys, "data.held_out = ['tee'] (cache: [])")
     assert train_generator.main(_args("occupancy", data, tmp_path / "r", cache, "data.condition='sdf'")) == 2
     _one_line_error(capsys, "data.condition 'sdf'")
     assert train_generator.main(_args("image", data, tmp_path / "r", cache, "model.dino_tiny=false")) == 2
@@ -294,11 +296,14 @@ def test_export_pipelines(runs, tmp_path, capsys):
     assert train_generator.main(_args("occupancy", data, run, tmp_path / "cache_body", f"data.vae='{body_vae}'",
                                       "train.steps=1")) == 0
     assert latents.load_cache(tmp_path / "cache_body").meta["frame"] == "body"
-    assert export_pipeline.main([str(run), str(tmp_path / "drape"), "--steps", "1", "--relax", "3"]) == 0
+    assert export_pipeline.main([str(run), str(tmp_path / "drape"), "--steps", "1", "--relax", "3", "--smooth", "2",
+                                 "--relax-rounds", "3", "--relax-inner", "5", "--relax-anchor", "1e-4"]) == 0
     drape = DrapePipeline.from_pretrained(tmp_path / "drape")
     result = drape(templates.make("skirt"), seed=0)
     assert result.mesh.group_names == templates.make("skirt").panel_names and len(result.mesh.faces_f3) > 0
-    assert drape.config.relax == 3 and "relax" in result.timings
+    c = drape.config
+    assert (c.relax, c.smooth, c.relax_rounds, c.relax_inner, c.relax_anchor) == (3, 2, 3, 5, 1e-4)
+    assert "relax" in result.timings and "smooth" in result.timings
 
 
 def test_export_shares_one_vae_between_pipelines(runs, tmp_path, capsys):

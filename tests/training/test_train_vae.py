@@ -123,6 +123,24 @@ def test_decoder_alone_continues_from_a_checkpoint(gi_dataset, tmp_path):
     assert train_vae.main(_args(gi_dataset, tmp_path / "r", "train.freeze='decoder'")) == 2
 
 
+def test_held_out_garments_are_not_trained_on(gi_dataset, tmp_path, capsys):
+    """``data.held_out``: garments with those tags leave the train and val splits of a run."""
+    import json
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "garments").symlink_to(gi_dataset / "garments")
+    manifest = json.loads((gi_dataset / "manifest.json").read_text())
+    for e in manifest["garments"]:
+        e["tags"] = ["skirt", "cutout"] if e["index"] % 2 == 0 else ["skirt"]
+    (data / "manifest.json").write_text(json.dumps(manifest))
+    capsys.readouterr()
+    assert train_vae.main(_args(data, tmp_path / "run", 'data.held_out=["cutout"]')) == 0
+    assert "tsdf, 2 train garments" in capsys.readouterr().err
+    assert train_vae.main(_args(data, tmp_path / "r2", 'data.held_out=["skirt"]')) == 2
+    assert "the train split is empty" in capsys.readouterr().err
+
+
 def test_bf16_run(gi_dataset, tmp_path):
     run = tmp_path / "bf16"
     assert train_vae.main(_args(gi_dataset, run, "train.precision='bf16'", "log.val_every=100")) == 0
