@@ -24,8 +24,16 @@ from diffgi.mesh import UVMesh
 from training.uv_locate import locate
 
 COLUMNS = ("vertex error (cm)", "p95 vertex error (cm)", "panel shift (cm)", "within panels (cm)", "CD (1e-3)", "HD",
-           "BCD", "seam gap before (mm)", "seam gap after (mm)", "latency (ms)")
+           "BCD", "seam gap before (mm)", "seam gap after (mm)", "plausible", "latency (ms)")
 TARGETS = {"vertex error (cm)": 1.5, "seam gap after (mm)": 0.0}  # at most
+
+
+def by_family(rows: list[dict[str, float]], families: list[str]) -> list[tuple[str, dict[str, float]]]:
+    """The column means of each family's rows (``rows[i]`` is of ``families[i]``), families in sorted order."""
+    from training.recon import mean_scores
+
+    return [(f, {**mean_scores([r for r, g in zip(rows, families, strict=True) if g == f]),
+                 "garments": float(families.count(f))}) for f in sorted(set(families))]
 
 
 def _corners(mesh: UVMesh, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -276,8 +284,12 @@ def score_drape(result, physics_mesh: UVMesh, pattern, samples: int = 100_000, s
             "seam gap after (mm)": largest(after), "latency (ms)": result.timings.get("total", math.nan) * 1e3}
 
 
-def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tuple[Path, dict]]:
+def held_out(data: str | Path, split: str = "test", limit: int = 0,
+             tags: tuple[str, ...] = ()) -> list[tuple[Path, dict]]:
     """The garment folders (with ``pattern.json`` and ``drape.obj``) of a split and their manifest entries.
+
+    ``tags`` are the held-out tags (:func:`~training.data.read_split`): their garments make the ``held_out`` split
+    and leave the others.
 
     Raises:
         FileNotFoundError: no dataset there, or a garment without its pattern or drape.
@@ -285,12 +297,12 @@ def held_out(data: str | Path, split: str = "test", limit: int = 0) -> list[tupl
     """
     import json
 
-    from training.data import garment_folder, read_split
+    from training.data import garment_folder, in_split, read_split
 
-    read_split(data, split)  # checks the manifest and the split name
+    read_split(data, split, tags)  # checks the manifest, the split name and that held_out has its tags
     root = Path(data)
     entries = [e for e in json.loads((root / "manifest.json").read_text())["garments"]
-               if e.get("status") == "done" and (split == "all" or e.get("split") == split)]
+               if e.get("status") == "done" and in_split(e, split, tags)]
     pairs = [(garment_folder(root, e), e) for e in entries][: limit or None]
     if not pairs:
         raise ValueError(f"{data}: the {split!r} split has no garments")
@@ -339,8 +351,15 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
                    steps: int | None = None, samples: int = 100_000, progress: bool = True,
                    encoded: bool = False,
                    ensemble: int | None = None,
-                   relax: int | None = None) -> tuple[dict[str, float], list[dict[str, float]]]:
+                   relax: int | None = None,
+                   tags: tuple[str, ...] = (),
+                   families: list[str] | None = None) -> tuple[dict[str, float], list[dict[str, float]]]:
     """Drape every garment of a split with a pipeline folder; the means and the per-garment rows.
+
+    Every row also has ``plausible`` (1 when the drape's plausibility report,
+    :func:`~diffgi.garment.quality.plausibility` against the pipeline's body, finds no problem, else 0; its mean
+    is the share of plausible drapes). ``tags`` are held-out tags (:func:`held_out`); a list passed as
+    ``families`` receives each row's family, in the rows' order.
 
     Garment ``i`` uses noise seed ``seed + i``. One drape of a template pattern runs first, untimed,
     so the latency is that of a warm pipeline (it still includes the mesh plan of each new pattern).
@@ -357,6 +376,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
 
     from diffgi.garment import templates
     from diffgi.garment.io.native import load_pattern
+    from diffgi.garment.quality import plausibility
     from diffgi.obj_io import read_obj
     from diffgi.pipeline import DrapePipeline
     from training.recon import mean_scores
@@ -366,15 +386,19 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
         pipe.config = replace(pipe.config, ensemble=ensemble)
     if relax is not None:
         pipe.config = replace(pipe.config, relax=relax)
-    garments = held_out(data, split, limit)
+    garments = held_out(data, split, limit, tags)
     pipe(templates.make("skirt"), seed=seed, steps=steps)  # warm-up
     rows = []
-    for i, (folder, _) in enumerate(tqdm(garments, desc=f"drape {split}", unit="garment", disable=not progress)):
+    for i, (folder, entry) in enumerate(tqdm(garments, desc=f"drape {split}", unit="garment", disable=not progress)):
         pattern = load_pattern(folder / "pattern.json")
         if encoded:
             result = encoded_drape(pipe, folder, pattern, seed + i)
         else:
             result = pipe(pattern, seed=seed + i, steps=steps)
-        rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed), "empty": 0.0})
+        report = plausibility(result.mesh, collider=pipe.collider)
+        rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed),
+                     "plausible": float(not report.problems), "empty": 0.0})
+        if families is not None:
+            families.append(entry.get("family", ""))
     means = mean_scores(rows)
     return {**means, "garments": float(len(rows))}, rows

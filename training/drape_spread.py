@@ -87,13 +87,15 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: 
 
 def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0, limit: int = 0, seed: int = 1,
                    progress: bool = True, mean_of: int = 1, through: str | Path | None = None,
-                   samples: int = 100_000) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
+                   samples: int = 100_000,
+                   tags: tuple[str, ...] = ()) -> tuple[dict[str, float], list[tuple[str, str, dict[str, float]]]]:
     """Drape every garment of a split again from a jittered start; the means and ``(folder, family, row)`` rows.
 
     With ``mean_of = K`` each row scores the vertex mean of ``K`` drapes (noise seeds ``seed`` to
     ``seed + K - 1``). With ``through`` (a pipeline folder) that drape is first encoded and decoded
     by the pipeline (:func:`~training.drape_eval.encoded_mesh`) and the row has every column of
-    :func:`~training.drape_eval.score_drape` (``samples`` surface points for CD, HD and BCD).
+    :func:`~training.drape_eval.score_drape` (``samples`` surface points for CD, HD and BCD). ``tags`` are
+    held-out tags (:func:`~training.drape_eval.held_out`; ``split = "held_out"`` drapes their garments).
 
     Raises:
         FileNotFoundError: no dataset or pipeline there, or a garment without its drape.
@@ -115,7 +117,7 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
         raise ValueError(f"the jitter must be >= 0 mm, got {jitter_mm}")
     if mean_of < 1:
         raise ValueError(f"mean_of must be at least 1 drape, got {mean_of}")
-    garments = held_out(data, split, limit)  # checks the dataset and the split
+    garments = held_out(data, split, limit, tags)  # checks the dataset and the split
     manifest = json.loads((Path(data) / "manifest.json").read_text())
     coarse = bool(manifest.get("coarse", False))
     sampler, ranges = manifest.get("sampler", "templates"), family_ranges(manifest)
@@ -143,11 +145,14 @@ def physics_spread(data: str | Path, split: str = "test", jitter_mm: float = 1.0
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit code."""
+    from training.data import split_tags
     from training.recon import markdown_table
 
     parser = argparse.ArgumentParser(prog="drape_spread", description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, required=True, help="a dataset folder (manifest.json, garments/)")
-    parser.add_argument("--split", choices=["train", "val", "test", "all"], default="test")
+    parser.add_argument("--split", choices=["train", "val", "test", "all", "held_out"], default="test")
+    parser.add_argument("--held-out", default="", metavar="TAGS",
+                        help="comma-separated held-out tags: their garments leave the other splits for held_out")
     parser.add_argument("--jitter-mm", type=float, default=1.0, help="noise on the start positions (mm, std)")
     parser.add_argument("--limit", type=int, default=0, help="the first N garments only (0: all)")
     parser.add_argument("--seed", type=int, default=1, help="noise seed")
@@ -159,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         means, rows = physics_spread(args.data, args.split, args.jitter_mm, args.limit, args.seed,
-                                     mean_of=args.mean_of, through=args.through, samples=args.samples)
+                                     mean_of=args.mean_of, through=args.through, samples=args.samples,
+                                     tags=split_tags(args.held_out))
     except (ValueError, FileNotFoundError) as exc:
         print(f"drape_spread: error: {exc}", file=sys.stderr)
         return 2
@@ -169,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         from training.drape_eval import COLUMNS
 
         what += ", encoded and decoded"
-        columns = tuple(c for c in COLUMNS if c != "latency (ms)")
+        columns = tuple(c for c in COLUMNS if c not in ("latency (ms)", "plausible"))
     table = markdown_table([(f"{name} ({family})", row) for name, family, row in rows]
                            + [(f"mean ({len(rows)} garments, {what})", means)], columns, first="garment")
     print(table)

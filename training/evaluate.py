@@ -60,7 +60,7 @@ from diffgi.models.vae import DiffGIVAE
 from diffgi.models.vae_loss import extract_meshes
 from training import recon
 from training.common.checkpoint import model_folder, trained_data
-from training.data import BOUNDARIES, GIDataset
+from training.data import BOUNDARIES, GIDataset, split_tags
 
 # Table 1, GarmageSet, DiffGI-VAE: CD (1e-3), EMD, JSD (1e-3), NC
 PAPER_RECON = {"CD (1e-3)": 0.46, "EMD": 0.16, "JSD (1e-3)": 1.24, "NC": 0.96}
@@ -69,8 +69,10 @@ PAPER_RECON = {"CD (1e-3)": 0.46, "EMD": 0.16, "JSD (1e-3)": 1.24, "NC": 0.96}
 def evaluate_recon(model_path: str | Path, data: str | Path, split: str = "test", limit: int = 0,
                    boundary: str | None = None, settings: recon.ScoreSettings | None = None,
                    batch: int = 4, device: str = "cpu", progress: bool = True,
-                   frame: str | None = None) -> dict[str, float]:
+                   frame: str | None = None, held_out: tuple[str, ...] = ()) -> dict[str, float]:
     """Mean Table 1 scores of a VAE on a split (also ``F1``, ``HD``, ``empty`` and ``garments``).
+
+    ``held_out`` are held-out tags (:func:`~training.data.read_split`).
 
     Raises:
         FileNotFoundError: no model or dataset there.
@@ -83,7 +85,7 @@ def evaluate_recon(model_path: str | Path, data: str | Path, split: str = "test"
         raise ValueError(f"boundary {boundary!r}: choose {' or '.join(BOUNDARIES)}")
     frame = frame or trained_data(folder, "frame") or "garment"
     vae = DiffGIVAE.from_pretrained(folder).to(device).eval()
-    ds = GIDataset(data, split, boundary, limit, cache=False, frame=frame)
+    ds = GIDataset(data, split, boundary, limit, cache=False, frame=frame, held_out=held_out)
     if len(ds) == 0:
         raise ValueError(f"{data}: the {split!r} split has no garments")
     rows = []
@@ -292,10 +294,12 @@ def _main_drape(args: argparse.Namespace) -> int:
             raise ValueError(f"--ensemble must be at least 1, got {args.ensemble}")
         if args.relax is not None and args.relax < 0:
             raise ValueError(f"--relax must be >= 0 steps, got {args.relax}")
-        means, _ = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
-                                             args.samples, ensemble=args.ensemble, relax=args.relax)
+        tags, families = split_tags(args.held_out), []
+        means, per_garment = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed,
+                                                       args.steps, args.samples, ensemble=args.ensemble,
+                                                       relax=args.relax, tags=tags, families=families)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
-                                             args.samples, encoded=True, relax=args.relax)[0]
+                                             args.samples, encoded=True, relax=args.relax, tags=tags)[0]
                    if args.encoded else None)
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
@@ -307,13 +311,16 @@ def _main_drape(args: argparse.Namespace) -> int:
         steps += f", {args.relax} relax steps"
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
+    if len(set(families)) > 1:
+        rows += [(f"  {family} ({int(m['garments'])})", m) for family, m in drape_eval.by_family(per_garment, families)]
     if ceiling is not None:
         rows.append(("the physics drape encoded and decoded (the VAE's share)", ceiling))
     table = recon.markdown_table(rows + [("target (at most)", target)], drape_eval.COLUMNS)
     met = [f"{c} {means[c]:.3f} {'<=' if means[c] <= t else '>'} {t:g}: {'met' if means[c] <= t else 'NOT met'}"
            for c, t in drape_eval.TARGETS.items()]
     table += ("\n\nVertex error: distance from each learned vertex to the physics drape at the same pattern point. "
-              "CD, HD, BCD in the physics drape's normalisation; seam gaps are the largest over a garment's seams. "
+              "CD, HD, BCD in the physics drape's normalisation; seam gaps are the largest over a garment's seams; "
+              "plausible: the share of drapes whose plausibility report finds no problem. "
               "Targets: " + "; ".join(met) + ".")
     print(table)
     if args.out:
@@ -327,8 +334,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task", choices=["recon", "label", "image", "occupancy", "drape"], required=True)
     parser.add_argument("model", type=Path, help="a model folder, checkpoint or run (drape: a pipeline folder)")
     parser.add_argument("--data", type=Path, required=True, help="a dataset folder (with manifest.json)")
-    parser.add_argument("--split", choices=["train", "val", "test", "all"],
+    parser.add_argument("--split", choices=["train", "val", "test", "all", "held_out"],
                         help="default: test (train for --task label, the garments samples are compared with)")
+    parser.add_argument("--held-out", default="", metavar="TAGS",
+                        help="comma-separated tags (families, parts) held out of training: their garments leave "
+                             "train, val and test and make the held_out split")
     parser.add_argument("--limit", type=int, default=0, help="at most this many garments (0: all)")
     parser.add_argument("--samples", type=int, default=100_000, help="surface samples per mesh")
     parser.add_argument("--boundary", choices=BOUNDARIES, help="override the boundary the model was trained with")
@@ -363,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     args.split = args.split or "test"
     try:
         means = evaluate_recon(args.model, args.data, args.split, args.limit, args.boundary,
-                               recon.ScoreSettings(samples=args.samples), device=args.device)
+                               recon.ScoreSettings(samples=args.samples), device=args.device,
+                               held_out=split_tags(args.held_out))
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2

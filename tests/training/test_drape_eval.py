@@ -136,7 +136,34 @@ def test_encoded_drapes_score_the_vae_alone(pipe_folder, data, capsys):
     rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--split", "test",
                         "--samples", "2000", "--encoded"])
     lines = capsys.readouterr().out.splitlines()
-    assert rc == 0 and lines[3].startswith("| the physics drape encoded and decoded") and "target" in lines[4]
+    assert rc == 0 and lines[5].startswith("| the physics drape encoded and decoded") and "target" in lines[6]
+
+
+def test_held_out_split_family_rows_and_the_plausible_share(pipe_folder, data, capsys):
+    """``--held-out TAGS --split held_out`` drapes the held-out garments alone; a split of several families gets a
+    row per family; ``plausible`` is the share of drapes whose plausibility report finds no problem."""
+    families: list[str] = []
+    means, rows = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False,
+                                            families=families)
+    assert families == ["skirt", "trousers"] and all(r["plausible"] in (0.0, 1.0) for r in rows)
+    assert means["plausible"] == pytest.approx(np.mean([r["plausible"] for r in rows]))
+    fam = dict(drape_eval.by_family(rows, families))
+    assert fam["skirt"]["garments"] == 1 and fam["skirt"]["vertex error (cm)"] == rows[0]["vertex error (cm)"]
+    pipe = DrapePipeline.from_pretrained(pipe_folder)
+    from diffgi.garment.quality import plausibility
+
+    rough = pipe(load_pattern(data / "garments" / "g000003" / "pattern.json"), seed=0)  # random weights: a tangle
+    assert rows[0]["plausible"] == float(plausibility(rough.mesh, collider=pipe.collider).plausible) == 0.0
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--split", "held_out",
+                        "--held-out", "trousers", "--samples", "2000"])
+    lines = capsys.readouterr().out.splitlines()
+    assert rc == 0 and "(held_out, 1 garments" in lines[2] and "plausible" in lines[0]
+    assert not any(line.startswith("|   ") for line in lines)  # one family: no family rows
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--split", "test",
+                        "--held-out", "trousers", "--samples", "2000"])
+    assert rc == 0 and "(test, 1 garments" in capsys.readouterr().out
+    assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--split", "held_out"]) == 2
+    assert "needs the tags to hold out" in capsys.readouterr().err
 
 
 def test_drape_pictures_writes_one_row_per_garment(pipe_folder, data, tmp_path):
