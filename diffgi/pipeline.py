@@ -3,8 +3,9 @@
 - :class:`DrapePipeline`: a drawn sewing pattern -> its draped garment (UNet-Tiny
   on the pattern's exact TSDF, and its panels' placement on the body). The decoded TSDF is replaced by the pattern's own
   (switchable), so the garment's edges are exactly the drawn edges; sewn edges
-  are welded, the edges pulled to their lengths in the pattern (:mod:`diffgi.relax`,
-  ``PipelineConfig.relax``); local edits re-sample only inside a latent mask.
+  are welded, the pixel-scale roughness smoothed away (:mod:`diffgi.smooth`, ``PipelineConfig.smooth``), the
+  edges pulled to their lengths in the pattern (:mod:`diffgi.relax`, ``PipelineConfig.relax``) in rounds with
+  the push-out of the body; local edits re-sample only inside a latent mask.
 - :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG).
 - :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens).
 
@@ -33,7 +34,8 @@ from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
-from diffgi.relax import EdgeRelax
+from diffgi.relax import EdgeRelax, rest_edges
+from diffgi.smooth import TaubinSmooth
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -346,7 +348,7 @@ class DrapePipeline(_Pipeline):
     def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
                  weld: bool = True, edit: Edit | None = None, collide: bool = True,
                  latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None,
-                 ensemble: int | None = None) -> GarmentResult:
+                 ensemble: int | None = None, smooth: int | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -365,15 +367,18 @@ class DrapePipeline(_Pipeline):
                 are then unused), e.g. an encoded geometry image, to measure the VAE's share of an error.
             relax: steps of the isometric relax (:class:`~diffgi.relax.EdgeRelax`, anchor
                 ``config.relax_anchor``) after welding and before the push-out; default ``config.relax``,
-                ``0`` none.
+                ``0`` none. The steps run in ``config.relax_rounds`` rounds, each followed by the push-out
+                (with ``collide``), so the relax mends what pushing vertices out of the body stretched.
             ensemble: samples averaged into the latent, ``k`` (default ``config.ensemble``); the
                 samples' noise is the first ``k`` rows of the seed's noise, so ``ensemble=1`` gives the
                 latent of a pipeline configured with ``ensemble = 1`` at the same seed, bit for bit
                 (e.g. a quick preview of a pipeline that averages several). Unused with ``latent``.
+            smooth: iterations of Taubin smoothing (:class:`~diffgi.smooth.TaubinSmooth`) after welding and
+                before the relax; default ``config.smooth``, ``0`` none.
 
         Raises:
             ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, a
-                negative ``relax`` or an ``ensemble`` below 1.
+                negative ``relax`` or ``smooth``, or an ``ensemble`` below 1.
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
@@ -428,16 +433,31 @@ class DrapePipeline(_Pipeline):
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
-        if relax > 0:
-            relaxer = self._relaxer(pattern, layout, weld, plan.mesh) if exact_boundary else EdgeRelax(
-                plan.mesh, self.config.relax_anchor)
-            mesh = replace(mesh, verts_v3=relaxer(mesh.verts_v3, relax))
-            t = _timed(timings, "relax", t)
-        pushed = 0
-        if collide:
-            verts, moved = self.collider.push_out(mesh.verts_v3, self.clearance)
-            mesh, pushed = replace(mesh, verts_v3=verts), int(moved.sum())
-            _timed(timings, "collide", t)
+        c = self.config
+        smooth = c.smooth if smooth is None else smooth
+        if smooth < 0:
+            raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
+        if smooth > 0:
+            def make() -> TaubinSmooth:
+                return TaubinSmooth(rest_edges(plan.mesh)[0], len(plan.mesh.verts_v3))
+
+            smoother = self._kept("_smoothers", (pattern, layout, weld), make) if exact_boundary else make()
+            mesh = replace(mesh, verts_v3=smoother(mesh.verts_v3, smooth))
+            t = _timed(timings, "smooth", t)
+        rounds = [relax // c.relax_rounds + (i < relax % c.relax_rounds) for i in range(c.relax_rounds)]
+        rounds = [n for n in rounds if n > 0] or [0]
+        moved_any = np.zeros(len(mesh.verts_v3), dtype=bool)
+        for steps_now in rounds:
+            if steps_now > 0:
+                relaxer = self._relaxer(pattern, layout, weld, plan.mesh) if exact_boundary else EdgeRelax(
+                    plan.mesh, c.relax_anchor, inner=c.relax_inner)
+                mesh = replace(mesh, verts_v3=relaxer(mesh.verts_v3, steps_now))
+                t = _timed(timings, "relax", t)
+            if collide:
+                verts, moved = self.collider.push_out(mesh.verts_v3, self.clearance)
+                mesh, moved_any = replace(mesh, verts_v3=verts), moved_any | moved
+                t = _timed(timings, "collide", t)
+        pushed = int(moved_any.sum())
         timings["total"] = time.perf_counter() - t0
         return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed)
 
@@ -468,8 +488,9 @@ class DrapePipeline(_Pipeline):
 
     def _relaxer(self, pattern, layout: Layout, weld: bool, mesh: UVMesh) -> EdgeRelax:
         """The isometric relax of a planned mesh, built once and kept beside its plan."""
-        anchor = self.config.relax_anchor
-        return self._kept("_relaxers", (pattern, layout, weld, anchor), lambda: EdgeRelax(mesh, anchor))
+        anchor, inner = self.config.relax_anchor, self.config.relax_inner
+        return self._kept("_relaxers", (pattern, layout, weld, anchor, inner),
+                          lambda: EdgeRelax(mesh, anchor, inner=inner))
 
     def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPlan:
         """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""

@@ -40,6 +40,9 @@ class PipelineConfig:
     ensemble: int = 1  # drape: the latent is the mean of this many samples drawn from one seed (one batch)
     relax: int = 0  # drape: local-global steps of the isometric relax after welding (diffgi.relax; 0: none)
     relax_anchor: float = 1e-3  # drape: the relax's pull toward the decoded positions
+    relax_inner: int = 10  # drape: conjugate-gradient iterations per relax step
+    relax_rounds: int = 1  # drape: the relax steps split into this many rounds, each followed by the push-out
+    smooth: int = 0  # drape: Taubin smoothing iterations before the relax (diffgi.smooth; 0: none)
 
     def __post_init__(self) -> None:
         if self.method not in ("euler", "heun"):
@@ -52,6 +55,9 @@ class PipelineConfig:
             raise ValueError(f"ensemble must be at least 1 sample, got {self.ensemble}")
         if self.relax < 0 or not self.relax_anchor > 0:
             raise ValueError(f"relax must be >= 0 steps and relax_anchor > 0, got {self.relax} and {self.relax_anchor}")
+        if self.relax_inner < 1 or self.relax_rounds < 1 or self.smooth < 0:
+            raise ValueError(f"relax_inner and relax_rounds must be >= 1 and smooth >= 0, got {self.relax_inner}, "
+                             f"{self.relax_rounds} and {self.smooth}")
         from diffgi.models.conditioning import CONDITIONS
 
         if self.condition not in CONDITIONS:
@@ -84,7 +90,7 @@ class PipelineConfig:
 
 
 _INT_RANGE = {"steps": (1, 1000), "resolution": (16, 4096), "base_resolution": (16, 16384), "ensemble": (1, 256),
-              "relax": (0, 10_000)}
+              "relax": (0, 10_000), "relax_inner": (1, 1000), "relax_rounds": (1, 100), "smooth": (0, 1000)}
 _FLOAT_RANGE = {"guidance": (0.0, 1000.0), "truncation": (1e-3, 1e4), "frame_scale": (1e-6, 1e6),
                 "relax_anchor": (1e-12, 1e6)}
 _VECTORS = {"latent_shift": 4, "latent_scale": 4, "frame_center": 3}

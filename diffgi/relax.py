@@ -71,6 +71,20 @@ def stretch(verts_v3: np.ndarray, edges_e2: np.ndarray, rest_e: np.ndarray) -> n
     return np.linalg.norm(verts_v3[e[:, 0]] - verts_v3[e[:, 1]], axis=1) / rest_e[keep]
 
 
+def checked_positions(verts_v3: np.ndarray, vertices: int, iterations: int) -> np.ndarray:
+    """``verts_v3`` as float64 ``(V, 3)`` positions of a ``vertices``-vertex mesh, for ``iterations >= 0`` steps.
+
+    Raises:
+        ValueError: positions of another shape, or a negative number of iterations.
+    """
+    x = np.asarray(verts_v3, dtype=np.float64)
+    if x.shape != (vertices, 3):
+        raise ValueError(f"expected ({vertices}, 3) positions for this mesh, got {x.shape}")
+    if iterations < 0:
+        raise ValueError(f"iterations must be >= 0, got {iterations}")
+    return x
+
+
 class EdgeRelax:
     """The isometric relax of one mesh connectivity, built once and applied to many vertex sets.
 
@@ -123,11 +137,7 @@ class EdgeRelax:
         """
         import torch
 
-        x0 = np.asarray(verts_v3, dtype=np.float64)
-        if x0.shape != (self.vertices, 3):
-            raise ValueError(f"expected ({self.vertices}, 3) positions for this mesh, got {x0.shape}")
-        if iterations < 0:
-            raise ValueError(f"iterations must be >= 0, got {iterations}")
+        x0 = checked_positions(verts_v3, self.vertices, iterations)
         if iterations == 0:
             return x0.copy()
         origin = x0.mean(axis=0)  # float32 around the garment's centre keeps sub-micrometre steps

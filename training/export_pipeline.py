@@ -32,11 +32,14 @@ PIPELINES = {"occupancy": DrapePipeline, "label": LabelPipeline, "image": ImageP
 
 def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int = 4, method: str = "euler",
            guidance: float = 1.0, vae: str | os.PathLike[str] | None = None,
-           shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1, relax: int = 0) -> Path:
+           shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1, relax: int = 0,
+           smooth: int = 0, relax_rounds: int = 1, relax_inner: int = 10, relax_anchor: float = 1e-3) -> Path:
     """Write the pipeline of a generator run to ``out``; returns ``out``.
 
     ``ensemble``: a drape pipeline's samples averaged per drape (``PipelineConfig.ensemble``);
-    ``relax``: its steps of isometric relax after welding (``PipelineConfig.relax``).
+    ``relax``: its steps of isometric relax after welding (``PipelineConfig.relax``), in ``relax_rounds``
+    rounds with the push-out, ``relax_inner`` conjugate-gradient iterations a step and the pull ``relax_anchor``;
+    ``smooth``: its Taubin smoothing iterations before the relax (``PipelineConfig.smooth``).
 
     ``shared_vae``: a VAE folder outside ``out`` that the pipeline records relative to itself.
 
@@ -56,7 +59,8 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
                             latent_shift=tuple(gen.shift.flatten().tolist()),
                             latent_scale=tuple(gen.scale.flatten().tolist()), labels=tuple(gen.labels.names),
                             resolution=int(gen.info["resolution"]), frame_center=tuple(center), frame_scale=scale,
-                            ensemble=ensemble, relax=relax)
+                            ensemble=ensemble, relax=relax, smooth=smooth, relax_rounds=relax_rounds,
+                            relax_inner=relax_inner, relax_anchor=relax_anchor)
     cls = PIPELINES[gen.task]
     pipe = cls(gen.vae, gen.model, config, gen.dino) if gen.task == "image" else cls(gen.vae, gen.model, config)
     out = Path(out)
@@ -101,10 +105,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shared-vae", type=Path, help="write the VAE to this folder (shared by several pipelines)")
     parser.add_argument("--ensemble", type=int, default=1, help="drape: samples averaged per drape (one batch)")
     parser.add_argument("--relax", type=int, default=0, help="drape: steps of isometric relax after welding (0 none)")
+    parser.add_argument("--relax-rounds", type=int, default=1, help="drape: the relax in this many rounds, each "
+                        "followed by the push-out of the body")
+    parser.add_argument("--relax-inner", type=int, default=10, help="drape: conjugate-gradient iterations a relax step")
+    parser.add_argument("--relax-anchor", type=float, default=1e-3, help="drape: the relax's pull toward the decoded "
+                        "positions")
+    parser.add_argument("--smooth", type=int, default=0, help="drape: Taubin smoothing iterations before the relax")
     args = parser.parse_args(argv)
     try:
         out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae,
-                     args.ensemble, args.relax)
+                     args.ensemble, args.relax, args.smooth, args.relax_rounds, args.relax_inner, args.relax_anchor)
     except (ValueError, FileNotFoundError) as exc:
         print(f"export_pipeline: error: {exc}", file=sys.stderr)
         return 2

@@ -77,7 +77,7 @@ def test_the_shipped_drape_relaxes_its_edges_to_the_pattern_lengths(drape):
 
     assert drape.config.relax > 0
     pattern = load_pattern(REPO / "resources" / "examples" / "patterns" / "tee.json")
-    raw = drape(pattern, seed=0, relax=0, collide=False).mesh
+    raw = drape(pattern, seed=0, relax=0, smooth=0, collide=False).mesh
     shipped = drape(pattern, seed=0, collide=False).mesh
     edges, rest = rest_edges(raw)
     off_raw, off = (np.median(np.abs(stretch(m.verts_v3, edges, rest) - 1)) for m in (raw, shipped))

@@ -312,3 +312,39 @@ def test_relax_pulls_the_edges_to_their_pattern_lengths(drape_pipe, tee):
         drape_pipe(pattern, relax=-1)
     with pytest.raises(ValueError, match="relax_anchor"):
         dataclasses.replace(set_up, relax_anchor=0.0)
+
+
+def test_smoothing_and_relax_rounds_finish_the_drape(drape_pipe, tee):
+    """``smooth``: Taubin smoothing of the welded mesh before the relax (fewer sharp folds); ``relax_rounds``: the
+    relax steps split into rounds, each followed by the push-out, the drape ending outside the body."""
+    from diffgi.garment.collision import inside_body
+    from diffgi.garment.quality import _fold_share
+    from diffgi.relax import EdgeRelax, rest_edges
+    from diffgi.smooth import TaubinSmooth
+
+    _, _, pattern = tee
+    plain = drape_pipe(pattern, seed=1, collide=False)
+    smoothed = drape_pipe(pattern, seed=1, collide=False, smooth=5)
+    want = TaubinSmooth(rest_edges(plain.mesh)[0], len(plain.mesh.verts_v3))(plain.mesh.verts_v3, 5)
+    np.testing.assert_allclose(smoothed.mesh.verts_v3, want, atol=1e-12)
+    assert "smooth" in smoothed.timings and "smooth" not in plain.timings
+    folds = [_fold_share(r.mesh.verts_v3, r.mesh.faces_f3) for r in (plain, smoothed)]
+    assert folds[1] < 0.5 * folds[0]  # random weights: a tangle of folds, mostly pixel-scale
+    set_up = dataclasses.replace(drape_pipe.config, relax=6, relax_rounds=2, relax_inner=4, smooth=2)
+    pipe = DrapePipeline(drape_pipe.vae, drape_pipe.generator, set_up)
+    pipe.body = drape_pipe.body
+    got = pipe(pattern, seed=1)
+    relaxer = EdgeRelax(plain.mesh, set_up.relax_anchor, inner=4)
+    v = TaubinSmooth(rest_edges(plain.mesh)[0], len(plain.mesh.verts_v3))(plain.mesh.verts_v3, 2)
+    for _ in range(2):
+        v, _ = drape_pipe.collider.push_out(relaxer(v, 3), drape_pipe.clearance)
+    np.testing.assert_allclose(got.mesh.verts_v3, v, atol=1e-9)
+    assert inside_body(pipe.body, got.mesh.verts_v3).mean() < 0.01 and got.pushed_out > 0
+    back = PipelineConfig.from_json(json.dumps(dataclasses.asdict(set_up)))
+    assert (back.relax_rounds, back.relax_inner, back.smooth) == (2, 4, 2)
+    with pytest.raises(ValueError, match="smooth"):
+        drape_pipe(pattern, smooth=-1)
+    with pytest.raises(ValueError, match="relax_rounds"):
+        dataclasses.replace(set_up, relax_rounds=0)
+    with pytest.raises(ValueError, match="relax_inner must be a whole number"):
+        PipelineConfig.from_json(json.dumps({**dataclasses.asdict(set_up), "relax_inner": 0}))
