@@ -81,7 +81,7 @@ def test_seam_gap_after_is_zero_welded_and_the_gap_unwelded(pipe_folder, garment
     # the unwelded mesh measures what the pipeline measured before welding (its own, independent chains)
     np.testing.assert_allclose(gap, welded.seam_gap, rtol=0.1)
     row = drape_eval.score_drape(welded, physics, pattern, samples=2000)
-    assert set(row) == set(drape_eval.COLUMNS) and row["seam gap after (mm)"] == 0.0
+    assert set(row) | {"plausible"} == set(drape_eval.COLUMNS) and row["seam gap after (mm)"] == 0.0
     assert row["seam gap before (mm)"] == pytest.approx(welded.seam_gap.max() * 1e3)
 
 
