@@ -81,6 +81,17 @@ def _mesh(d: dict):
     return UVMesh(d["v"], d["f"], d["uv"], d["f"], d["p"][d["f"][:, 0]], [str(n) for n in d["names"]])
 
 
+def add_view(p, body_poly, garment_poly, text: str, azimuth: float, zoom: float) -> None:
+    """Draw the mannequin and the garment (coloured by its ``panel`` cell array) in the plotter's current subplot,
+    seen from ``azimuth`` degrees round the front."""
+    p.add_mesh(body_poly, color="tan", smooth_shading=True)
+    p.add_mesh(garment_poly, scalars="panel", cmap="tab10", show_scalar_bar=False, smooth_shading=True)
+    p.add_text(text, font_size=7)
+    p.camera_position = "xy"
+    p.camera.azimuth = azimuth
+    p.camera.zoom(zoom)
+
+
 def _picture(path: Path, d: dict, body) -> None:
     import pyvista as pv
 
@@ -93,12 +104,7 @@ def _picture(path: Path, d: dict, body) -> None:
     p = pv.Plotter(shape=(1, 3), window_size=(720, 400), off_screen=True)
     for j, (az, name) in enumerate(((0, "front"), (90, "side"), (180, "back"))):
         p.subplot(0, j)
-        p.add_mesh(bm, color="tan", smooth_shading=True)
-        p.add_mesh(gm, scalars="panel", cmap="tab10", show_scalar_bar=False, smooth_shading=True)
-        p.add_text(f"{path.stem} {name}", font_size=7)
-        p.camera_position = "xy"
-        p.camera.azimuth = az
-        p.camera.zoom(1.35)
+        add_view(p, bm, gm, f"{path.stem} {name}", az, 1.35)
     p.screenshot(str(path))
     p.close()
 

@@ -38,6 +38,7 @@ def _poly(mesh):
 def picture(path: Path, name: str, learned, physics, body_mesh) -> None:
     """``path``: the learned drape (top row) and the Newton drape (bottom row), front and side views."""
     import pyvista as pv
+    from arrange_drapes import add_view
 
     body = _poly(body_mesh)
     p = pv.Plotter(shape=(2, 2), window_size=(560, 720), off_screen=True)
@@ -46,12 +47,7 @@ def picture(path: Path, name: str, learned, physics, body_mesh) -> None:
         m["panel"] = np.asarray(mesh.face_groups_f, dtype=float)
         for j, (az, view) in enumerate(((0, "front"), (90, "side"))):
             p.subplot(i, j)
-            p.add_mesh(body, color="tan", smooth_shading=True)
-            p.add_mesh(m, scalars="panel", cmap="tab10", show_scalar_bar=False, smooth_shading=True)
-            p.add_text(f"{name}: {kind}, {view}", font_size=7)
-            p.camera_position = "xy"
-            p.camera.azimuth = az
-            p.camera.zoom(1.3)
+            add_view(p, body, m, f"{name}: {kind}, {view}", az, 1.3)
     tmp = path.with_suffix(".tmp.png")
     p.screenshot(str(tmp))
     p.close()
