@@ -5,6 +5,10 @@ DMS topology and the seam weld depend only on the TSDF and the chart map, which
 a :class:`~diffgi.pipeline.DrapePipeline` takes from the pattern. So they are
 planned once per pattern (:func:`mesh_plan`); every drape of that pattern then
 costs two sparse products (:class:`MeshPlan`).
+
+Near an acute corner of a small panel the zero level of the TSDF can cut a corner's tip off as an island of a
+few triangles; sewn to nothing, it floats wherever the decoder puts those pixels (a dress sleeve's hem corner
+hung 14 cm below its seam). :func:`drop_fragments` removes such pieces from the plan.
 """
 
 from __future__ import annotations
@@ -53,7 +57,50 @@ def mesh_plan(pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPla
         mesh, blend = plan.mesh, (plan.weights @ dms_blend).tocsr()
     else:
         plan, mesh, blend = None, dms.to_uvmesh(pattern.panel_names), dms_blend
-    return MeshPlan(blend, pattern_uvs(mesh, layout, resolution, pattern.panel_names), dms_blend, plan)
+    mesh, kept = drop_fragments(mesh)
+    return MeshPlan(blend[kept], pattern_uvs(mesh, layout, resolution, pattern.panel_names), dms_blend, plan)
+
+
+FRAGMENT_SHARE = 0.05  # a piece of one panel this small next to the panel's faces is a fragment
+
+
+def drop_fragments(mesh: UVMesh, share: float = FRAGMENT_SHARE) -> tuple[UVMesh, np.ndarray]:
+    """The mesh without panel fragments, and the indices ``(V',)`` of the vertices kept.
+
+    A fragment is a connected piece made of one panel's faces only, with at most ``share`` of that panel's
+    faces: the panel's cloth is elsewhere. Pieces of several panels (a sewn garment) and a panel's main piece
+    (an unsewn panel, each garment of an outfit) stay.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f, n = mesh.faces_f3, len(mesh.verts_v3)
+    if len(f) == 0:
+        return mesh, np.arange(n)
+    graph = coo_matrix((np.ones(f.size), (np.repeat(f[:, 0], 3), f.ravel())), shape=(n, n))
+    label = connected_components(graph, directed=False)[1][f[:, 0]]  # (F,) piece of each face
+    groups = mesh.face_groups_f
+    pieces = np.unique(label)
+    drop = np.zeros(len(f), dtype=bool)
+    per_group = np.bincount(groups)
+    for c in pieces:
+        in_c = label == c
+        g = np.unique(groups[in_c])
+        if len(g) == 1 and in_c.sum() <= share * per_group[g[0]]:
+            drop |= in_c
+    if not drop.any():
+        return mesh, np.arange(n)
+    faces = f[~drop]
+    kept = np.unique(faces)
+    index = np.full(n, -1, dtype=np.int64)
+    index[kept] = np.arange(len(kept))
+    uv_faces = None if mesh.face_uvs_f3 is None else mesh.face_uvs_f3[~drop]
+    lines = None
+    if mesh.lines_e2 is not None:
+        lines = index[mesh.lines_e2]
+        lines = lines[(lines >= 0).all(axis=1)]
+    return replace(mesh, verts_v3=mesh.verts_v3[kept], faces_f3=index[faces], face_uvs_f3=uv_faces,
+                   face_groups_f=groups[~drop], lines_e2=lines), kept
 
 
 def nearest_chart(chart_rr: np.ndarray, tsdf_rr: np.ndarray) -> np.ndarray:
