@@ -353,11 +353,15 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
                    ensemble: int | None = None,
                    relax: int | None = None,
                    tags: tuple[str, ...] = (),
-                   families: list[str] | None = None) -> tuple[dict[str, float], list[dict[str, float]]]:
+                   families: list[str] | None = None,
+                   own_body: bool = True) -> tuple[dict[str, float], list[dict[str, float]]]:
     """Drape every garment of a split with a pipeline folder; the means and the per-garment rows.
 
+    With ``own_body`` (the default) each garment is pushed out of, and judged against, the mannequin of the body
+    its physics drape was made on (:func:`~training.garment_body.recorded_body`; the pipeline's default body
+    for garments that record none); without it, all against the pipeline's default body.
     Every row also has ``plausible`` (1 when the drape's plausibility report,
-    :func:`~diffgi.garment.quality.plausibility` against the pipeline's body, finds no problem, else 0; its mean
+    :func:`~diffgi.garment.quality.plausibility` against that body, finds no problem, else 0; its mean
     is the share of plausible drapes). ``tags`` are held-out tags (:func:`held_out`); a list passed as
     ``families`` receives each row's family, in the rows' order.
 
@@ -379,9 +383,11 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     from diffgi.garment.quality import plausibility
     from diffgi.obj_io import read_obj
     from diffgi.pipeline import DrapePipeline
+    from training.garment_body import BodyMeshes, recorded_body
     from training.recon import mean_scores
 
     pipe = DrapePipeline.from_pretrained(pipeline)
+    default_body, meshes = pipe.body, BodyMeshes()
     if ensemble is not None:
         pipe.config = replace(pipe.config, ensemble=ensemble)
     if relax is not None:
@@ -391,6 +397,10 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     rows = []
     for i, (folder, entry) in enumerate(tqdm(garments, desc=f"drape {split}", unit="garment", disable=not progress)):
         pattern = load_pattern(folder / "pattern.json")
+        body = recorded_body(entry) if own_body else None
+        wanted = default_body if body is None else meshes(body)
+        if pipe.body is not wanted:
+            pipe.body = wanted
         if encoded:
             result = encoded_drape(pipe, folder, pattern, seed + i)
         else:

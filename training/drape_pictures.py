@@ -35,11 +35,16 @@ def _colour(k: int) -> np.ndarray:
 
 
 def _body(entry: dict, pattern):
-    """The garment's own mannequin when its manifest seed reproduces the pattern, else the default one."""
+    """The garment's own mannequin: the body its design records, or the one its manifest seed gives when that
+    reproduces the pattern (template sets), else the default one."""
     from diffgi.garment import templates
     from diffgi.garment.body import mannequin
     from diffgi.garment.io.native import pattern_to_dict
+    from training.garment_body import recorded_body
 
+    recorded = recorded_body(entry)
+    if recorded is not None:
+        return mannequin(recorded)
     if "seed" in entry:
         try:
             _, body, _, again = templates.sample(seed=int(entry["seed"]))
@@ -121,10 +126,11 @@ def make_pictures(pipeline: str | Path, data: str | Path, out: str | Path, split
     for i, (folder, entry) in enumerate(tqdm(garments, desc="pictures", unit="garment", disable=not progress)):
         pattern = load_pattern(folder / "pattern.json")
         physics = read_obj(folder / "drape.obj")
+        body = _body(entry, pattern)
+        pipe.body = body  # pushed out of the body it is shown on
         result = pipe(pattern, seed=seed + i, steps=steps)
         err = float(np.nanmean(vertex_error(result.mesh, physics))) * 100
         errors.append(err)
-        body = _body(entry, pattern)
         axes = rows[i].subplots(1, 3)
         rows[i].subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.88, wspace=0.06)
         rows[i].suptitle(f"{entry.get('family', 'garment')} ({folder.name}): mean vertex error {err:.2f} cm",

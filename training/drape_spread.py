@@ -70,13 +70,13 @@ def redrape(entry: dict, coarse: bool, jitter_m: float, seed: int = 1, sampler: 
 
     if not jitter_m >= 0:
         raise ValueError(f"the jitter must be >= 0 metres, got {jitter_m}")
-    design = entry.get("design")
-    body_params = design.get("body") if isinstance(design, dict) else None
-    if folder is not None and body_params and (Path(folder) / "pattern.json").is_file():
-        from diffgi.garment.io.native import load_pattern
-        from diffgi.garment.templates import Body
+    from training.garment_body import recorded_body
 
-        body, pattern = Body(**body_params), load_pattern(Path(folder) / "pattern.json")
+    body = recorded_body(entry)
+    if folder is not None and body is not None and (Path(folder) / "pattern.json").is_file():
+        from diffgi.garment.io.native import load_pattern
+
+        pattern = load_pattern(Path(folder) / "pattern.json")
     else:
         _, body, _, pattern = sampled_garment(int(entry["seed"]), sampler, families)
     settings = drape_settings(coarse)

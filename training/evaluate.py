@@ -297,9 +297,11 @@ def _main_drape(args: argparse.Namespace) -> int:
         tags, families = split_tags(args.held_out), []
         means, per_garment = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed,
                                                        args.steps, args.samples, ensemble=args.ensemble,
-                                                       relax=args.relax, tags=tags, families=families)
+                                                       relax=args.relax, tags=tags, families=families,
+                                                       own_body=not args.default_body)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
-                                             args.samples, encoded=True, relax=args.relax, tags=tags)[0]
+                                             args.samples, encoded=True, relax=args.relax, tags=tags,
+                                             own_body=not args.default_body)[0]
                    if args.encoded else None)
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
@@ -320,7 +322,9 @@ def _main_drape(args: argparse.Namespace) -> int:
            for c, t in drape_eval.TARGETS.items()]
     table += ("\n\nVertex error: distance from each learned vertex to the physics drape at the same pattern point. "
               "CD, HD, BCD in the physics drape's normalisation; seam gaps are the largest over a garment's seams; "
-              "plausible: the share of drapes whose plausibility report finds no problem. "
+              "plausible: the share of drapes whose plausibility report finds no problem"
+              + (" (pushed out of and judged against the default mannequin). " if args.default_body else
+                 " (each pushed out of and judged against the mannequin of the body it was draped on). ") +
               "Targets: " + "; ".join(met) + ".")
     print(table)
     if args.out:
@@ -354,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="drape: also score the physics drapes encoded and decoded by the pipeline (no sampling)")
     gen.add_argument("--ensemble", type=int, help="drape: samples averaged per garment (default the pipeline's)")
     gen.add_argument("--relax", type=int, help="drape: steps of isometric relax (default the pipeline's; 0 none)")
+    gen.add_argument("--default-body", action="store_true",
+                     help="drape: push out of and judge against the default mannequin, not each garment's own body")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")
     gen.add_argument("--dino", type=Path, help="the DINOv2 folder, if not where the generator's checkpoint says")
     args = parser.parse_args(argv)

@@ -228,3 +228,34 @@ def test_rounded_corner_vertices_of_a_neighbouring_seam_are_not_gaps():
     assert np.nanmax(seam_gap_after(r.mesh, pattern, 0.1 * px_cm, corner_cm=px_cm)) == 0
     apart = pipe(pattern, seed=0, weld=False)
     assert np.nanmax(seam_gap_after(apart.mesh, pattern, 0.1 * px_cm, corner_cm=px_cm)) > 0.01  # open seams still count
+
+
+def test_each_garment_is_judged_against_the_body_it_was_draped_on(pipe_folder, data, tmp_path, monkeypatch, capsys):
+    """A garment whose design records its body is pushed out of and judged against that body's mannequin; with
+    ``own_body=False`` (``--default-body``) against the pipeline's default one."""
+    import dataclasses
+    import shutil
+
+    import diffgi.garment.body as body_module
+    from diffgi.garment.templates import Body
+
+    root = tmp_path / "data"
+    shutil.copytree(data, root)
+    manifest = json.loads((root / "manifest.json").read_text())
+    small = Body(height=150.0, bust=84.0, waist=68.0, hip=90.0, arm_angle=30.0)
+    for e in manifest["garments"]:
+        if e.get("split") == "test":
+            e["design"] = {"body": dataclasses.asdict(small)}
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    asked, real = [], body_module.mannequin
+    monkeypatch.setattr(body_module, "mannequin", lambda body=Body(), **kw: asked.append(body) or real(body, **kw))
+    own, _ = drape_eval.evaluate_drape(pipe_folder, root, "test", samples=2000, progress=False)
+    assert small in asked and asked.count(small) == 1  # both test garments share it: built once
+    asked.clear()
+    default, _ = drape_eval.evaluate_drape(pipe_folder, root, "test", samples=2000, progress=False, own_body=False)
+    assert small not in asked and own["garments"] == default["garments"] == 2
+    # the push-out of another body moves the cloth elsewhere
+    assert own["vertex error (cm)"] != default["vertex error (cm)"]
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(root), "--samples", "2000",
+                        "--default-body"])
+    assert rc == 0 and "against the default mannequin" in capsys.readouterr().out
