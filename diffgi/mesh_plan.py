@@ -80,14 +80,11 @@ def drop_fragments(mesh: UVMesh, share: float = FRAGMENT_SHARE) -> tuple[UVMesh,
     graph = coo_matrix((np.ones(f.size), (np.repeat(f[:, 0], 3), f.ravel())), shape=(n, n))
     label = connected_components(graph, directed=False)[1][f[:, 0]]  # (F,) piece of each face
     groups = mesh.face_groups_f
-    pieces = np.unique(label)
-    drop = np.zeros(len(f), dtype=bool)
-    per_group = np.bincount(groups)
-    for c in pieces:
-        in_c = label == c
-        g = np.unique(groups[in_c])
-        if len(g) == 1 and in_c.sum() <= share * per_group[g[0]]:
-            drop |= in_c
+    lo, hi = np.full(n, groups.max()), np.zeros(n, dtype=groups.dtype)  # per piece, its lowest and highest group
+    np.minimum.at(lo, label, groups)
+    np.maximum.at(hi, label, groups)
+    small = np.bincount(label, minlength=n) <= share * np.bincount(groups)[lo]
+    drop = ((lo == hi) & small)[label]
     if not drop.any():
         return mesh, np.arange(n)
     faces = f[~drop]
