@@ -5,7 +5,7 @@
   (switchable), so the garment's edges are exactly the drawn edges; sewn edges
   are welded, the pixel-scale roughness smoothed away (:mod:`diffgi.smooth`, ``PipelineConfig.smooth``), the
   edges pulled to their lengths in the pattern (:mod:`diffgi.relax`, ``PipelineConfig.relax``) in rounds with
-  the push-out of the body; local edits re-sample only inside a latent mask.
+  the push-out of the body (the three make :mod:`diffgi.finish`); local edits re-sample only inside a latent mask.
 - :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG).
 - :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens).
 
@@ -29,13 +29,12 @@ from diffgi import flow
 from diffgi.atomic import write_text_atomic
 from diffgi.charts import Layout
 from diffgi.dms import extract
+from diffgi.finish import Finish
 from diffgi.geometry_image import GeometryImage, GIMeta
 from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
-from diffgi.relax import EdgeRelax, rest_edges
-from diffgi.smooth import TaubinSmooth
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -437,26 +436,12 @@ class DrapePipeline(_Pipeline):
         smooth = c.smooth if smooth is None else smooth
         if smooth < 0:
             raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
-        if smooth > 0:
-            def make() -> TaubinSmooth:
-                return TaubinSmooth(rest_edges(plan.mesh)[0], len(plan.mesh.verts_v3))
-
-            smoother = self._kept("_smoothers", (pattern, layout, weld), make) if exact_boundary else make()
-            mesh = replace(mesh, verts_v3=smoother(mesh.verts_v3, smooth))
-            t = _timed(timings, "smooth", t)
-        rounds = [relax // c.relax_rounds + (i < relax % c.relax_rounds) for i in range(c.relax_rounds)]
-        rounds = [n for n in rounds if n > 0] or [0]
-        moved_any = np.zeros(len(mesh.verts_v3), dtype=bool)
-        for steps_now in rounds:
-            if steps_now > 0:
-                relaxer = self._relaxer(pattern, layout, weld, plan.mesh) if exact_boundary else EdgeRelax(
-                    plan.mesh, c.relax_anchor, inner=c.relax_inner)
-                mesh = replace(mesh, verts_v3=relaxer(mesh.verts_v3, steps_now))
-                t = _timed(timings, "relax", t)
-            if collide:
-                verts, moved = self.collider.push_out(mesh.verts_v3, self.clearance)
-                mesh, moved_any = replace(mesh, verts_v3=verts), moved_any | moved
-                t = _timed(timings, "collide", t)
+        finish = (self._kept("_finishes", (pattern, layout, weld, c.relax_anchor, c.relax_inner),
+                             lambda: Finish(plan.mesh, c.relax_anchor, c.relax_inner))
+                  if exact_boundary else Finish(plan.mesh, c.relax_anchor, c.relax_inner))
+        verts, moved_any = finish(mesh.verts_v3, smooth, relax, c.relax_rounds, self.collider if collide else None,
+                                  self.clearance, timings)
+        mesh = replace(mesh, verts_v3=verts)
         pushed = int(moved_any.sum())
         timings["total"] = time.perf_counter() - t0
         return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed)
@@ -485,12 +470,6 @@ class DrapePipeline(_Pipeline):
 
             self.__dict__["_collider"] = BodyCollider(self.body)
         return self.__dict__["_collider"]
-
-    def _relaxer(self, pattern, layout: Layout, weld: bool, mesh: UVMesh) -> EdgeRelax:
-        """The isometric relax of a planned mesh, built once and kept beside its plan."""
-        anchor, inner = self.config.relax_anchor, self.config.relax_inner
-        return self._kept("_relaxers", (pattern, layout, weld, anchor, inner),
-                          lambda: EdgeRelax(mesh, anchor, inner=inner))
 
     def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPlan:
         """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""
