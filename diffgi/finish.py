@@ -5,7 +5,9 @@ Three stages, in this order (:class:`Finish`):
 - Taubin smoothing (:mod:`diffgi.smooth`): the pixel-scale roughness and sharp folds of the decoded positions;
 - the isometric relax (:mod:`diffgi.relax`): every edge pulled to its length in the pattern;
 - the push-out of the body (:class:`~diffgi.garment.collision.BodyCollider`), after each of the relax's rounds, so
-  that the next round mends what pushing vertices out of the body stretched.
+  that the next round mends what pushing vertices out of the body stretched: to the nearest surface, or, given
+  where each vertex started (the pattern's placement, :func:`~diffgi.garment.layout.mesh_placement`), back toward
+  it to where it leaves the body, which keeps a leg or sleeve the generator put into a limb on its own side of it.
 
 A :class:`Finish` is made once per mesh topology (a pattern in a layout) and applied to any positions of it.
 """
@@ -52,7 +54,8 @@ class Finish:
         return TaubinSmooth(rest_edges(self.mesh)[0], len(self.mesh.verts_v3))
 
     def __call__(self, verts_v3: np.ndarray, smooth: int, relax: int, rounds: int, collider=None,
-                 clearance: float = 0.0, timings: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 clearance: float = 0.0, timings: dict[str, float] | None = None,
+                 starts_v3: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Finish ``(V, 3)`` positions (metres) of the mesh.
 
         Args:
@@ -61,6 +64,8 @@ class Finish:
             collider: pushes vertices out of the body after each round (``None``: no push-out).
             clearance: metres between the body and a pushed-out vertex.
             timings: adds the seconds of ``smooth``, ``relax`` and ``collide`` to it.
+            starts_v3: ``(V, 3)`` where each vertex started (metres): the push-out goes back toward it
+                (:meth:`~diffgi.garment.collision.BodyCollider.push_out_toward`); ``None``: to the nearest surface.
 
         Returns:
             The finished positions ``(V, 3)`` and which vertices were pushed out in any round ``(V,)`` bool.
@@ -83,7 +88,8 @@ class Finish:
                 verts_v3 = self.relaxer(verts_v3, steps)
                 lap("relax")
             if collider is not None:
-                verts_v3, moved = collider.push_out(verts_v3, clearance)
+                verts_v3, moved = (collider.push_out(verts_v3, clearance) if starts_v3 is None
+                                   else collider.push_out_toward(verts_v3, starts_v3, clearance))
                 moved_any |= moved
                 lap("collide")
         return verts_v3, moved_any

@@ -439,8 +439,14 @@ class DrapePipeline(_Pipeline):
         finish = (self._kept("_finishes", (pattern, layout, weld, c.relax_anchor, c.relax_inner),
                              lambda: Finish(plan.mesh, c.relax_anchor, c.relax_inner))
                   if exact_boundary else Finish(plan.mesh, c.relax_anchor, c.relax_inner))
+        starts = None
+        if collide and c.push_out == "start":
+            from diffgi.garment.layout import mesh_placement
+
+            starts = (self._kept("_starts", (pattern, layout, weld), lambda: mesh_placement(pattern, plan.mesh))
+                      if exact_boundary else mesh_placement(pattern, plan.mesh))
         verts, moved_any = finish(mesh.verts_v3, smooth, relax, c.relax_rounds, self.collider if collide else None,
-                                  self.clearance, timings)
+                                  self.clearance, timings, starts)
         mesh = replace(mesh, verts_v3=verts)
         pushed = int(moved_any.sum())
         timings["total"] = time.perf_counter() - t0

@@ -17,6 +17,7 @@ from diffgi.models.gi_tensor import BODY_FRAME
 
 CONFIG = "pipeline.json"
 TASKS = ("occupancy", "label", "image")
+PUSH_OUT = ("nearest", "start")  # diffgi.finish: BodyCollider.push_out, BodyCollider.push_out_toward the placement
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,7 @@ class PipelineConfig:
     relax_inner: int = 10  # drape: conjugate-gradient iterations per relax step
     relax_rounds: int = 1  # drape: the relax steps split into this many rounds, each followed by the push-out
     smooth: int = 0  # drape: Taubin smoothing iterations before the relax (diffgi.smooth; 0: none)
+    push_out: str = "nearest"  # drape: out of the body to the nearest surface, or back toward the placement ("start")
 
     def __post_init__(self) -> None:
         if self.method not in ("euler", "heun"):
@@ -58,6 +60,8 @@ class PipelineConfig:
         if self.relax_inner < 1 or self.relax_rounds < 1 or self.smooth < 0:
             raise ValueError(f"relax_inner and relax_rounds must be >= 1 and smooth >= 0, got {self.relax_inner}, "
                              f"{self.relax_rounds} and {self.smooth}")
+        if self.push_out not in PUSH_OUT:
+            raise ValueError(f"push_out {self.push_out!r}: choose {', '.join(PUSH_OUT)}")
         from diffgi.models.conditioning import CONDITIONS
 
         if self.condition not in CONDITIONS:

@@ -108,6 +108,72 @@ class BodyCollider:
                 break
         return points_p3, moved_p
 
+    def push_out_toward(self, points_p3: np.ndarray, starts_p3: np.ndarray, clearance: float = 0.003,
+                        steps: int = 32, bisect: int = 6) -> tuple[np.ndarray, np.ndarray]:
+        """Move points that are inside or closer than ``clearance`` back toward where they started, to where they
+        leave the body on the way.
+
+        The cloth came from its start (outside the body) and cannot have passed through it. Where the nearest
+        surface faces away from the start (its outward normal and the way to the start more than 90 degrees
+        apart: the point is past the middle of a limb, seen from its start), the point is put where the segment
+        from it to its start first reaches ``clearance`` outside (``steps`` samples of the segment, then
+        ``bisect`` halvings). That keeps each point on its start's side of a limb; the nearest surface
+        (:meth:`push_out`) puts a trouser leg that overlaps the body's leg past its middle on the far side, and
+        the leg is stretched around it. Every other point too close, and a point whose whole segment stays inside
+        (its start inside the body too), gets :meth:`push_out`.
+
+        Args:
+            points_p3: ``(P, 3)`` points (metres).
+            starts_p3: ``(P, 3)`` where each started (metres), e.g. the pattern's placement on the body.
+
+        Returns:
+            ``(points_p3, moved_p)``: the new points (a copy) and which moved.
+
+        Raises:
+            ValueError: points and starts not both of shape ``(P, 3)``, a negative clearance, ``steps < 1`` or
+                ``bisect < 0``.
+        """
+        points_p3 = np.array(points_p3, dtype=np.float64)
+        starts_p3 = np.asarray(starts_p3, dtype=np.float64)
+        if points_p3.ndim != 2 or points_p3.shape[1] != 3 or starts_p3.shape != points_p3.shape:
+            raise ValueError(f"points and starts must both be (P, 3), got {points_p3.shape} and {starts_p3.shape}")
+        if clearance < 0:
+            raise ValueError(f"clearance must be >= 0 metres, got {clearance}")
+        if steps < 1 or bisect < 0:
+            raise ValueError(f"steps must be >= 1 and bisect >= 0, got {steps} and {bisect}")
+        moved_p = np.zeros(len(points_p3), dtype=bool)
+        if len(points_p3) == 0:
+            return points_p3, moved_p
+        nearest = self._nearest(points_p3)
+        normal_p3 = self.normals_s3[nearest]
+        depth_p = np.einsum("pi,pi->p", points_p3 - self.points_s3[nearest], normal_p3)
+        close = depth_p < clearance
+        away = close & (np.einsum("pi,pi->p", starts_p3 - points_p3, normal_p3) < 0)
+        near = np.nonzero(close & ~away)[0]
+        if len(near):
+            points_p3[near] = self.push_out(points_p3[near], clearance)[0]
+        moved_p[close] = True
+        look = np.nonzero(away)[0]
+        if len(look) == 0:
+            return points_p3, moved_p
+        p_k3, way_k3 = points_p3[look], starts_p3[look] - points_p3[look]
+        t_s = np.arange(1, steps + 1) / steps  # (S,) fractions of the way to the start
+        along_ks3 = p_k3[:, None, :] + t_s[None, :, None] * way_k3[:, None, :]
+        clear_ks = self.signed_distance(along_ks3.reshape(-1, 3)).reshape(len(look), steps) >= clearance
+        found = clear_ks.any(axis=1)
+        first = np.argmax(clear_ks, axis=1)  # the first sample out (meaningful where found)
+        hi = t_s[first]
+        lo = np.where(first > 0, t_s[np.maximum(first - 1, 0)], 0.0)  # the last sample still in
+        for _ in range(bisect):
+            mid = 0.5 * (lo + hi)
+            out = self.signed_distance(p_k3 + mid[:, None] * way_k3) >= clearance
+            hi, lo = np.where(out, mid, hi), np.where(out, lo, mid)
+        points_p3[look[found]] = (p_k3 + hi[:, None] * way_k3)[found]
+        stuck = look[~found]
+        if len(stuck):
+            points_p3[stuck] = self.push_out(points_p3[stuck], clearance)[0]
+        return points_p3, moved_p
+
 
 def inside_body(body: UVMesh, points_p3: np.ndarray, samples: int = 200_000, seed: int = 0) -> np.ndarray:
     """``(P,)`` bool: which ``(P, 3)`` points lie inside the closed ``body`` (see :class:`BodyCollider`)."""

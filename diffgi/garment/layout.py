@@ -98,6 +98,39 @@ def panel_positions(panel, uv_v2: np.ndarray, units_per_metre: float = 100.0) ->
     return (rot.apply(local) + np.asarray(panel.translation)) / units_per_metre
 
 
+def mesh_placement(pattern: Pattern, mesh: UVMesh) -> np.ndarray:
+    """``(V, 3)`` where each vertex of a garment mesh starts a drape (metres, :func:`placed_positions`).
+
+    The mesh's UVs are pattern centimetres and its groups the pattern's panels (as a planned mesh's are); a vertex
+    on a welded seam belongs to two panels and starts halfway between its two placements. A vertex of no known
+    panel starts where it is.
+
+    Raises:
+        ValueError: a mesh without UVs.
+    """
+    if mesh.uvs_t2 is None or mesh.face_uvs_f3 is None:
+        raise ValueError("the mesh has no UVs: its vertices' places in the pattern are unknown")
+    names = pattern.panel_names
+    panel_of_group = np.array([names.index(g) if g in names else -1 for g in mesh.group_names])
+    corner_panel = np.repeat(panel_of_group[mesh.face_groups_f], 3)
+    corner_vert = mesh.faces_f3.reshape(-1)
+    corner_uv = np.asarray(mesh.uvs_t2, dtype=np.float64)[mesh.face_uvs_f3.reshape(-1)]
+    total = np.zeros((len(mesh.verts_v3), 3))
+    count = np.zeros(len(mesh.verts_v3))
+    for k in np.unique(corner_panel[corner_panel >= 0]):  # each panel's placement of a vertex counts once
+        sel = corner_panel == k
+        here, n = np.zeros_like(total), np.zeros_like(count)
+        np.add.at(here, corner_vert[sel], placed_positions(pattern, int(k), corner_uv[sel]))
+        np.add.at(n, corner_vert[sel], 1.0)
+        on = n > 0
+        total[on] += here[on] / n[on, None]
+        count[on] += 1.0
+    known = count > 0
+    out = np.array(mesh.verts_v3, dtype=np.float64)
+    out[known] = total[known] / count[known, None]
+    return out
+
+
 def placement_map(pattern: Pattern, layout: Layout, chart_rr: np.ndarray) -> np.ndarray:
     """``(3, R, R)`` float32: where each pixel's pattern point starts a drape (metres, :func:`placed_positions`).
 

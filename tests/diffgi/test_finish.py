@@ -55,3 +55,25 @@ def test_the_finish_smooths_relaxes_and_pushes_out_in_rounds(skirt):
     assert strain(out) < 0.5 * strain(rough)
     smoothed_only, _ = finish(rough, smooth=5, relax=0, rounds=1)
     assert not np.array_equal(smoothed_only, rough) and strain(smoothed_only) < strain(rough)
+
+
+def test_given_starts_the_push_out_goes_back_toward_them(skirt):
+    """With where each vertex started, the finish asks the collider for the way back, not the nearest surface."""
+    import trimesh
+
+    from diffgi.garment.collision import BodyCollider
+    from diffgi.mesh import UVMesh
+
+    box = trimesh.creation.box(extents=(0.4, 0.4, 0.4))  # a block the skirt's middle was put into, from the front
+    collider = BodyCollider(UVMesh(verts_v3=box.vertices, faces_f3=box.faces), samples=20_000)
+    verts = skirt.verts_v3 - skirt.verts_v3.mean(0)
+    verts = verts * (0.3 / np.abs(verts).max())  # within the block's extent
+    verts[:, 2] = -0.15  # a flat sheet 5 cm from the block's back face, 15 cm past its middle
+    starts = verts + np.array([0.0, 0.0, 0.6])  # it came from in front of the block
+    finish = Finish(skirt, anchor=1e-4, inner=10)
+    near, _ = finish(verts, smooth=0, relax=0, rounds=1, collider=collider, clearance=0.005)
+    back, moved = finish(verts, smooth=0, relax=0, rounds=1, collider=collider, clearance=0.005, starts_v3=starts)
+    inside = (np.abs(verts[:, :2]) < 0.2).all(axis=1)
+    middle = (np.abs(verts[:, :2]) < 0.12).all(axis=1)  # nearer the back face than any side face
+    assert middle.any() and moved[inside].all()
+    assert (near[middle, 2] < -0.2).all() and (back[middle, 2] > 0.2).all()  # behind the block; in front of it

@@ -236,6 +236,41 @@ def test_collide_pushes_the_drape_out_of_the_mannequin(drape_pipe, tee):
         drape_pipe.body = mannequin()
 
 
+def test_push_out_toward_the_placement(drape_pipe, tee):
+    """``push_out="start"``: each round's push-out goes back toward each vertex's placement on the body
+    (:meth:`~diffgi.garment.collision.BodyCollider.push_out_toward`); the drape ends outside the body, and the
+    choice is what pipeline.json says."""
+    from diffgi.garment.collision import inside_body
+    from diffgi.garment.layout import mesh_placement
+    from diffgi.relax import EdgeRelax
+
+    _, _, pattern = tee
+    set_up = dataclasses.replace(drape_pipe.config, relax=4, relax_rounds=2, relax_inner=4, smooth=0,
+                                 push_out="start")
+    pipe = DrapePipeline(drape_pipe.vae, drape_pipe.generator, set_up)
+    pipe.body = drape_pipe.body
+    free = pipe(pattern, seed=2, collide=False, relax=0)
+    got = pipe(pattern, seed=2)
+    plan_mesh = next(iter(pipe._plans.values())).mesh
+    starts = mesh_placement(pattern, plan_mesh)
+    relaxer, col = EdgeRelax(plan_mesh, set_up.relax_anchor, inner=4), pipe.collider
+    v, moved = free.mesh.verts_v3, np.zeros(len(free.mesh.verts_v3), dtype=bool)
+    for _ in range(2):
+        v, m = col.push_out_toward(relaxer(v, 2), starts, pipe.clearance)
+        moved |= m
+    np.testing.assert_allclose(got.mesh.verts_v3, v, atol=1e-9)
+    assert got.pushed_out == int(moved.sum()) > 0
+    assert inside_body(pipe.body, got.mesh.verts_v3).mean() < 0.01
+    nearest = DrapePipeline(drape_pipe.vae, drape_pipe.generator, dataclasses.replace(set_up, push_out="nearest"))
+    nearest.body = drape_pipe.body
+    assert not np.allclose(nearest(pattern, seed=2).mesh.verts_v3, got.mesh.verts_v3)
+    assert PipelineConfig.from_json(json.dumps(dataclasses.asdict(set_up))).push_out == "start"
+    with pytest.raises(ValueError, match="push_out 'sideways'"):
+        dataclasses.replace(set_up, push_out="sideways")
+    with pytest.raises(ValueError, match="push_out must be a string"):
+        PipelineConfig.from_json(json.dumps({**dataclasses.asdict(set_up), "push_out": 3}))
+
+
 def test_image_pipeline(tmp_path):
     pytest.importorskip("transformers")
     from diffgi.models.conditioning import DinoEncoder

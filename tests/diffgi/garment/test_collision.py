@@ -69,3 +69,27 @@ def test_a_second_pass_frees_points_deep_in_the_mannequin():
     assert moved.all()
     check = BodyCollider(body, samples=200_000, seed=1)  # judged by another sampling
     assert check.inside(once).mean() > 0.03 and check.inside(thrice).mean() < 0.005
+
+
+def test_push_out_toward_the_start_keeps_each_point_on_its_starts_side():
+    """A point past a ball's middle, started in front of it: the nearest surface is behind, the way back in front."""
+    collider = BodyCollider(_ball(), samples=50_000)
+    rng = np.random.default_rng(3)
+    points = np.c_[rng.uniform(-0.3, 0.3, (200, 2)), rng.uniform(-0.8, -0.2, 200)]  # inside, behind the middle
+    starts = points + np.array([0.0, 0.0, 3.0])  # in front of the ball (z = 2.2..2.8), straight ahead
+    near, _ = collider.push_out(points, clearance=0.01)
+    back, moved = collider.push_out_toward(points, starts, clearance=0.01)
+    assert moved.all() and (near[:, 2] < 0).all()  # the nearest surface is the far side
+    assert (back[:, 2] > 0).all()  # back toward the start: the near side
+    assert np.allclose(back[:, :2], points[:, :2])  # along the way to the start, not along a normal
+    assert np.abs(np.linalg.norm(back, axis=1) - 1.01).max() < 0.01 and not collider.inside(back).any()
+    # points already clear stay bitwise; a point whose start is inside too falls back to the nearest surface
+    clear = np.array([[0.0, 0.0, 1.5]])
+    assert np.array_equal(collider.push_out_toward(clear, clear + 1.0)[0], clear)
+    deep = np.array([[0.0, 0.0, -0.5]])
+    stuck, moved = collider.push_out_toward(deep, np.array([[0.0, 0.0, -0.4]]), clearance=0.01)
+    assert moved.all() and stuck[0, 2] < -1.0
+    with pytest.raises(ValueError, match=r"\(P, 3\)"):
+        collider.push_out_toward(points, starts[:10])
+    with pytest.raises(ValueError, match="steps"):
+        collider.push_out_toward(points, starts, steps=0)

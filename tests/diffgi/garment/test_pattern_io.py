@@ -240,3 +240,28 @@ def test_placement_map_puts_each_pixel_where_its_panel_starts_the_drape():
         assert np.allclose(a[:, ca == k].mean(1), b[:, cb == k].mean(1), atol=0.005)
     with pytest.raises(ValueError, match="must be square"):
         placement_map(tee, layout, charts[:10])
+
+
+def test_mesh_placement_gives_each_vertex_its_panels_start():
+    from dataclasses import replace
+
+    from diffgi.garment import templates
+    from diffgi.garment.layout import flat_mesh, mesh_placement
+
+    tee = templates.make("tee")
+    flat = flat_mesh(tee)  # vertices at their placement, UVs in pattern cm, one group per panel
+    moved = replace(flat, verts_v3=flat.verts_v3 + 0.3)  # where the vertices are now does not matter
+    assert np.allclose(mesh_placement(tee, moved), flat.verts_v3, atol=1e-9)
+    # a vertex welded across two panels starts halfway between its two placements
+    # (two vertices on different numbers of faces: the halfway point is per panel, not per face corner)
+    corners0 = np.bincount(flat.faces_f3[flat.face_groups_f == 0].ravel(), minlength=len(flat.verts_v3))
+    corners1 = np.bincount(flat.faces_f3[flat.face_groups_f == 1].ravel(), minlength=len(flat.verts_v3))
+    first = int(np.nonzero(corners0 == 1)[0][0])
+    other = int(np.nonzero(corners1 >= 4)[0][0])
+    faces = np.where(flat.faces_f3 == other, first, flat.faces_f3)
+    welded = replace(flat, faces_f3=faces)
+    start = mesh_placement(tee, welded)
+    assert np.allclose(start[first], 0.5 * (flat.verts_v3[first] + flat.verts_v3[other]))
+    assert np.allclose(start[other], welded.verts_v3[other])  # on no face now: stays where it is
+    with pytest.raises(ValueError, match="no UVs"):
+        mesh_placement(tee, replace(flat, uvs_t2=None, face_uvs_f3=None))
