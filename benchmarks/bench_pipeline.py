@@ -6,7 +6,7 @@ Drapes a template pattern ``--runs`` times (seeds 0..runs-1) with the default
 layout (UNet-Tiny + the small VAE; the shipped weights when present, random
 weights of the same layout otherwise: the cost is the same) and prints the
 50th and 95th percentile and the median of each stage (condition, sampling,
-decode, DMS, weld, relax, push-out). The DMS topology and the weld of a pattern are planned
+decode, DMS, weld, smoothing, relax, push-out). The DMS topology and the weld of a pattern are planned
 once and kept; a second series drapes a different pattern (a sleeve edit)
 every run, so each pays for its plan. Reference: the small VAE's decode alone, measured in the
 same run. Target: p50 <= 0.25 s.
@@ -57,7 +57,7 @@ def main() -> None:
     p50, p95 = np.percentile(total, [50, 95])
     print(f"  total  p50 {p50:7.1f} ms  p95 {p95:7.1f} ms  = {p50 / decode_ref:.2f}x the decode alone "
           f"({decode_ref:.1f} ms); target p50 <= 250 ms: {'met' if p50 <= 250 else 'missed'}")
-    for stage in ("condition", "sampling", "decode", "dms", "weld", "relax", "collide"):
+    for stage in ("condition", "sampling", "decode", "dms", "weld", "smooth", "relax", "collide"):
         ms = np.median([r.timings.get(stage, 0.0) for r in results]) * 1e3
         print(f"  {stage:9s} median {ms:7.1f} ms  ({ms / np.median(total):5.1%})")
     c50, c95 = np.percentile(cold, [50, 95])
