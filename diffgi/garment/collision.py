@@ -150,8 +150,9 @@ class BodyCollider:
         close = depth_p < clearance
         away = close & (np.einsum("pi,pi->p", starts_p3 - points_p3, normal_p3) < 0)
         near = np.nonzero(close & ~away)[0]
-        if len(near):
-            points_p3[near] = self.push_out(points_p3[near], clearance)[0]
+        if len(near):  # push_out's first pass from the query above, then its other two passes
+            points_p3[near] += (clearance - depth_p[near])[:, None] * normal_p3[near]
+            points_p3[near] = self.push_out(points_p3[near], clearance, passes=2)[0]
         moved_p[close] = True
         look = np.nonzero(away)[0]
         if len(look) == 0:

@@ -71,4 +71,3 @@ def test_bad_input():
         relax(mesh.verts_v3[:5], 3)
     with pytest.raises(ValueError, match="iterations"):
         relax(mesh.verts_v3, -1)
-
