@@ -1,4 +1,5 @@
-"""DiffGI-VAE: diffusers' AutoencoderKL on 4-channel geometry images (position 3 + TSDF 1).
+"""DiffGI-VAE: Stable Diffusion's KL autoencoder (:mod:`diffgi.models.autoencoder`, diffusers' ``AutoencoderKL``
+with the same parameter names) on 4-channel geometry images (position 3 + TSDF 1).
 
 256^2 x 4 in, 32 x 32 x 4 latents (three downsamplings). Layouts by name:
 ``sd15`` is the Stable Diffusion 1.5 VAE (so its weights load), ``small``
@@ -52,14 +53,14 @@ class DiffGIVAE(SerialMixin, nn.Module):
 
     def __init__(self, layout: str = "small") -> None:
         super().__init__()
-        from diffusers import AutoencoderKL
+        from diffgi.models.autoencoder import AutoencoderKL
 
         self.layout = layout
         self.ae = AutoencoderKL(**_autoencoder_config(layout))
         self.register_config(layout=layout)
 
     def encode(self, x: torch.Tensor):
-        """The posterior ``DiagonalGaussianDistribution`` of ``x`` ``(B, 4, R, R)``."""
+        """The posterior (:class:`~diffgi.models.autoencoder.DiagonalGaussian`) of ``x`` ``(B, 4, R, R)``."""
         if x.dim() != 4 or x.shape[1] != 4:
             raise ValueError(f"expected (B, 4, R, R) geometry images, got {tuple(x.shape)}")
         if not bool(torch.isfinite(x.sum())):
