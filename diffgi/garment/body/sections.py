@@ -35,14 +35,14 @@ class Loop:
 
         n = np.asarray(normal, dtype=np.float64)
         n = n / np.linalg.norm(n)
-        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 0.0, 1.0])
+        u = _cross(n, np.array([1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 0.0, 1.0]))
         u /= np.linalg.norm(u)
-        p2 = np.stack([self.points_n3 @ u, self.points_n3 @ np.cross(n, u)], axis=1)
+        p2 = np.stack([self.points_n3 @ u, self.points_n3 @ _cross(n, u)], axis=1)
         try:
             hull = p2[ConvexHull(p2).vertices]
         except QhullError:  # a flat or tiny loop
             return self.perimeter
-        return float(np.linalg.norm(np.roll(hull, -1, axis=0) - hull, axis=1).sum())
+        return float(np.linalg.norm(_next(hull) - hull, axis=1).sum())
 
 
 class Slicer:
@@ -57,7 +57,9 @@ class Slicer:
         self.verts = np.asarray(verts_v3, dtype=np.float64)
         self.faces = np.asarray(faces_f3, dtype=np.int64)
         e = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
-        self.edges, inverse = np.unique(e, axis=0, return_inverse=True)
+        n = max(len(self.verts), int(self.faces.max(initial=-1)) + 1)
+        key, inverse = np.unique(e[:, 0] * n + e[:, 1], return_inverse=True)  # rows in np.unique(axis=0)'s order
+        self.edges = np.stack([key // n, key % n], axis=1)
         self.face_edges = inverse.reshape(3, -1).T  # (F, 3): edge index of each face side
         fy = self.verts[self.faces, 1]
         self._face_y = (fy.min(axis=1), fy.max(axis=1))  # for horizontal sections: faces a height crosses
@@ -71,14 +73,17 @@ class Slicer:
         if n[0] == 0.0 and n[2] == 0.0 and n[1] > 0:  # horizontal: candidates from the faces' height ranges
             lo, hi = self._face_y
             hit = np.flatnonzero((lo <= offset + 1e-12) & (hi >= offset - 1e-12))
+            faces = self.faces[hit]
         else:
-            hit = np.arange(len(self.faces))
-        side = (d > 0)[self.faces[hit]]  # (H, 3)
-        crosses = side.any(axis=1) & ~side.all(axis=1)  # faces the plane crosses: two of their sides each
-        hit, fs = hit[crosses], side[crosses]
-        if not len(hit):
+            hit, faces = None, self.faces
+        above = d > 0
+        c0, c1, c2 = (above[faces[:, k]] for k in range(3))  # the corners' sides
+        crosses = np.flatnonzero((c0 != c1) | (c1 != c2))  # faces the plane crosses: two of their sides each
+        if not len(crosses):
             return []
-        crossed = fs != np.roll(fs, -1, axis=1)  # side k joins corners k and k + 1, as face_edges does
+        hit = crosses if hit is None else hit[crosses]
+        c0, c1, c2 = c0[crosses], c1[crosses], c2[crosses]
+        crossed = np.stack([c0 != c1, c1 != c2, c2 != c0], axis=1)  # side k joins corners k and k + 1, as face_edges
         pairs = self.face_edges[hit][crossed].reshape(-1, 2)  # (H, 2) crossed edges of each face
         used, inv = np.unique(pairs, return_inverse=True)
         a, b = self.edges[used, 0], self.edges[used, 1]
@@ -90,8 +95,9 @@ class Slicer:
 
     @staticmethod
     def _loop(p: np.ndarray, edges: np.ndarray) -> Loop:
-        seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
-        mid = 0.5 * (np.roll(p, -1, axis=0) + p)
+        q = _next(p)
+        seg = np.linalg.norm(q - p, axis=1)
+        mid = 0.5 * (q + p)
         perimeter = float(seg.sum())
         centroid = (mid * seg[:, None]).sum(axis=0) / max(perimeter, 1e-12)
         return Loop(p, perimeter, centroid, edges)
@@ -99,6 +105,16 @@ class Slicer:
     def horizontal(self, y: float) -> list[Loop]:
         """The loops of the section at height ``y``."""
         return self.loops((0.0, 1.0, 0.0), y)
+
+
+def _next(p: np.ndarray) -> np.ndarray:
+    """Each row's successor round the loop (``np.roll(p, -1, axis=0)``, without its overhead)."""
+    return np.concatenate([p[1:], p[:1]])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same float operations without its overhead."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _cycles(pairs: np.ndarray) -> list[np.ndarray]:
@@ -128,7 +144,7 @@ def _cycles(pairs: np.ndarray) -> list[np.ndarray]:
 def contains(loop: Loop, x: float, z: float) -> bool:
     """Whether the point ``(x, z)`` lies inside the loop seen from above (even-odd rule on its ``(x, z)``)."""
     p = loop.points_n3[:, [0, 2]]
-    q = np.roll(p, -1, axis=0)
+    q = _next(p)
     crosses = (p[:, 1] > z) != (q[:, 1] > z)
     with np.errstate(divide="ignore", invalid="ignore"):
         at = p[:, 0] + (z - p[:, 1]) * (q[:, 0] - p[:, 0]) / (q[:, 1] - p[:, 1])

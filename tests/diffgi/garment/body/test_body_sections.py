@@ -56,3 +56,20 @@ def test_an_open_mesh_is_refused():
     keep[side[0]] = False  # a hole in the side wall
     with pytest.raises(ValueError, match="closed loops"):
         Slicer(c.vertices, c.faces[keep]).horizontal(float(c.triangles_center[side[0], 1]))
+
+
+def test_edges_are_indexed_as_numpy_unique_rows_and_oblique_cuts_agree_with_trimesh():
+    """The edge index (one integer key per edge) gives np.unique(axis=0)'s rows; an oblique plane's loops are
+    trimesh's section of the same mesh."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.2)
+    s = Slicer(mesh.vertices, mesh.faces)
+    f = mesh.faces
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    edges, inverse = np.unique(e, axis=0, return_inverse=True)
+    assert np.array_equal(s.edges, edges) and np.array_equal(s.face_edges, inverse.reshape(3, -1).T)
+    normal, offset = np.array([0.3, 0.8, 0.1]), 0.05  # the plane x . normal / |normal| = offset
+    unit = normal / np.linalg.norm(normal)
+    loops = s.loops(normal, offset)
+    ref = mesh.section(plane_origin=offset * unit, plane_normal=normal)
+    assert len(loops) == 1 and loops[0].perimeter == pytest.approx(ref.length, rel=1e-9)
+    assert np.allclose(loops[0].points_n3 @ unit, offset)
