@@ -185,7 +185,9 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05, corner_cm: float
     (at another pattern point, for a panel sewn to itself) is welded and measures ``0``; any
     other measures its 3D distance to the other side's chain interpolated at its ``t``. So a
     welded seam is exactly ``0`` (corners merged across several seams included) and an open one
-    measures how far apart its sides are.
+    measures how far apart its sides are. A side vertex the welded surface closes round (no 3D edge
+    through it borders a single face) measures ``0`` as well: the tip of a dart whose last pixel the
+    extraction rounds off is one vertex on one leg only, but the cloth is sewn shut there.
 
     At a corner the extracted outline is rounded by a fraction of a pixel, so an outline vertex
     within ``corner_cm`` of a stretch's end can be nearer to this edge while it belongs to the
@@ -200,6 +202,7 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05, corner_cm: float
     """
     _corners(mesh, "mesh")
     panels = _Panels(mesh, pattern)
+    open_v = open_vertices(mesh)
     out = np.full(len(pattern.seams), np.nan)
     for s_i, s in enumerate(pattern.seams):
         sides = []
@@ -214,12 +217,23 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05, corner_cm: float
         worst = 0.0
         for (va, ta, na), (vb, tb, nb) in (sides, sides[::-1]):
             uses = np.bincount(panels.outline(nb)[0], minlength=len(mesh.verts_v3))  # partner outline UVs per vertex
-            welded = uses[va] - (na == nb) >= 1
+            welded = (uses[va] - (na == nb) >= 1) | ~open_v[va]
             order = np.argsort(tb)
             chain = np.stack([np.interp(ta, tb[order], mesh.verts_v3[vb[order], c]) for c in range(3)], 1)
             d = np.where(welded, 0.0, np.linalg.norm(mesh.verts_v3[va] - chain, axis=1))
             worst = max(worst, float(d.max()))
         out[s_i] = worst
+    return out
+
+
+def open_vertices(mesh: UVMesh) -> np.ndarray:
+    """``(V,)`` bool: the vertices on the open boundary of the 3D surface (on an edge that borders one face)."""
+    f = np.asarray(mesh.faces_f3, dtype=np.int64)
+    n = len(mesh.verts_v3)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    out = np.zeros(n, dtype=bool)
+    out[key[count == 1] // n] = out[key[count == 1] % n] = True
     return out
 
 

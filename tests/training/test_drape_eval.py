@@ -223,9 +223,10 @@ def test_rounded_corner_vertices_of_a_neighbouring_seam_are_not_gaps():
     pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test"), PipelineConfig("occupancy", steps=1))
     r = pipe(pattern, seed=0)
     px_cm = r.layout.resolution / (r.gi.resolution * r.layout.px_per_uv)
-    naive = seam_gap_after(r.mesh, pattern, 0.1 * px_cm)
-    assert np.nanmax(naive) > 0  # the rounded corner's vertex, welded to the bodice, counted against the fold
     assert np.nanmax(seam_gap_after(r.mesh, pattern, 0.1 * px_cm, corner_cm=px_cm)) == 0
+    # without the corner rule the rounded corner's vertex, welded to the bodice, is nearest the fold; the cloth is
+    # closed round it, so it is no gap either
+    assert np.nanmax(seam_gap_after(r.mesh, pattern, 0.1 * px_cm)) == 0
     apart = pipe(pattern, seed=0, weld=False)
     assert np.nanmax(seam_gap_after(apart.mesh, pattern, 0.1 * px_cm, corner_cm=px_cm)) > 0.01  # open seams still count
 
@@ -259,3 +260,27 @@ def test_each_garment_is_judged_against_the_body_it_was_draped_on(pipe_folder, d
     rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(root), "--samples", "2000",
                         "--default-body"])
     assert rc == 0 and "against the default mannequin" in capsys.readouterr().out
+
+
+def test_a_dart_tip_the_weld_closed_is_not_a_gap(monkeypatch):
+    """A dart's legs converge below a pixel near its apex, so the extracted outline ends each dart with one tip
+    vertex on one leg only: no partner on the other leg, yet the welded cloth closes round it."""
+    from diffgi.garment import designs
+    from training import drape_eval as de
+
+    pattern = designs.sample("top", 0).pattern
+    darts = [i for i, s in enumerate(pattern.seams) if s.panel_a == s.panel_b]
+    assert darts
+    torch.manual_seed(0)
+    pipe = DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test"), PipelineConfig("occupancy", steps=1))
+    r = pipe(pattern, seed=0)
+    tol = 0.1 * r.layout.resolution / (r.gi.resolution * r.layout.px_per_uv)
+    gap = de.seam_gap_after(r.mesh, pattern, tol, corner_cm=10 * tol)
+    assert np.nanmax(gap) == 0
+    real = de.open_vertices
+    with monkeypatch.context() as m:  # every vertex counted as open: the tips measure as gaps
+        m.setattr(de, "open_vertices", lambda mesh: np.ones(len(mesh.verts_v3), dtype=bool))
+        assert (de.seam_gap_after(r.mesh, pattern, tol, corner_cm=10 * tol)[darts] > 0).any()
+    assert de.open_vertices is real
+    apart = pipe(pattern, seed=0, weld=False)  # open darts still count
+    assert (de.seam_gap_after(apart.mesh, pattern, tol, corner_cm=10 * tol)[darts] > 0.001).all()
