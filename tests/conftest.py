@@ -16,6 +16,65 @@ from helpers import FIXTURES, REPO  # noqa: E402, F401
 
 from diffgi.shapes import skirt_mesh  # noqa: E402
 
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER")  # set in the processes of a parallel run (pytest -n N)
+if _WORKER:
+    import torch
+
+    torch.set_num_threads(1)  # N workers share the cores; two intra-op threads each would stall one another
+
+
+# The longest test files (seconds on 2 cores, serially): in a parallel run they start first, so that no long file
+# is handed out last while the other worker has nothing left to do. Order only; any file may be missing or added.
+LONGEST_FIRST = (
+    "diffgi/garment/designs/test_design_families.py",  # 360 s: a physics drape of every family
+    "app/ui/test_main_window.py",  # 140 s
+    "training/test_drape_spread.py",  # 110 s
+    "training/test_make_dataset.py",  # 108 s
+    "diffgi/garment/test_drape.py",  # 98 s
+    "app/test_main_cli.py",  # 96 s
+    "test_packaging.py",  # 67 s
+    "training/test_drape_eval.py",  # 60 s
+    "diffgi/test_pipeline.py",  # 58 s
+    "training/test_train_vae.py",  # 53 s
+    "app/ui/test_arrange.py",  # 52 s
+    "training/test_train_generator.py",  # 43 s
+    "training/test_drape_store.py",  # 36 s
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """In a parallel run: exclusive tests first (they then wait for the least), then the longest files; else the
+    collected order (a serial run keeps it all)."""
+    if not _WORKER:
+        return
+    here = Path(__file__).resolve().parent
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+
+    def key(item):
+        path = Path(str(item.fspath)).resolve()
+        name = path.relative_to(here).as_posix() if path.is_relative_to(here) else path.as_posix()
+        return (item.get_closest_marker("exclusive") is None, rank.get(name, len(rank)))
+
+    items[:] = sorted(items, key=key)  # stable: within a file, and among the rest, the collected order
+
+
+@pytest.fixture(autouse=True)
+def _alone_when_exclusive(request, tmp_path_factory):
+    """In a parallel run, a test marked ``exclusive`` (it measures how the app keeps up) runs with no other test
+    beside it: it takes the run's lock alone, every other test takes it shared."""
+    if not _WORKER:
+        yield
+        return
+    import fcntl
+
+    alone = request.node.get_closest_marker("exclusive") is not None
+    with open(tmp_path_factory.getbasetemp().parent / "exclusive.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
 
 @pytest.fixture(scope="session")
 def skirt():

@@ -230,6 +230,7 @@ def _burst(qtbot, w, first: int, n: int = 200) -> dict:
             "shows": [(b - a) * 1e3 for a, b in shows], "latency": w.last_result.timings["total"] * 1e3}
 
 
+@pytest.mark.exclusive
 def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studio):
     """200 edits in bursts, one per 5 ms timer tick: the longest gap between ticks, until the last drape is shown, is
     the event loop's longest stall while editing and draping."""
