@@ -58,17 +58,20 @@ def pytest_collection_modifyitems(config, items):
     items[:] = sorted(items, key=key)  # stable: within a file, and among the rest, the collected order
 
 
-@pytest.fixture(autouse=True)
-def _alone_when_exclusive(request, tmp_path_factory):
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
     """In a parallel run, a test marked ``exclusive`` (it measures how the app keeps up) runs with no other test
-    beside it: it takes the run's lock alone, every other test takes it shared."""
+    beside it: it takes the run's lock alone, every other test takes it shared, each for its whole run (setup with
+    the module and session fixtures it starts, call, teardown)."""
     if not _WORKER:
         yield
         return
     import fcntl
+    import tempfile
 
-    alone = request.node.get_closest_marker("exclusive") is not None
-    with open(tmp_path_factory.getbasetemp().parent / "exclusive.lock", "a") as lock:
+    alone = item.get_closest_marker("exclusive") is not None
+    run = item.config.workerinput["testrunuid"]  # one id for all the workers of a run
+    with open(Path(tempfile.gettempdir()) / f"diffgi-tests-{run}.lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
         try:
             yield

@@ -105,3 +105,31 @@ def test_a_coordinate_far_out_is_refused_naming_the_piece(tmp_path):
     doc.saveas(tmp_path / "far.dxf")
     with pytest.raises(ValueError, match="piece 'SKIRT': a drill hole lies beyond"):
         read_dxf(tmp_path / "far.dxf")
+
+
+def test_a_huge_arc_is_refused_after_a_bounded_number_of_points(tmp_path, monkeypatch):
+    """An arc of a 10^12 mm radius flattens to ~10^7 points at the reader's flatness: the reader stops at its limit
+    (it drew them all before, for minutes, then refused)."""
+    from ezdxf.path import Path as EzPath
+
+    from diffgi.garment.io.dxf import geometry
+
+    drawn = [0]
+    flattening = EzPath.flattening
+
+    def counted(self, *args, **kwargs):
+        for v in flattening(self, *args, **kwargs):
+            drawn[0] += 1
+            yield v
+
+    monkeypatch.setattr(EzPath, "flattening", counted)
+    doc = dxf_corpus._doc(4, "METRIC")
+    block = doc.blocks.new("HUGE")
+    block.add_arc((0.0, 0.0), 1e12, 0.0, 90.0, dxfattribs={"layer": "1"})
+    block.add_line((1e12, 0.0), (0.0, 0.0), dxfattribs={"layer": "1"})
+    block.add_line((0.0, 0.0), (0.0, 1e12), dxfattribs={"layer": "1"})
+    doc.modelspace().add_blockref("HUGE", (0, 0))
+    doc.saveas(tmp_path / "huge.dxf")
+    with pytest.raises(ValueError, match="flattens to more than"):
+        read_dxf(tmp_path / "huge.dxf")
+    assert 0 < drawn[0] <= geometry.MAX_POINTS + 1

@@ -7,6 +7,8 @@ arrays.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 CORNER_ANGLE_DEG = 25.0  # a boundary vertex whose direction turns more than this is a corner (without turn points)
@@ -26,7 +28,8 @@ def entity_points(entity, flatness: float) -> np.ndarray | None:
     if kind == "POLYLINE" and not entity.is_2d_polyline:
         return None
     p = ezpath.make_path(entity)
-    pts = np.array([(v.x, v.y) for v in p.flattening(flatness, segments=4)], dtype=np.float64).reshape(-1, 2)
+    flat = itertools.islice(p.flattening(flatness, segments=4), MAX_POINTS + 1)  # a huge arc never ends otherwise
+    pts = np.array([(v.x, v.y) for v in flat], dtype=np.float64).reshape(-1, 2)
     if len(pts) > MAX_POINTS:
         raise ValueError(f"a {kind} entity flattens to more than {MAX_POINTS} points")
     if kind in ("LWPOLYLINE", "POLYLINE") and entity.is_closed and len(pts) and not np.allclose(pts[0], pts[-1]):
