@@ -228,12 +228,8 @@ def seam_gap_after(mesh: UVMesh, pattern, tol_cm: float = 0.05, corner_cm: float
 
 def open_vertices(mesh: UVMesh) -> np.ndarray:
     """``(V,)`` bool: the vertices on the open boundary of the 3D surface (on an edge that borders one face)."""
-    f = np.asarray(mesh.faces_f3, dtype=np.int64)
-    n = len(mesh.verts_v3)
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
-    out = np.zeros(n, dtype=bool)
-    out[key[count == 1] // n] = out[key[count == 1] % n] = True
+    out = np.zeros(len(mesh.verts_v3), dtype=bool)
+    out[metrics.boundary_edges(np.asarray(mesh.faces_f3, dtype=np.int64)).ravel()] = True
     return out
 
 
