@@ -11,8 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from diffgi.mesh import UVMesh
 
@@ -147,6 +145,9 @@ def mesh_charts(mesh: UVMesh, mode: str = "auto") -> tuple[UVMesh, np.ndarray, l
 
 def _uv_islands(mesh: UVMesh) -> tuple[np.ndarray, list[str]]:
     """Connected components of faces that share UV vertices."""
+    from scipy.sparse import coo_matrix  # here, not at the top: the command line's parser imports this module
+    from scipy.sparse.csgraph import connected_components
+
     fu = mesh.face_uvs_f3
     n_faces, n_uv = len(fu), len(mesh.uvs_t2)
     rows = np.repeat(np.arange(n_faces), 3)

@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 from diffgi.charts import CHART_MODES
-from diffgi.convert import TSDF_METHODS, convert_file, find_meshes
+from diffgi.geometry_image import TSDF_METHODS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -112,26 +112,73 @@ def _report(result, out: Path) -> str:
             f"{len(result.mesh.group_names)} panels in {t.get('total', 0.0) * 1e3:.0f} ms -> {out}")
 
 
+class _Stage:
+    """One line on stderr while a long stage runs (``diffgi: loading the drape model ...``), ended by its time.
+
+    Shown only on a terminal: a piped or captured stderr keeps the one-line errors it is read for.
+    """
+
+    def __init__(self, what: str, stream=None) -> None:
+        self.what, self.stream = what, stream if stream is not None else sys.stderr
+
+    def __enter__(self) -> _Stage:
+        self.shown = bool(getattr(self.stream, "isatty", lambda: False)())
+        if self.shown:
+            self.stream.write(f"diffgi: {self.what} ...")
+            self.stream.flush()
+        self.t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if self.shown:
+            end = f" {time.perf_counter() - self.t0:.1f} s" if kind is None else " failed"
+            self.stream.write(end + "\n")
+            self.stream.flush()
+
+
+def _checked_counts(args: argparse.Namespace) -> None:
+    """The sampler steps and relax steps asked for, checked before anything is loaded."""
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"steps must be at least 1, got {args.steps}")
+    if getattr(args, "relax", None) is not None and args.relax < 0:
+        raise ValueError(f"relax must be >= 0 steps, got {args.relax}")
+
+
 def _drape(args: argparse.Namespace) -> int:
     from diffgi.garment.io import read_any
-    from diffgi.garment.quality import plausibility
-    from diffgi.obj_io import write_obj
-    from diffgi.pipeline import DrapePipeline
 
     _check_obj(args.out)
-    got = read_any(args.pattern, args.size)
+    got = read_any(args.pattern, args.size)  # the input is read and checked before torch or any weights load
     pattern = got.pattern
     if args.physics:
         return _drape_physics(args, pattern, _body_for(got.format))
-    pipe = DrapePipeline.from_pretrained(args.weights)
-    result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
-                  weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
+    from diffgi.pipeline_config import read_config
+
+    _checked_counts(args)
+    folder = _weights_folder(args.weights, "drape")
+    read_config(folder, "DrapePipeline")
+    with _Stage("loading the drape model"):
+        from diffgi.garment.quality import plausibility
+        from diffgi.obj_io import write_obj
+        from diffgi.pipeline import DrapePipeline
+
+        pipe = DrapePipeline.from_pretrained(folder)
+    with _Stage(f"draping {len(pattern.panels)} panels"):
+        result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
+                      weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
     write_obj(args.out, result.mesh, comment=f"diffgi drape {args.pattern.name} seed {args.seed}")
     if args.gi is not None:
         result.gi.save(args.gi)
     print(f"{args.pattern.name}: " + _report(result, args.out))
     print("\n".join("  " + line for line in plausibility(result.mesh, collider=pipe.collider).lines()))
     return 0
+
+
+def _weights_folder(weights: Path | None, default: str) -> Path:
+    """``--weights``, or the shipped weights' ``default`` folder, found without importing torch."""
+    from diffgi.paths import default_weights
+
+    return weights if weights is not None else default_weights() / default
 
 
 def _drape_physics(args: argparse.Namespace, pattern, measurements) -> int:
@@ -190,17 +237,24 @@ def _arrange(args: argparse.Namespace) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from diffgi.obj_io import write_obj
-    from diffgi.pipeline import ImagePipeline, LabelPipeline
+    from diffgi.pipeline_config import read_config
 
     _check_obj(args.out)
-    if args.label is not None:
-        result = LabelPipeline.from_pretrained(args.weights)(args.label, args.seed, args.steps, args.guidance)
-        what = f"label {args.label}"
-    else:
-        image = _read_rgb(args.image)  # check the input before loading any weights
-        result = ImagePipeline.from_pretrained(args.weights)(image, args.seed, args.steps, args.guidance)
-        what = f"image {args.image.name}"
+    _checked_counts(args)
+    kind = "label" if args.label is not None else "image"
+    image = _read_rgb(args.image) if kind == "image" else None  # the input first, then the weights' config
+    folder = _weights_folder(args.weights, kind)
+    config = read_config(folder, "LabelPipeline" if kind == "label" else "ImagePipeline")
+    if kind == "label":
+        config.check_label(args.label)
+    what = f"label {args.label}" if kind == "label" else f"image {args.image.name}"
+    with _Stage(f"loading the {kind} model"):
+        from diffgi.obj_io import write_obj
+        from diffgi.pipeline import ImagePipeline, LabelPipeline
+
+        pipe = (LabelPipeline if kind == "label" else ImagePipeline).from_pretrained(folder)
+    with _Stage(f"generating from the {kind}"):
+        result = pipe(args.label if kind == "label" else image, args.seed, args.steps, args.guidance)
     write_obj(args.out, result.mesh, comment=f"diffgi generate {what} seed {args.seed}")
     print(f"{what}: " + _report(result, args.out))
     return 0
@@ -243,6 +297,7 @@ def _extract(args: argparse.Namespace) -> int:
 
 
 def _convert_one(src: Path, out: Path, preview: Path | None, opts: dict) -> str:
+    from diffgi.convert import convert_file
     from diffgi.preview import save_preview
 
     t0 = time.perf_counter()
@@ -263,7 +318,7 @@ def _convert(args: argparse.Namespace) -> int:
         "tsdf_method": args.tsdf,
         "charts": args.charts,
     }
-    from diffgi.convert import check_resolution
+    from diffgi.convert import check_resolution, find_meshes
 
     check_resolution(args.resolution, args.base_resolution)
     if not args.mesh.is_dir():

@@ -22,13 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from diffgi.charts import Layout, layout_mesh_charts, mesh_charts
-from diffgi.geometry_image import GeometryImage, GIMeta
+from diffgi.geometry_image import TSDF_METHODS, GeometryImage, GIMeta
 from diffgi.mesh import UVMesh
 from diffgi.obj_io import load_mesh
 from diffgi.raster import barycentric_coefficients, dilate, rasterize_reduced
 from diffgi.tsdf import downsample, edt_tsdf, exact_tsdf, polygon_mask
 
-TSDF_METHODS = ("exact", "edt")
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 
 

@@ -22,6 +22,9 @@ CHANNELS = ("P.X", "P.Y", "P.Z", "tsdf", "chart")
 META_ATTRIBUTE = "diffgi:meta"
 FORMAT_VERSION = 1
 TSDF_METHODS = ("exact", "edt")
+# The generators' position frame around the standard mannequin: centre (m) and half-extent (m), so that
+# x, z in [-1, 1] m and y in [0, 2] m map to [-1, 1] (diffgi.models.gi_tensor).
+BODY_FRAME = ((0.0, 1.0, 0.0), 1.0)
 MAX_RESOLUTION = 4096  # pixels a side of a stored image: a larger one is refused before its pixels are read
 MAX_BASE_RESOLUTION = 4 * MAX_RESOLUTION
 MAX_CHANNELS = 8

@@ -32,3 +32,8 @@ def resources_dir() -> Path:
 def example_pattern(family: str = "tee") -> Path:
     """The shipped native pattern of a template family."""
     return resources_dir() / "examples" / "patterns" / f"{family}.json"
+
+
+def default_weights() -> Path:
+    """The folder of the shipped weights (``resources/weights``)."""
+    return resources_dir() / "weights"

@@ -34,7 +34,8 @@ from diffgi.geometry_image import GeometryImage, GIMeta
 from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.vae import DiffGIVAE
-from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
+from diffgi.paths import default_weights
+from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig, read_config
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -80,18 +81,7 @@ class _Pipeline:
             ValueError: a folder of another pipeline, or parts that do not fit together.
         """
         folder = Path(folder) if folder is not None else default_weights() / cls.default_folder
-        path = folder / CONFIG
-        if not path.is_file():
-            raise FileNotFoundError(f"{folder}: no {CONFIG}; not a pipeline folder")
-        try:
-            text = path.read_text(encoding="utf-8")
-            d = json.loads(text)
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-            raise ValueError(f"{path}: not a readable pipeline config ({exc})") from exc
-        kind = d.get("pipeline") if isinstance(d, dict) else None
-        if kind != cls.__name__:
-            raise ValueError(f"{folder}: a {str(kind)[:40]!r} folder, but a {cls.__name__} was asked for")
-        config = PipelineConfig.from_json(text, str(path))
+        config = read_config(folder, cls.__name__)
         vae = DiffGIVAE.from_pretrained(folder / config.vae)
         generator = cls._generator_class().from_pretrained(folder / "generator")
         return cls._assemble(folder, vae, generator, config)
@@ -151,13 +141,6 @@ class _Pipeline:
                       padding=layout.padding if layout else 0.0, fill_ratio=layout.fill_ratio if layout else 0.0,
                       charts=charts, seams=seams, center=tuple(c.frame_center), scale=float(c.frame_scale),
                       source=source)
-
-
-def default_weights() -> Path:
-    """The folder of the shipped weights (``resources/weights``, see :mod:`diffgi.paths`)."""
-    from diffgi.paths import resources_dir
-
-    return resources_dir() / "weights"
 
 
 def _timed(timings: dict[str, float], stage: str, t0: float) -> float:

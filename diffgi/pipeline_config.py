@@ -6,17 +6,21 @@ import json
 import math
 import os
 from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from diffgi.charts import Layout
-from diffgi.geometry_image import GeometryImage
+from diffgi.geometry_image import BODY_FRAME, GeometryImage
 from diffgi.mesh import UVMesh
-from diffgi.models.gi_tensor import BODY_FRAME
+
+if TYPE_CHECKING:  # this module reads pipeline.json without torch: the command line checks its input first
+    import torch
 
 CONFIG = "pipeline.json"
 TASKS = ("occupancy", "label", "image")
+CONDITIONS = ("tsdf", "occupancy", "tsdf+placement")  # the drape UNet's pattern maps (diffgi.models.conditioning)
 PUSH_OUT = ("nearest", "start")  # diffgi.finish: BodyCollider.push_out, BodyCollider.push_out_toward the placement
 
 
@@ -28,7 +32,7 @@ class PipelineConfig:
     steps: int = 4
     method: str = "euler"
     guidance: float = 1.0
-    condition: str = "tsdf"  # occupancy task: one of diffgi.models.conditioning.CONDITIONS
+    condition: str = "tsdf"  # occupancy task: one of CONDITIONS
     latent_shift: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     latent_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
     labels: tuple[str, ...] = ()
@@ -62,8 +66,6 @@ class PipelineConfig:
                              f"{self.relax_rounds} and {self.smooth}")
         if self.push_out not in PUSH_OUT:
             raise ValueError(f"push_out {self.push_out!r}: choose {', '.join(PUSH_OUT)}")
-        from diffgi.models.conditioning import CONDITIONS
-
         if self.condition not in CONDITIONS:
             raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
 
@@ -91,6 +93,34 @@ class PipelineConfig:
             return cls(**values)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{source}: {exc}") from exc
+
+    def check_label(self, name: str) -> None:
+        """ValueError naming the known labels if ``name`` is not one of this pipeline's classes."""
+        if name not in self.labels:
+            raise ValueError(f"unknown label {name!r}; known labels: {', '.join(self.labels)}")
+
+
+def read_config(folder: str | os.PathLike[str], kind: str) -> PipelineConfig:
+    """The checked ``pipeline.json`` of the pipeline folder ``folder``, which must hold a ``kind`` pipeline
+    (e.g. ``"DrapePipeline"``). Reads no weights and imports no torch.
+
+    Raises:
+        FileNotFoundError: no ``pipeline.json`` in ``folder``.
+        ValueError: an unreadable config, or a folder of another pipeline.
+    """
+    folder = Path(folder)
+    path = folder / CONFIG
+    if not path.is_file():
+        raise FileNotFoundError(f"{folder}: no {CONFIG}; not a pipeline folder")
+    try:
+        text = path.read_text(encoding="utf-8")
+        d = json.loads(text)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ValueError(f"{path}: not a readable pipeline config ({exc})") from exc
+    got = d.get("pipeline") if isinstance(d, dict) else None
+    if got != kind:
+        raise ValueError(f"{folder}: a {str(got)[:40]!r} folder, but a {kind} was asked for")
+    return PipelineConfig.from_json(text, str(path))
 
 
 _INT_RANGE = {"steps": (1, 1000), "resolution": (16, 4096), "base_resolution": (16, 16384), "ensemble": (1, 256),

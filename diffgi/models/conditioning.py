@@ -23,12 +23,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from diffgi.pipeline_config import CONDITIONS
+
 if TYPE_CHECKING:
     from transformers import Dinov2Config, Dinov2Model
 
 # the drape UNet's pattern maps: the exact TSDF / truncation, its sign (+-1 occupancy, the paper's
 # ablation), or the TSDF and the 3D position each pattern point starts the drape at (3 channels)
-CONDITIONS = ("tsdf", "occupancy", "tsdf+placement")
 CONDITION_CHANNELS = {"tsdf": 1, "occupancy": 1, "tsdf+placement": 4}
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

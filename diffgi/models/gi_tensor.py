@@ -16,10 +16,9 @@ import dataclasses
 import numpy as np
 import torch
 
-from diffgi.geometry_image import GeometryImage
+from diffgi.geometry_image import BODY_FRAME, GeometryImage
 
 FRAMES = ("garment", "body")
-BODY_FRAME = ((0.0, 1.0, 0.0), 1.0)  # centre (m) and half-extent (m): x, z in [-1, 1] m, y in [0, 2] m
 
 
 def frame_of(gi: GeometryImage, frame: str) -> tuple[tuple[float, float, float], float]:
