@@ -1,7 +1,12 @@
 """DiffGI Studio under a burst of edits: event-loop stalls, drapes run per edit, drape latency in the app.
 
     xvfb-run -a python benchmarks/bench_app.py [--edits 200] [--weights DIR] [--only {burst,progressive}]
-        [--progressive-edits 8]
+        [--progressive-edits 8] [--json]
+
+With ``--json`` the last line printed is one JSON object: ``first_drape_ms_p50``, ``first_drape_ms_p95``,
+``full_drape_ms_p50``, ``full_drape_ms_p95`` (progressive, preview on), ``stall_ms_max`` (the burst, as the app
+runs), ``device``, ``cpu``, ``threads`` (the drape's torch threads), ``cores`` and ``load1`` (the 1-minute load
+average at the start); a part not run gives ``null``.
 
 Opens the window on the tee (the shipped weights unless ``--weights``), waits
 for its first drape, then makes one edit (a shoulder point moves 0.1 mm) per
@@ -30,7 +35,9 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import os
+import platform
 import sys
 import time
 from pathlib import Path
@@ -45,7 +52,9 @@ def main() -> None:
     parser.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
     parser.add_argument("--only", choices=("burst", "progressive"), help="run one of the two parts")
     parser.add_argument("--progressive-edits", type=int, default=8)
+    parser.add_argument("--json", action="store_true", help="end with one JSON line of the figures")
     args = parser.parse_args()
+    load1 = os.getloadavg()[0]
     os.environ.setdefault("DIFFGI_STUDIO_HOME", "/tmp/diffgi-studio-bench")
     os.environ["DIFFGI_STUDIO_NO_PROMPTS"] = "1"
     from PySide6.QtWidgets import QApplication
@@ -59,8 +68,11 @@ def main() -> None:
     if args.only != "burst":
         factory = functools.partial(DrapePipeline.from_pretrained, weights)
         windows = {on: StudioWindow(factory, preview=on) for on in (True, False)}
-        report_progressive(progressive(qapp, windows, args.progressive_edits), args.progressive_edits)
+        steps = progressive(qapp, windows, args.progressive_edits)
+        report_progressive(steps, args.progressive_edits)
     if args.only == "progressive":
+        if args.json:
+            print(json.dumps(summary(steps, None, load1)))
         return
     pipe = DrapePipeline.from_pretrained(weights)
     results = {}
@@ -88,6 +100,36 @@ def main() -> None:
         print(f"as the app runs / {mode}: longest stall {app_run['stall']:.1f} / {ref['stall']:.1f} ms = "
               f"{app_run['stall'] / ref['stall']:.2f}x; an edit {app_run['edit']:.1f} / {ref['edit']:.1f} ms = "
               f"{app_run['edit'] / ref['edit']:.2f}x")
+    if args.json:
+        print(json.dumps(summary(steps if args.only is None else None, app_run, load1)))
+
+
+def summary(steps: dict[bool, dict] | None, app_run: dict | None, load1: float) -> dict:
+    """The figures of a run as one JSON-ready dict (``None`` for a part not run)."""
+    from app.ui.drape_engine import worker_threads
+
+    on = steps[True] if steps is not None else {}
+
+    def ms(key: str) -> float | None:
+        return round(on[key], 1) if key in on else None
+
+    return {"first_drape_ms_p50": ms("first"), "first_drape_ms_p95": ms("first_p95"),
+            "full_drape_ms_p50": ms("full"), "full_drape_ms_p95": ms("full_p95"),
+            "preview_own_ms_p50": ms("preview"), "full_own_ms_p50": ms("own"),
+            "stall_ms_max": round(float(app_run["stall"]), 1) if app_run is not None else None,
+            "device": "cpu", "cpu": _cpu_name(), "threads": worker_threads(), "cores": os.cpu_count(),
+            "load1": round(load1, 2)}
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def wait_for(qapp, cond, timeout: float) -> None:
@@ -189,6 +231,8 @@ def progressive(qapp, windows: dict[bool, object], n_edits: int) -> dict[bool, d
     for on, w in windows.items():
         stages = spans[on].pop("stages")
         out[on] = {key: float(np.median(v)) if v else float("nan") for key, v in spans[on].items()}
+        out[on]["first_p95"] = float(np.percentile(spans[on]["first"], 95))
+        out[on]["full_p95"] = float(np.percentile(spans[on]["full"], 95))
         out[on]["stages"] = {k: float(np.median([t.get(k, 0.0) for t in stages])) * 1e3 for k in STAGES}
         out[on]["previews"] = w.drapes.previews
         w.drapes.shutdown()

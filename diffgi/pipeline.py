@@ -36,6 +36,7 @@ from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.vae import DiffGIVAE
 from diffgi.paths import default_weights
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig, read_config
+from diffgi.runtime import Runtime, make_runtime
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -48,6 +49,7 @@ class _Pipeline:
     def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig) -> None:
         self.vae = vae.eval()
         self.generator = generator.eval()
+        self.runtime = Runtime("torch", self.generator, self.vae.decode)
         self.config = config
 
     # -- folders ---------------------------------------------------------------------------------------------
@@ -73,8 +75,12 @@ class _Pipeline:
         pass
 
     @classmethod
-    def from_pretrained(cls, folder: str | os.PathLike[str] | None = None):
+    def from_pretrained(cls, folder: str | os.PathLike[str] | None = None, runtime: str | None = None):
         """Load a pipeline folder (default: the weights shipped in ``resources/weights``).
+
+        ``runtime``: what runs the networks, ``onnx`` or ``torch`` (default ``$DIFFGI_RUNTIME``, else ``onnx``;
+        see :mod:`diffgi.runtime`). The drape pipeline runs its generator and decoder by ONNX Runtime where it
+        can, and falls back to torch (``pipe.runtime.reason`` says why).
 
         Raises:
             FileNotFoundError: a missing folder or part of it.
@@ -84,7 +90,17 @@ class _Pipeline:
         config = read_config(folder, cls.__name__)
         vae = DiffGIVAE.from_pretrained(folder / config.vae)
         generator = cls._generator_class().from_pretrained(folder / "generator")
-        return cls._assemble(folder, vae, generator, config)
+        pipe = cls._assemble(folder, vae, generator, config)
+        probe = pipe._probe_condition()
+        if probe is not None:
+            files = [folder / config.vae / "model.safetensors", folder / "generator" / "model.safetensors"]
+            h = config.resolution // 8
+            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime)
+        return pipe
+
+    def _probe_condition(self) -> dict[str, torch.Tensor] | None:
+        """A condition of batch 2 to check an exported generator on; ``None``: this pipeline runs on torch."""
+        return None
 
     @classmethod
     def _assemble(cls, folder: Path, vae, generator, config):
@@ -101,7 +117,7 @@ class _Pipeline:
                 mask: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
         c = self.config
         guidance = c.guidance if uncond is not None else 1.0
-        return flow.sample(self.generator, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
+        return flow.sample(self.runtime.velocity, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
                            guidance=guidance, mask=mask, reference=reference)
 
     @torch.no_grad()
@@ -120,7 +136,7 @@ class _Pipeline:
         c = self.config
         shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)
         scale = torch.tensor(c.latent_scale, dtype=z.dtype).view(1, -1, 1, 1)
-        return self.vae.decode(z * scale + shift)[0]
+        return self.runtime.decode(z * scale + shift)[0]
 
     def _positions(self, x: torch.Tensor) -> np.ndarray:
         c = self.config
@@ -285,6 +301,13 @@ class DrapePipeline(_Pipeline):
         from diffgi.models.unet import UNetTiny
 
         return UNetTiny
+
+    def _probe_condition(self) -> dict[str, torch.Tensor]:
+        from diffgi.models.conditioning import CONDITION_CHANNELS
+
+        r = self.config.resolution
+        g = torch.Generator().manual_seed(1)
+        return {"occupancy": torch.rand((2, CONDITION_CHANNELS[self.config.condition], r, r), generator=g) * 2 - 1}
 
     def condition(self, pattern, layout: Layout | None = None) -> tuple[torch.Tensor, np.ndarray, np.ndarray, Layout]:
         """The generator's condition for a pattern.

@@ -16,6 +16,10 @@ from helpers import FIXTURES, REPO  # noqa: E402, F401
 
 from diffgi.shapes import skirt_mesh  # noqa: E402
 
+# Pipelines loaded from folders run on torch in the tests, as the tiny pipelines built in memory do (a loaded one
+# would otherwise export every random-weight network to ONNX); tests/diffgi/test_runtime.py asks for ONNX itself.
+os.environ.setdefault("DIFFGI_RUNTIME", "torch")
+
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER")  # set in the processes of a parallel run (pytest -n N)
 if _WORKER:
     import torch

@@ -1,0 +1,206 @@
+"""The networks of a pipeline run by ONNX Runtime on the CPU, with torch kept for training and as the fallback.
+
+A pipeline's generator (``model(x, t, **cond) -> velocity``) and its VAE decoder (``z -> x``) are exported once
+to ONNX (``torch.onnx.export``) into a cache folder keyed by the weights' SHA-256 and the torch and ONNX Runtime
+versions, checked there against torch on a probe input (largest absolute difference at most :data:`TOLERANCE`),
+and later loads read the checked files. Anything that fails (ONNX Runtime not installed, an export error, a
+mismatch) leaves the pipeline on torch, with the reason in :attr:`Runtime.reason`.
+
+``$DIFFGI_RUNTIME`` chooses: ``onnx`` (the default), ``torch``. ``$DIFFGI_CACHE`` moves the cache folder
+(default ``~/.cache/diffgi``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from diffgi.atomic import atomic_path, write_text_atomic
+
+TOLERANCE = 1e-4  # largest absolute difference to torch on the probe input (the outputs are O(1))
+RUNTIMES = ("onnx", "torch")
+OPSET = 17
+
+
+def default_runtime() -> str:
+    """``$DIFFGI_RUNTIME`` (``onnx`` or ``torch``), ``onnx`` when unset.
+
+    Raises:
+        ValueError: another value.
+    """
+    got = os.environ.get("DIFFGI_RUNTIME", "onnx").strip().lower() or "onnx"
+    if got not in RUNTIMES:
+        raise ValueError(f"DIFFGI_RUNTIME={got!r}: choose {' or '.join(RUNTIMES)}")
+    return got
+
+
+def cache_dir() -> Path:
+    """Where exported networks are kept: ``$DIFFGI_CACHE/onnx`` (default ``~/.cache/diffgi/onnx``)."""
+    root = os.environ.get("DIFFGI_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "diffgi") / "onnx"
+
+
+def file_digest(paths: Sequence[Path]) -> str:
+    """The SHA-256 (hex) of the files' bytes in order, with the torch and ONNX Runtime versions."""
+    import onnxruntime
+
+    h = hashlib.sha256(f"torch {torch.__version__} ort {onnxruntime.__version__} opset {OPSET}".encode())
+    for p in paths:
+        with open(p, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()
+
+
+class OnnxModule:
+    """An exported network run by ONNX Runtime, called like the torch module it came from.
+
+    The session is made on the first call with as many intra-op threads as torch has then
+    (``torch.get_num_threads()``), so the stage's thread setting holds for both runtimes.
+
+    Args:
+        path: the ``.onnx`` file.
+        inputs: the graph's input names, in the order of the positional and then keyword arguments.
+    """
+
+    def __init__(self, path: Path, inputs: Sequence[str]) -> None:
+        self.path, self.inputs = Path(path), tuple(inputs)
+        self._session = None
+        self._threads = 0
+
+    def session(self):
+        """The ONNX Runtime session, remade when torch's thread count has changed since."""
+        import onnxruntime as ort
+
+        threads = torch.get_num_threads()
+        if self._session is None or threads != self._threads:
+            so = ort.SessionOptions()
+            so.intra_op_num_threads, so.inter_op_num_threads = threads, 1
+            so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            so.log_severity_level = 3
+            self._session = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
+            self._threads = threads
+        return self._session
+
+    def __call__(self, *args: torch.Tensor, **kwargs: torch.Tensor) -> torch.Tensor:
+        given = list(args) + [kwargs[k] for k in self.inputs[len(args):]]
+        if len(given) != len(self.inputs):
+            raise ValueError(f"{self.path.name} takes {', '.join(self.inputs)}; got {len(given)} inputs")
+        feed = {name: (t.float() if t.is_floating_point() else t).detach().contiguous().numpy()
+                for name, t in zip(self.inputs, given, strict=True)}
+        return torch.from_numpy(self.session().run(None, feed)[0])
+
+
+@dataclass(frozen=True)
+class Network:
+    """One network to export: its file name, the module, its graph input names and a probe input for each."""
+
+    name: str
+    module: torch.nn.Module
+    inputs: tuple[str, ...]
+    probe: tuple[torch.Tensor, ...]
+
+
+class _Decoder(torch.nn.Module):
+    """``vae.decode`` as a module (what is exported)."""
+
+    def __init__(self, vae) -> None:
+        super().__init__()
+        self.vae = vae
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.vae.decode(z)
+
+
+class _Generator(torch.nn.Module):
+    """``generator(x, t, **cond)`` with its conditions positional (what is exported)."""
+
+    def __init__(self, generator, keys: Sequence[str]) -> None:
+        super().__init__()
+        self.generator, self.keys = generator, tuple(keys)
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, *cond: torch.Tensor) -> torch.Tensor:
+        return self.generator(x, t, **dict(zip(self.keys, cond, strict=True)))
+
+
+def export_checked(net: Network, folder: Path) -> Path:
+    """Export ``net`` to ``folder/<name>.onnx`` unless a checked export is there; returns its path.
+
+    The export is checked against torch on ``net.probe`` before it is kept (``<name>.json`` records the largest
+    difference); the files appear complete or not at all.
+
+    Raises:
+        ValueError: the exported network differs from torch by more than :data:`TOLERANCE`.
+    """
+    path, record = folder / f"{net.name}.onnx", folder / f"{net.name}.json"
+    if path.is_file() and record.is_file():
+        return path
+    folder.mkdir(parents=True, exist_ok=True)
+    batch = {name: {0: "batch"} for name in (*net.inputs, "out")}
+    with atomic_path(path) as tmp, torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(net.module, net.probe, str(tmp), input_names=list(net.inputs), output_names=["out"],
+                          dynamic_axes=batch, opset_version=OPSET, dynamo=False)
+        want = net.module(*net.probe).numpy()
+        got = OnnxModule(tmp, net.inputs)(*net.probe).numpy()
+        diff = float(np.abs(want - got).max())
+        if not diff <= TOLERANCE:
+            raise ValueError(f"{net.name}: the ONNX export differs from torch by {diff:.2e} (> {TOLERANCE:g})")
+    write_text_atomic(record, json.dumps({"max_abs_diff": diff, "tolerance": TOLERANCE, "torch": torch.__version__}))
+    return path
+
+
+@dataclass
+class Runtime:
+    """What runs a pipeline's networks: ``name`` (``onnx`` or ``torch``), and why it is torch when ONNX was asked."""
+
+    name: str
+    velocity: Callable[..., torch.Tensor]
+    decode: Callable[[torch.Tensor], torch.Tensor]
+    reason: str = ""
+
+
+def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, torch.Tensor],
+                 latent_shape: tuple[int, int, int], want: str | None = None) -> Runtime:
+    """The runtime for a pipeline's networks (see the module docstring).
+
+    Args:
+        vae: the pipeline's :class:`~diffgi.models.vae.DiffGIVAE` (its ``decode`` is exported).
+        generator: the velocity network ``generator(x, t, **cond)``.
+        weights: the weight files that the export is keyed by (both networks').
+        probe_cond: a condition of batch 2 for the probe (e.g. ``{"occupancy": (2, C, R, R)}``).
+        latent_shape: ``(C, h, w)`` of a latent.
+        want: ``onnx`` or ``torch`` (default :func:`default_runtime`).
+    """
+    torch_rt = Runtime("torch", generator, vae.decode)
+    want = want or default_runtime()
+    if want not in RUNTIMES:
+        raise ValueError(f"runtime {want!r}: choose {' or '.join(RUNTIMES)}")
+    if want == "torch":
+        return torch_rt
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        torch_rt.reason = "onnxruntime is not installed"
+        return torch_rt
+    g = torch.Generator().manual_seed(0)
+    z = torch.randn((2, *latent_shape), generator=g)
+    keys = tuple(probe_cond)
+    nets = [Network("decoder", _Decoder(vae).eval(), ("z",), (z[:1],)),
+            Network("generator", _Generator(generator, keys).eval(), ("x", "t", *keys),
+                    (z, torch.tensor([0.25, 0.75]), *probe_cond.values()))]
+    try:
+        folder = cache_dir() / file_digest(weights)
+        dec, gen = (export_checked(n, folder) for n in nets)
+    except Exception as exc:  # noqa: BLE001 - any failure of the export leaves the pipeline on torch
+        torch_rt.reason = f"the ONNX export failed ({type(exc).__name__}: {str(exc)[:200]})"
+        return torch_rt
+    return Runtime("onnx", OnnxModule(gen, ("x", "t", *keys)), OnnxModule(dec, ("z",)))
