@@ -63,8 +63,8 @@ def file_digest(paths: Sequence[Path]) -> str:
 class OnnxModule:
     """An exported network run by ONNX Runtime, called like the torch module it came from.
 
-    The session is made on the first call with as many intra-op threads as torch has then
-    (``torch.get_num_threads()``), so the stage's thread setting holds for both runtimes.
+    It runs with as many intra-op threads as torch has at the call (``torch.get_num_threads()``), so a stage's
+    thread setting holds for both runtimes; a session is made on the first call at each thread count and kept.
 
     Args:
         path: the ``.onnx`` file.
@@ -73,22 +73,20 @@ class OnnxModule:
 
     def __init__(self, path: Path, inputs: Sequence[str]) -> None:
         self.path, self.inputs = Path(path), tuple(inputs)
-        self._session = None
-        self._threads = 0
+        self._sessions: dict[int, object] = {}
 
     def session(self):
-        """The ONNX Runtime session, remade when torch's thread count has changed since."""
+        """The ONNX Runtime session for torch's present thread count."""
         import onnxruntime as ort
 
         threads = torch.get_num_threads()
-        if self._session is None or threads != self._threads:
+        if threads not in self._sessions:
             so = ort.SessionOptions()
             so.intra_op_num_threads, so.inter_op_num_threads = threads, 1
             so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
             so.log_severity_level = 3
-            self._session = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
-            self._threads = threads
-        return self._session
+            self._sessions[threads] = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
+        return self._sessions[threads]
 
     def __call__(self, *args: torch.Tensor, **kwargs: torch.Tensor) -> torch.Tensor:
         given = list(args) + [kwargs[k] for k in self.inputs[len(args):]]

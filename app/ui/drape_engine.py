@@ -284,5 +284,15 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
 
 
 def worker_threads() -> int:
-    """torch threads for a drape process: every core but one, which the GUI keeps."""
+    """torch threads for a drape process: ``$DIFFGI_DRAPE_THREADS``, else every core but one, which the GUI keeps
+    (``benchmarks/bench_threads.py`` measures the stages at each count).
+
+    Raises:
+        ValueError: ``$DIFFGI_DRAPE_THREADS`` is not a whole number from 1 to 256.
+    """
+    given = os.environ.get("DIFFGI_DRAPE_THREADS", "").strip()
+    if given:
+        if not given.isdigit() or not 1 <= int(given) <= 256:
+            raise ValueError(f"DIFFGI_DRAPE_THREADS={given!r}: give a whole number of threads from 1 to 256")
+        return int(given)
     return max(1, (os.cpu_count() or 2) - 1)

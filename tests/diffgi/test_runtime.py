@@ -108,10 +108,13 @@ def test_the_session_follows_torch_threads(folder, cache):
     before = torch.get_num_threads()
     try:
         torch.set_num_threads(1)
-        first = dec.session()
-        assert dec.session() is first
+        one = dec.session()
+        assert dec.session() is one
         torch.set_num_threads(2)
-        assert dec.session() is not first
+        two = dec.session()
+        assert two is not one and two.get_session_options().intra_op_num_threads == 2
+        torch.set_num_threads(1)
+        assert dec.session() is one  # kept per thread count
     finally:
         torch.set_num_threads(before)
 

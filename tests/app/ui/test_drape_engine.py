@@ -8,7 +8,7 @@ import pytest
 import torch
 from helpers import tiny_drape_pipeline
 
-from app.ui.drape_engine import PREVIEW_ENSEMBLE, PREVIEW_RELAX, DrapeEngine, DrapeRequest, previews
+from app.ui.drape_engine import PREVIEW_ENSEMBLE, PREVIEW_RELAX, DrapeEngine, DrapeRequest, previews, worker_threads
 from diffgi.garment import templates
 from diffgi.pipeline import Edit, _with
 
@@ -73,3 +73,17 @@ def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):
     ran, result = engine.drape(DrapeRequest(1, tee, 2, collide=False, preview=True))
     assert not ran.preview and engine.last_result is result
     assert torch.equal(result.latent, one(tee, seed=2, collide=False).latent)
+
+
+def test_the_drape_threads_are_every_core_but_the_guis_unless_set(monkeypatch):
+    monkeypatch.delenv("DIFFGI_DRAPE_THREADS", raising=False)
+    monkeypatch.setattr("os.cpu_count", lambda: 8)
+    assert worker_threads() == 7
+    monkeypatch.setattr("os.cpu_count", lambda: 1)
+    assert worker_threads() == 1
+    monkeypatch.setenv("DIFFGI_DRAPE_THREADS", "2")
+    assert worker_threads() == 2
+    for bad in ("0", "two", "-1", "1000"):
+        monkeypatch.setenv("DIFFGI_DRAPE_THREADS", bad)
+        with pytest.raises(ValueError, match="DIFFGI_DRAPE_THREADS"):
+            worker_threads()
