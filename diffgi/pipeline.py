@@ -48,6 +48,7 @@ class _Pipeline:
 
     def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig) -> None:
         self.vae = vae.eval()
+        self.vae.ae.use_subpixel_upsampling()  # inference only: the same decode, fewer multiply-adds
         self.generator = generator.eval()
         self.runtime = Runtime("torch", self.generator, self.vae.decode)
         self.config = config

@@ -54,6 +54,27 @@ def test_encode_decode_and_their_gradients_match_diffusers(layout):
         assert torch.allclose(a.grad, b.grad, rtol=1e-5, atol=1e-7), name
 
 
+@pytest.mark.parametrize("layout", ["tiny", "small"])
+def test_subpixel_upsampling_decodes_the_same_and_follows_the_weights(layout):
+    theirs, mine = _pair(layout, seed=2)
+    z = torch.randn(2, 4, 16, 16)
+    with torch.no_grad():
+        want = theirs.decode(z).sample
+        mine.use_subpixel_upsampling()
+        got = mine.decode(z).sample
+        assert not torch.equal(got, want) and torch.allclose(got, want, atol=2e-5, rtol=0)
+        for p in mine.parameters():  # new weights (a training step): the phase kernels are remade
+            p.add_(0.01)
+        for p in theirs.parameters():
+            p.add_(0.01)
+        assert torch.allclose(mine.decode(z).sample, theirs.decode(z).sample, atol=2e-5, rtol=0)
+    out = mine.decode(z.requires_grad_()).sample  # with gradients: the plain upsampling, as diffusers
+    assert torch.equal(out.detach(), theirs.decode(z.detach()).sample)
+    mine.use_subpixel_upsampling(False)
+    with torch.no_grad():
+        assert torch.equal(mine.decode(z).sample, theirs.decode(z).sample)
+
+
 def test_the_shipped_vae_decodes_as_through_diffusers():
     folder = resources_dir() / "weights" / "vae"
     if not (folder / "model.safetensors").is_file():
