@@ -4,7 +4,8 @@ A pipeline's generator (``model(x, t, **cond) -> velocity``) and its VAE decoder
 to ONNX (``torch.onnx.export``) into a cache folder keyed by the weights' SHA-256 and the torch and ONNX Runtime
 versions, checked there against torch on a probe input (largest absolute difference at most :data:`TOLERANCE`),
 and later loads read the checked files. Anything that fails (ONNX Runtime not installed, an export error, a
-mismatch) leaves the pipeline on torch, with the reason in :attr:`Runtime.reason`.
+mismatch) leaves the pipeline on torch, with the reason in :attr:`Runtime.reason`. The key also covers the
+source of the networks' modules, so a changed ``forward`` is exported afresh.
 
 ``$DIFFGI_RUNTIME`` chooses: ``onnx`` (the default), ``torch``. ``$DIFFGI_CACHE`` moves the cache folder
 (default ``~/.cache/diffgi``).
@@ -15,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -46,6 +48,18 @@ def cache_dir() -> Path:
     """Where exported networks are kept: ``$DIFFGI_CACHE/onnx`` (default ``~/.cache/diffgi/onnx``)."""
     root = os.environ.get("DIFFGI_CACHE")
     return (Path(root) if root else Path.home() / ".cache" / "diffgi") / "onnx"
+
+
+def code_files(*modules: torch.nn.Module) -> list[Path]:
+    """The source files of every module class in the networks (and of this module), sorted: what their graphs
+    are traced from, so that a changed ``forward`` is exported afresh."""
+    files = {Path(__file__)}
+    for net in modules:
+        for m in net.modules():
+            source = getattr(sys.modules.get(type(m).__module__), "__file__", None)
+            if source and not type(m).__module__.startswith("torch."):
+                files.add(Path(source))
+    return sorted(files)
 
 
 def file_digest(paths: Sequence[Path]) -> str:
@@ -173,7 +187,7 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
     Args:
         vae: the pipeline's :class:`~diffgi.models.vae.DiffGIVAE` (its ``decode`` is exported).
         generator: the velocity network ``generator(x, t, **cond)``.
-        weights: the weight files that the export is keyed by (both networks').
+        weights: the weight files that the export is keyed by (both networks'), with the networks' source.
         probe_cond: a condition of batch 2 for the probe (e.g. ``{"occupancy": (2, C, R, R)}``).
         latent_shape: ``(C, h, w)`` of a latent.
         want: ``onnx`` or ``torch`` (default :func:`default_runtime`).
@@ -196,7 +210,7 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
             Network("generator", _Generator(generator, keys).eval(), ("x", "t", *keys),
                     (z, torch.tensor([0.25, 0.75]), *probe_cond.values()))]
     try:
-        folder = cache_dir() / file_digest(weights)
+        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator)])
         dec, gen = (export_checked(n, folder) for n in nets)
     except Exception as exc:  # noqa: BLE001 - any failure of the export leaves the pipeline on torch
         torch_rt.reason = f"the ONNX export failed ({type(exc).__name__}: {str(exc)[:200]})"

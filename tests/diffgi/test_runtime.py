@@ -75,6 +75,18 @@ def test_other_weights_get_their_own_export(folder, cache, tmp_path):
     assert len(list(cache.iterdir())) == 2
 
 
+def test_a_changed_network_source_is_exported_afresh(folder, cache, monkeypatch, tmp_path):
+    DrapePipeline.from_pretrained(folder, runtime="onnx")
+    edited = tmp_path / "unet.py"
+    edited.write_text("# an edited forward\n")
+    real = runtime.code_files
+    monkeypatch.setattr(runtime, "code_files", lambda *nets: [*real(*nets), edited])
+    assert DrapePipeline.from_pretrained(folder, runtime="onnx").runtime.name == "onnx"
+    assert len(list(cache.iterdir())) == 2
+    names = {p.name for p in real(DrapePipeline.from_pretrained(folder, runtime="torch").generator)}
+    assert {"unet.py", "conditioning.py", "runtime.py"} <= names
+
+
 def test_an_export_that_differs_from_torch_is_not_used(folder, cache, monkeypatch):
     real = runtime.OnnxModule.__call__
     monkeypatch.setattr(runtime.OnnxModule, "__call__", lambda self, *a, **k: real(self, *a, **k) + 1e-3)
