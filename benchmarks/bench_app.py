@@ -1,12 +1,14 @@
 """DiffGI Studio under a burst of edits: event-loop stalls, drapes run per edit, drape latency in the app.
 
     xvfb-run -a python benchmarks/bench_app.py [--edits 200] [--weights DIR] [--only {burst,progressive}]
-        [--progressive-edits 8] [--json]
+        [--progressive-edits 8] [--json] [--busy]
 
 With ``--json`` the last line printed is one JSON object: ``first_drape_ms_p50``, ``first_drape_ms_p95``,
 ``full_drape_ms_p50``, ``full_drape_ms_p95`` (progressive, preview on), ``stall_ms_max`` (the burst, as the app
-runs), ``device``, ``cpu``, ``threads`` (the drape's torch threads), ``cores`` and ``load1`` (the 1-minute load
-average at the start); a part not run gives ``null``.
+runs), ``device``, ``cpu``, ``threads`` (the drape process's torch threads), ``network_threads`` (its networks'),
+``cores`` and ``load1`` (the 1-minute load
+average at the start) and ``busy_core`` (``--busy``: a busy loop spun one core throughout); a part not run gives
+``null``.
 
 Opens the window on the tee (the shipped weights unless ``--weights``), waits
 for its first drape, then makes one edit (a shoulder point moves 0.1 mm) per
@@ -53,13 +55,21 @@ def main() -> None:
     parser.add_argument("--only", choices=("burst", "progressive"), help="run one of the two parts")
     parser.add_argument("--progressive-edits", type=int, default=8)
     parser.add_argument("--json", action="store_true", help="end with one JSON line of the figures")
+    parser.add_argument("--busy", action="store_true",
+                        help="measure beside a CPU job: a busy loop at normal priority spins one core throughout")
     args = parser.parse_args()
     load1 = os.getloadavg()[0]
+    if args.busy:
+        import atexit
+        import subprocess
+
+        spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        atexit.register(spin.kill)
     os.environ.setdefault("DIFFGI_STUDIO_HOME", "/tmp/diffgi-studio-bench")
     os.environ["DIFFGI_STUDIO_NO_PROMPTS"] = "1"
     from PySide6.QtWidgets import QApplication
 
-    from app.ui.drape_engine import worker_threads
+    from app.ui.drape_engine import network_threads, worker_threads
     from app.ui.main_window import StudioWindow
     from diffgi.pipeline import DrapePipeline
 
@@ -82,6 +92,7 @@ def main() -> None:
         factory = functools.partial(DrapePipeline.from_pretrained, weights) if isolate else (lambda: pipe)
         results[mode] = burst(qapp, StudioWindow(factory, isolate=isolate, native_view=native_view), args.edits)
     torch.set_num_threads(worker_threads())
+    pipe.network_threads = network_threads()  # as in the drape process
     t0 = time.perf_counter()
     pipe(results["drape process"]["pattern"], seed=0)
     direct = (time.perf_counter() - t0) * 1e3  # the plan of this pattern is cached now: like an unchanged re-drape
@@ -106,7 +117,7 @@ def main() -> None:
 
 def summary(steps: dict[bool, dict] | None, app_run: dict | None, load1: float) -> dict:
     """The figures of a run as one JSON-ready dict (``None`` for a part not run)."""
-    from app.ui.drape_engine import worker_threads
+    from app.ui.drape_engine import network_threads, worker_threads
 
     on = steps[True] if steps is not None else {}
 
@@ -117,8 +128,8 @@ def summary(steps: dict[bool, dict] | None, app_run: dict | None, load1: float) 
             "full_drape_ms_p50": ms("full"), "full_drape_ms_p95": ms("full_p95"),
             "preview_own_ms_p50": ms("preview"), "full_own_ms_p50": ms("own"),
             "stall_ms_max": round(float(app_run["stall"]), 1) if app_run is not None else None,
-            "device": "cpu", "cpu": _cpu_name(), "threads": worker_threads(), "cores": os.cpu_count(),
-            "load1": round(load1, 2)}
+            "device": "cpu", "cpu": _cpu_name(), "threads": worker_threads(), "network_threads": network_threads(),
+            "cores": os.cpu_count(), "load1": round(load1, 2), "busy_core": "--busy" in sys.argv}
 
 
 def _cpu_name() -> str:

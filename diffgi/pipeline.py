@@ -36,7 +36,7 @@ from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
 from diffgi.models.vae import DiffGIVAE
 from diffgi.paths import default_weights
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig, read_config
-from diffgi.runtime import Runtime, make_runtime
+from diffgi.runtime import Runtime, make_runtime, torch_threads
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -45,6 +45,10 @@ class _Pipeline:
     """Shared: the folder format, the sampler call and the decoding of a latent."""
 
     default_folder: str
+    # intra-op threads of the networks (sampling and decoding); None: torch's setting, as every other stage.
+    # Convolutions gain from every core where the small-op stages (DMS, the finish) stall one another
+    # (benchmarks/bench_threads.py), so a drape process runs those on one thread and the networks on all.
+    network_threads: int | None = None
 
     def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig) -> None:
         self.vae = vae.eval()
@@ -118,8 +122,9 @@ class _Pipeline:
                 mask: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
         c = self.config
         guidance = c.guidance if uncond is not None else 1.0
-        return flow.sample(self.runtime.velocity, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
-                           guidance=guidance, mask=mask, reference=reference)
+        with torch_threads(self.network_threads):
+            return flow.sample(self.runtime.velocity, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
+                               guidance=guidance, mask=mask, reference=reference)
 
     @torch.no_grad()
     def encode(self, gi: GeometryImage) -> torch.Tensor:
@@ -137,7 +142,8 @@ class _Pipeline:
         c = self.config
         shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)
         scale = torch.tensor(c.latent_scale, dtype=z.dtype).view(1, -1, 1, 1)
-        return self.runtime.decode(z * scale + shift)[0]
+        with torch_threads(self.network_threads):
+            return self.runtime.decode(z * scale + shift)[0]
 
     def _positions(self, x: torch.Tensor) -> np.ndarray:
         c = self.config

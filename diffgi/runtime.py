@@ -18,7 +18,8 @@ import json
 import os
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,21 @@ from diffgi.atomic import atomic_path, write_text_atomic
 TOLERANCE = 1e-4  # largest absolute difference to torch on the probe input (the outputs are O(1))
 RUNTIMES = ("onnx", "torch")
 OPSET = 17
+
+
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """torch's (and so ONNX Runtime's, :class:`OnnxModule`) intra-op threads set to ``n`` inside the block and
+    restored after it; ``None`` leaves them."""
+    if n is None or n == torch.get_num_threads():
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(n)))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def default_runtime() -> str:
@@ -99,6 +115,8 @@ class OnnxModule:
             so.intra_op_num_threads, so.inter_op_num_threads = threads, 1
             so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
             so.log_severity_level = 3
+            # no busy-waiting between runs: the stages after the network (and the GUI) get the cores at once
+            so.add_session_config_entry("session.intra_op.allow_spinning", "0")
             self._sessions[threads] = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
         return self._sessions[threads]
 

@@ -272,6 +272,8 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
             except Exception as exc:  # noqa: BLE001 (reported; the next message tries again)
                 send(conn, ("load_failed", message(exc)) if kind == "load" else ("failed", msg[1], message(exc)))
                 continue
+            if made and hasattr(pipeline, "network_threads"):
+                pipeline.network_threads = network_threads()
             if made or kind == "load":  # a load is always answered; a drape says so only when it loaded
                 send(conn, ("loaded", describe(pipeline), made))
         if kind == "drape":
@@ -284,8 +286,17 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
 
 
 def worker_threads() -> int:
-    """torch threads for a drape process: ``$DIFFGI_DRAPE_THREADS``, else every core but one, which the GUI keeps
-    (``benchmarks/bench_threads.py`` measures the stages at each count).
+    """torch threads of a drape process for everything but the networks: one (``bench_threads``: the relax and
+    the push-out gain nothing from a second thread on a quiet machine and take 2.3x as long with one beside a
+    busy core, where small ops stall one another)."""
+    return 1
+
+
+def network_threads() -> int:
+    """Threads of a drape process's networks (sampling and decoding): ``$DIFFGI_DRAPE_THREADS``, else every core.
+
+    The drape process is in the idle scheduling class, so the GUI still preempts it the moment it wakes up
+    (measured by ``bench_app``: edit -> first drape shown 2161 -> 1482 ms with 2 threads rather than 1 on two cores).
 
     Raises:
         ValueError: ``$DIFFGI_DRAPE_THREADS`` is not a whole number from 1 to 256.
@@ -295,4 +306,4 @@ def worker_threads() -> int:
         if not given.isdigit() or not 1 <= int(given) <= 256:
             raise ValueError(f"DIFFGI_DRAPE_THREADS={given!r}: give a whole number of threads from 1 to 256")
         return int(given)
-    return max(1, (os.cpu_count() or 2) - 1)
+    return max(1, os.cpu_count() or 1)

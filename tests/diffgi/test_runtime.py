@@ -24,10 +24,26 @@ def folder(tmp_path_factory):
     return root
 
 
+@pytest.fixture(scope="module")
+def cache_root(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
 @pytest.fixture
-def cache(tmp_path, monkeypatch):
+def cache(cache_root, monkeypatch):
+    """The module's export cache: the tiny networks are exported once for all the tests that may share them."""
+    monkeypatch.setenv("DIFFGI_CACHE", str(cache_root))
+    return cache_root / "onnx"
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("DIFFGI_CACHE", str(tmp_path / "cache"))
     return tmp_path / "cache" / "onnx"
+
+
+def _exports(cache) -> set[str]:
+    return {p.name for p in cache.iterdir()} if cache.exists() else set()
 
 
 @pytest.fixture(scope="module")
@@ -50,9 +66,9 @@ def test_the_onnx_networks_match_torch_and_so_does_the_drape(folder, cache, skir
     assert np.array_equal(a.mesh.faces_f3, b.mesh.faces_f3)
     assert (a.latent - b.latent).abs().max() <= runtime.TOLERANCE
     assert np.abs(a.gi.position - b.gi.position).max() <= 10 * runtime.TOLERANCE
-    (digest,) = [p.name for p in cache.iterdir()]
-    assert sorted(p.name for p in (cache / digest).iterdir()) == [
-        "decoder.json", "decoder.onnx", "generator.json", "generator.onnx"]
+    for digest in _exports(cache):
+        assert sorted(p.name for p in (cache / digest).iterdir()) == [
+            "decoder.json", "decoder.onnx", "generator.json", "generator.onnx"]
 
 
 def test_the_export_is_made_once_and_read_after(folder, cache, monkeypatch):
@@ -71,23 +87,26 @@ def test_other_weights_get_their_own_export(folder, cache, tmp_path):
         next(iter(changed.generator.parameters())).add_(0.01)
     changed.save_pretrained(tmp_path / "other")
     assert DrapePipeline.from_pretrained(folder, runtime="onnx").runtime.name == "onnx"
+    before = _exports(cache)
     assert DrapePipeline.from_pretrained(tmp_path / "other", runtime="onnx").runtime.name == "onnx"
-    assert len(list(cache.iterdir())) == 2
+    assert len(_exports(cache) - before) == 1
 
 
 def test_a_changed_network_source_is_exported_afresh(folder, cache, monkeypatch, tmp_path):
     DrapePipeline.from_pretrained(folder, runtime="onnx")
+    before = _exports(cache)
     edited = tmp_path / "unet.py"
     edited.write_text("# an edited forward\n")
     real = runtime.code_files
     monkeypatch.setattr(runtime, "code_files", lambda *nets: [*real(*nets), edited])
     assert DrapePipeline.from_pretrained(folder, runtime="onnx").runtime.name == "onnx"
-    assert len(list(cache.iterdir())) == 2
+    assert len(_exports(cache) - before) == 1
     names = {p.name for p in real(DrapePipeline.from_pretrained(folder, runtime="torch").generator)}
     assert {"unet.py", "conditioning.py", "runtime.py"} <= names
 
 
-def test_an_export_that_differs_from_torch_is_not_used(folder, cache, monkeypatch):
+def test_an_export_that_differs_from_torch_is_not_used(folder, fresh_cache, monkeypatch):
+    cache = fresh_cache
     real = runtime.OnnxModule.__call__
     monkeypatch.setattr(runtime.OnnxModule, "__call__", lambda self, *a, **k: real(self, *a, **k) + 1e-3)
     pipe = DrapePipeline.from_pretrained(folder, runtime="onnx")
@@ -102,9 +121,9 @@ def test_without_onnxruntime_the_pipeline_runs_on_torch(folder, cache, monkeypat
     assert len(pipe(skirt, seed=0, collide=False).mesh.faces_f3) > 0
 
 
-def test_the_runtime_is_chosen_by_the_environment(folder, cache, monkeypatch):
+def test_the_runtime_is_chosen_by_the_environment(folder, fresh_cache, monkeypatch):
     monkeypatch.setenv("DIFFGI_RUNTIME", "torch")
-    assert DrapePipeline.from_pretrained(folder).runtime.name == "torch" and not cache.exists()
+    assert DrapePipeline.from_pretrained(folder).runtime.name == "torch" and not fresh_cache.exists()
     monkeypatch.setenv("DIFFGI_RUNTIME", "ONNX")
     assert DrapePipeline.from_pretrained(folder).runtime.name == "onnx"
     monkeypatch.setenv("DIFFGI_RUNTIME", "tensorrt")
@@ -132,7 +151,8 @@ def test_the_session_follows_torch_threads(folder, cache):
 
 
 @pytest.mark.skipif(not (REPO / "resources" / "weights" / "drape" / "pipeline.json").is_file(), reason="no weights")
-def test_the_shipped_networks_match_torch(cache):
+def test_the_shipped_networks_match_torch(fresh_cache):
+    cache = fresh_cache
     po = DrapePipeline.from_pretrained(runtime="onnx")
     assert po.runtime.name == "onnx", po.runtime.reason
     record = next(cache.rglob("generator.json")).read_text()

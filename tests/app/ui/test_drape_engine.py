@@ -8,7 +8,15 @@ import pytest
 import torch
 from helpers import tiny_drape_pipeline
 
-from app.ui.drape_engine import PREVIEW_ENSEMBLE, PREVIEW_RELAX, DrapeEngine, DrapeRequest, previews, worker_threads
+from app.ui.drape_engine import (
+    PREVIEW_ENSEMBLE,
+    PREVIEW_RELAX,
+    DrapeEngine,
+    DrapeRequest,
+    network_threads,
+    previews,
+    worker_threads,
+)
 from diffgi.garment import templates
 from diffgi.pipeline import Edit, _with
 
@@ -75,15 +83,35 @@ def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):
     assert torch.equal(result.latent, one(tee, seed=2, collide=False).latent)
 
 
-def test_the_drape_threads_are_every_core_but_the_guis_unless_set(monkeypatch):
+def test_the_networks_run_on_every_core_and_the_rest_on_one_unless_set(monkeypatch):
     monkeypatch.delenv("DIFFGI_DRAPE_THREADS", raising=False)
     monkeypatch.setattr("os.cpu_count", lambda: 8)
-    assert worker_threads() == 7
-    monkeypatch.setattr("os.cpu_count", lambda: 1)
-    assert worker_threads() == 1
+    assert network_threads() == 8 and worker_threads() == 1
+    monkeypatch.setattr("os.cpu_count", lambda: None)
+    assert network_threads() == 1
     monkeypatch.setenv("DIFFGI_DRAPE_THREADS", "2")
-    assert worker_threads() == 2
+    assert network_threads() == 2
     for bad in ("0", "two", "-1", "1000"):
         monkeypatch.setenv("DIFFGI_DRAPE_THREADS", bad)
         with pytest.raises(ValueError, match="DIFFGI_DRAPE_THREADS"):
-            worker_threads()
+            network_threads()
+
+
+def test_the_pipeline_runs_its_networks_on_their_threads(monkeypatch):
+    pipe = tiny_drape_pipeline()
+    seen = []
+    real = pipe.runtime.velocity
+
+    def velocity(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return real(*args, **kwargs)
+
+    pipe.runtime.velocity = velocity
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        pipe.network_threads = 2
+        pipe(templates.make("skirt"), seed=0, collide=False, relax=0)
+        assert seen and set(seen) == {2} and torch.get_num_threads() == 1  # restored for the stages after
+    finally:
+        torch.set_num_threads(before)
