@@ -180,23 +180,27 @@ def write_obj(path: str | os.PathLike[str], mesh: UVMesh, precision: int = 6, co
     """
     mesh.validate(str(path))
     fmt = f"%.{precision}f"
-    lines = ["# written by diffgi"] + [f"# {line}" for line in comment.splitlines()]
-    lines += ["v " + " ".join(fmt % c for c in row) for row in mesh.verts_v3]
+    parts = ["\n".join(["# written by diffgi"] + [f"# {line}" for line in comment.splitlines()]) + "\n"]
+    # each block formatted by one C-level % over the whole array (a line per row, as a loop would write it)
+    parts.append(_rows(f"v {fmt} {fmt} {fmt}\n", mesh.verts_v3))
     if mesh.has_uvs:
-        lines += ["vt " + " ".join(fmt % c for c in row) for row in mesh.uvs_t2]
+        parts.append(_rows(f"vt {fmt} {fmt}\n", mesh.uvs_t2))
     f = mesh.faces_f3 + 1
     fu = mesh.face_uvs_f3 + 1 if mesh.has_uvs else None
     for g, name in enumerate(mesh.group_names):
         idx = np.flatnonzero(mesh.face_groups_f == g)
         if len(idx) == 0:
             continue
-        lines.append(f"g {name}")
+        parts.append(f"g {name}\n")
         if fu is None:
-            lines += [f"f {a} {b} {c}" for a, b, c in f[idx]]
+            parts.append(_rows("f %d %d %d\n", f[idx]))
         else:
-            lines += [
-                f"f {a}/{ta} {b}/{tb} {c}/{tc}"
-                for (a, b, c), (ta, tb, tc) in zip(f[idx], fu[idx], strict=True)
-            ]
+            parts.append(_rows("f %d/%d %d/%d %d/%d\n", np.stack([f[idx], fu[idx]], axis=2)))
+    text = "".join(parts)
     with atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
+
+
+def _rows(line: str, rows: np.ndarray) -> str:
+    """``line`` (a %-format of one row's values) for every row of ``rows``."""
+    return (line * len(rows)) % tuple(np.asarray(rows).ravel().tolist()) if len(rows) else ""

@@ -87,3 +87,39 @@ def test_stitch_lines(tmp_path):
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nl 1 9\n")
     with pytest.raises(ValueError, match="'l' line"):
         read_obj(path)
+
+
+def _line_by_line(mesh, precision: int = 6, comment: str = "") -> str:
+    """The OBJ text written a line at a time, as the writer did before it formatted whole blocks."""
+    fmt = f"%.{precision}f"
+    lines = ["# written by diffgi"] + [f"# {line}" for line in comment.splitlines()]
+    lines += ["v " + " ".join(fmt % c for c in row) for row in mesh.verts_v3]
+    if mesh.has_uvs:
+        lines += ["vt " + " ".join(fmt % c for c in row) for row in mesh.uvs_t2]
+    f = mesh.faces_f3 + 1
+    fu = mesh.face_uvs_f3 + 1 if mesh.has_uvs else None
+    for g, name in enumerate(mesh.group_names):
+        idx = np.flatnonzero(mesh.face_groups_f == g)
+        if len(idx):
+            lines.append(f"g {name}")
+            if fu is None:
+                lines += [f"f {a} {b} {c}" for a, b, c in f[idx]]
+            else:
+                lines += [f"f {a}/{ta} {b}/{tb} {c}/{tc}" for (a, b, c), (ta, tb, tc) in zip(f[idx], fu[idx], strict=True)]
+    return "\n".join(lines) + "\n"
+
+
+def test_the_block_writer_writes_what_a_line_by_line_writer_would(skirt, tmp_path):
+    import dataclasses
+
+    rng = np.random.default_rng(0)
+    moved = dataclasses.replace(skirt, verts_v3=skirt.verts_v3 + rng.normal(0, 1e3, skirt.verts_v3.shape))
+    cases = [
+        (moved, 6),
+        (dataclasses.replace(moved, group_names=[*moved.group_names, "unused"]), 3),  # a group with no faces
+        (dataclasses.replace(moved, verts_v3=moved.verts_v3.astype(np.float32)), 6),
+        (dataclasses.replace(moved, uvs_t2=None, face_uvs_f3=None), 6),  # no UVs: f v v v
+    ]
+    for mesh, precision in cases:
+        write_obj(tmp_path / "a.obj", mesh, precision=precision, comment="two\nlines")
+        assert (tmp_path / "a.obj").read_text() == _line_by_line(mesh, precision, "two\nlines")
