@@ -105,7 +105,8 @@ def _line_by_line(mesh, precision: int = 6, comment: str = "") -> str:
             if fu is None:
                 lines += [f"f {a} {b} {c}" for a, b, c in f[idx]]
             else:
-                lines += [f"f {a}/{ta} {b}/{tb} {c}/{tc}" for (a, b, c), (ta, tb, tc) in zip(f[idx], fu[idx], strict=True)]
+                pairs = zip(f[idx], fu[idx], strict=True)
+                lines += [f"f {a}/{ta} {b}/{tb} {c}/{tc}" for (a, b, c), (ta, tb, tc) in pairs]
     return "\n".join(lines) + "\n"
 
 
