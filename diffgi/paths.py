@@ -37,3 +37,10 @@ def example_pattern(family: str = "tee") -> Path:
 def default_weights() -> Path:
     """The folder of the shipped weights (``resources/weights``)."""
     return resources_dir() / "weights"
+
+
+def cache_root() -> Path:
+    """Where what is expensive to remake and cheap to keep is cached (exported networks, deformed bodies):
+    ``$DIFFGI_CACHE``, else ``~/.cache/diffgi``. Not created here."""
+    root = os.environ.get("DIFFGI_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "diffgi"

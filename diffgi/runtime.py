@@ -62,8 +62,9 @@ def default_runtime() -> str:
 
 def cache_dir() -> Path:
     """Where exported networks are kept: ``$DIFFGI_CACHE/onnx`` (default ``~/.cache/diffgi/onnx``)."""
-    root = os.environ.get("DIFFGI_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "diffgi") / "onnx"
+    from diffgi.paths import cache_root
+
+    return cache_root() / "onnx"
 
 
 def code_files(*modules: torch.nn.Module) -> list[Path]:

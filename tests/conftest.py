@@ -5,7 +5,9 @@ from __future__ import annotations
 import atexit
 import gc
 import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -19,6 +21,11 @@ from diffgi.shapes import skirt_mesh  # noqa: E402
 # Pipelines loaded from folders run on torch in the tests, as the tiny pipelines built in memory do (a loaded one
 # would otherwise export every random-weight network to ONNX); tests/diffgi/test_runtime.py asks for ONNX itself.
 os.environ.setdefault("DIFFGI_RUNTIME", "torch")
+# Exported networks and deformed bodies are cached in a folder of this run, not the user's: made by the first process
+# (the controller of a parallel run, whose environment its workers inherit) and removed when it ends.
+_OWN_CACHE = "DIFFGI_CACHE" not in os.environ
+if _OWN_CACHE:
+    os.environ["DIFFGI_CACHE"] = tempfile.mkdtemp(prefix="diffgi-tests-cache-")
 
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER")  # set in the processes of a parallel run (pytest -n N)
 if _WORKER:
@@ -126,4 +133,6 @@ def pytest_unconfigure(config):
         if hasattr(sys, name):
             setattr(sys, name, None)
     gc.collect()
+    if _OWN_CACHE and not _WORKER:  # the run's cache folder (a worker's is its controller's, removed there)
+        shutil.rmtree(os.environ["DIFFGI_CACHE"], ignore_errors=True)
     _SESSION_DONE.append(True)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -183,8 +184,9 @@ def drafted_on(kind: str) -> Body | None:
 
 
 def deformed_body(body: Body = Body()) -> SegmentedBody:
-    """The average body deformed to ``body``'s measurements (see the module docstring); 2-3 s, kept for the
-    last 8 bodies asked for.
+    """The average body deformed to ``body``'s measurements (see the module docstring); 2-3 s the first time,
+    then read from the cache folder (:func:`diffgi.paths.cache_root`, ``body/``) in milliseconds, and kept in the
+    process for the last 8 bodies asked for.
 
     Raises:
         ValueError: measurements out of order (inseam above the hip, ...) or out of range.
@@ -193,8 +195,60 @@ def deformed_body(body: Body = Body()) -> SegmentedBody:
     return _deformed(body)
 
 
+BODY_CACHE_VERSION = 1  # bump when a change outside the hashed files changes the deformation
+
+
+def _cache_path(body: Body) -> Path:
+    """The cache file of ``body``'s deformed mesh: keyed by the measurements, the source body's bytes, the
+    deformation's own source files and the numerical libraries' versions."""
+    import hashlib
+    import sys
+
+    import scipy
+
+    from diffgi.paths import cache_root
+
+    h = hashlib.sha256(f"v{BODY_CACHE_VERSION} {body!r} numpy {np.__version__} scipy {scipy.__version__}".encode())
+    here = Path(__file__).resolve().parent
+    for f in (resources_dir() / "body" / "mean_all.npz", here / "scan.py", here / "landmarks.py",
+              here / "sections.py", Path(sys.modules[Body.__module__].__file__)):
+        h.update(f.read_bytes())
+    return cache_root() / "body" / f"{h.hexdigest()[:32]}.npz"
+
+
+def _from_cache(body: Body) -> SegmentedBody | None:
+    """The deformed body kept on disk by an earlier process, if any (an unreadable file is ignored)."""
+    try:
+        with np.load(_cache_path(body), allow_pickle=False) as d:
+            return SegmentedBody(d["verts"].astype(np.float64), d["faces"].astype(np.int64), d["part"].copy())
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _to_cache(body: Body, made: SegmentedBody) -> None:
+    """Keep ``made`` on disk for the next process; a cache that cannot be written is skipped."""
+    from diffgi.atomic import atomic_path
+
+    try:
+        path = _cache_path(body)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, verts=made.verts_v3, faces=made.faces_f3, part=made.part_v)
+    except OSError:
+        pass
+
+
 @functools.lru_cache(maxsize=8)
 def _deformed(body: Body) -> SegmentedBody:
+    kept = _from_cache(body)
+    if kept is not None:
+        return kept
+    made = _deform_to(body)
+    _to_cache(body, made)
+    return made
+
+
+def _deform_to(body: Body) -> SegmentedBody:
     src_body, src, weight = _source()
     m = src.measurements()
     f = _Factors(_targets(src, body), {k: getattr(body, k) / m[k] for k in ("hip", "waist", "bust")},

@@ -90,3 +90,42 @@ def test_a_body_without_arms_is_refused_with_a_message():
     armless = SegmentedBody(b.verts_v3, b.faces_f3, np.where(np.isin(b.part_v, (1, 2)), 0, b.part_v))
     with pytest.raises(ValueError, match="does not join its torso"):
         armless.landmarks()
+
+
+def test_a_deformed_body_is_read_back_from_the_disk_cache(tmp_path, monkeypatch):
+    from diffgi.garment.body import scan
+
+    monkeypatch.setenv("DIFFGI_CACHE", str(tmp_path))
+    body = Body(hip=101.0, arm_angle=40.0)
+    scan._deformed.cache_clear()
+    made = deformed_body(body)
+    (kept,) = (tmp_path / "body").glob("*.npz")
+    scan._deformed.cache_clear()
+
+    def no_deforming(_):
+        raise AssertionError("deformed again")
+
+    monkeypatch.setattr(scan, "_deform_to", no_deforming)
+    again = deformed_body(body)
+    assert np.array_equal(again.verts_v3, made.verts_v3) and np.array_equal(again.faces_f3, made.faces_f3)
+    assert np.array_equal(again.part_v, made.part_v)
+    monkeypatch.undo()
+    monkeypatch.setenv("DIFFGI_CACHE", str(tmp_path))
+    scan._deformed.cache_clear()
+    deformed_body(Body(hip=103.0, arm_angle=40.0))  # other measurements, another file
+    assert len(list((tmp_path / "body").glob("*.npz"))) == 2
+    kept.write_bytes(b"not an npz")  # a broken file is made again, not read
+    scan._deformed.cache_clear()
+    assert np.array_equal(deformed_body(body).verts_v3, made.verts_v3)
+    scan._deformed.cache_clear()
+
+
+def test_a_cache_that_cannot_be_written_is_skipped(tmp_path, monkeypatch):
+    from diffgi.garment.body import scan
+
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the cache folder would be")
+    monkeypatch.setenv("DIFFGI_CACHE", str(blocker))
+    scan._deformed.cache_clear()
+    assert len(deformed_body(Body(hip=99.0)).verts_v3) > 1000
+    scan._deformed.cache_clear()
