@@ -44,6 +44,7 @@ LONGEST_FIRST = (
     "diffgi/garment/test_drape.py",  # 98 s
     "app/test_main_cli.py",  # 96 s
     "test_packaging.py",  # 67 s
+    "diffgi/test_runtime.py",  # about 70 s: ONNX exports of the tiny networks and of the shipped ones
     "training/test_drape_eval.py",  # 60 s
     "diffgi/test_pipeline.py",  # 58 s
     "training/test_train_vae.py",  # 53 s
