@@ -6,7 +6,8 @@ Times one training step of the ``small`` layout (forward + backward + AdamW,
 batch 4 of real 256^2 geometry images) with and without L_normal (DMS and
 the 4-view renderer at 128^2; reference: the step without it) and reports the
 peak resident memory, then decodes a 32x32x4 latent to 256^2 with each layout
-(reference: the ``sd15`` decode, same run). Target: ``small`` decode <= 150 ms.
+(reference: the ``sd15`` decode, same run), and ``small`` again with the sub-pixel upsampling the
+pipelines decode with. Target: ``small`` decode <= 150 ms.
 """
 
 from __future__ import annotations
@@ -73,6 +74,14 @@ def main() -> None:
         ratio = f" = {ms / ref:.3f}x sd15" if ref else ""
         target = " (target <= 150 ms: " + ("met)" if ms <= 150 else "missed)") if layout == "small" else ""
         print(f"  {layout:6s} {ms:8.1f} ms{ratio}{target}")
+    small = DiffGIVAE("small").eval()
+    with torch.no_grad():
+        want = small.decode(z)
+        small.ae.use_subpixel_upsampling()
+        fast = median_ms(lambda: small.decode(z), args.repeats)
+        diff = float((small.decode(z) - want).abs().max())
+    print(f"  small with sub-pixel upsampling (as the pipelines decode) {fast:8.1f} ms = "
+          f"{fast / results['small']:.2f}x small; largest difference {diff:.1e}")
 
 
 if __name__ == "__main__":
