@@ -293,10 +293,12 @@ def worker_threads() -> int:
 
 
 def network_threads() -> int:
-    """Threads of a drape process's networks (sampling and decoding): ``$DIFFGI_DRAPE_THREADS``, else every core.
+    """Threads of a drape process's networks (sampling and decoding): ``$DIFFGI_DRAPE_THREADS``, else every core
+    but one, which the GUI keeps.
 
-    The drape process is in the idle scheduling class, so the GUI still preempts it the moment it wakes up
-    (measured by ``bench_app``: edit -> first drape shown 2161 -> 1482 ms with 2 threads rather than 1 on two cores).
+    On two cores ``DIFFGI_DRAPE_THREADS=2`` drapes sooner (``bench_app``: edit -> first drape shown 1614 ms against
+    2161 ms in one session's runs); the default keeps a core for the GUI until the event-loop stall test has passed
+    in CI with it.
 
     Raises:
         ValueError: ``$DIFFGI_DRAPE_THREADS`` is not a whole number from 1 to 256.
@@ -306,4 +308,4 @@ def network_threads() -> int:
         if not given.isdigit() or not 1 <= int(given) <= 256:
             raise ValueError(f"DIFFGI_DRAPE_THREADS={given!r}: give a whole number of threads from 1 to 256")
         return int(given)
-    return max(1, os.cpu_count() or 1)
+    return max(1, (os.cpu_count() or 2) - 1)

@@ -83,11 +83,11 @@ def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):
     assert torch.equal(result.latent, one(tee, seed=2, collide=False).latent)
 
 
-def test_the_networks_run_on_every_core_and_the_rest_on_one_unless_set(monkeypatch):
+def test_the_networks_run_on_every_core_but_the_guis_and_the_rest_on_one_unless_set(monkeypatch):
     monkeypatch.delenv("DIFFGI_DRAPE_THREADS", raising=False)
     monkeypatch.setattr("os.cpu_count", lambda: 8)
-    assert network_threads() == 8 and worker_threads() == 1
-    monkeypatch.setattr("os.cpu_count", lambda: None)
+    assert network_threads() == 7 and worker_threads() == 1
+    monkeypatch.setattr("os.cpu_count", lambda: 1)
     assert network_threads() == 1
     monkeypatch.setenv("DIFFGI_DRAPE_THREADS", "2")
     assert network_threads() == 2
