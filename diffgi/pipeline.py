@@ -1,293 +1,38 @@
 """Generation pipelines: condition -> latent -> VAE decode -> GeometryImage -> DMS -> welded mesh.
 
-- :class:`DrapePipeline`: a drawn sewing pattern -> its draped garment (UNet-Tiny
+- :class:`DrapePipeline` (here): a drawn sewing pattern -> its draped garment (UNet-Tiny
   on the pattern's exact TSDF, and its panels' placement on the body). The decoded TSDF is replaced by the pattern's own
   (switchable), so the garment's edges are exactly the drawn edges; sewn edges
   are welded, the pixel-scale roughness smoothed away (:mod:`diffgi.smooth`, ``PipelineConfig.smooth``), the
   edges pulled to their lengths in the pattern (:mod:`diffgi.relax`, ``PipelineConfig.relax``) in rounds with
   the push-out of the body (the three make :mod:`diffgi.finish`); local edits re-sample only inside a latent mask.
-- :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG).
-- :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens).
+- :class:`LabelPipeline`: a garment family name -> a garment (label DiT, CFG), and
+  :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens); both in
+  :mod:`diffgi.free_pipelines`, named here too.
 
-A pipeline folder holds ``pipeline.json`` (task, sampler, latent statistics,
-labels, frame), ``vae/`` and ``generator/`` (``config.json`` +
-``model.safetensors`` each) and, for images, ``dino/``.
+The folder format and the sampler and decoder calls they share are :mod:`diffgi.pipeline_base`'s.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import time
-from dataclasses import asdict, dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
-from diffgi import flow
-from diffgi.atomic import write_text_atomic
 from diffgi.charts import Layout
-from diffgi.dms import extract
 from diffgi.finish import Finish
-from diffgi.geometry_image import GeometryImage, GIMeta
+from diffgi.free_pipelines import ImagePipeline, LabelPipeline
+from diffgi.geometry_image import GeometryImage
 from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
-from diffgi.models.vae import DiffGIVAE
 from diffgi.paths import default_weights
-from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig, read_config
-from diffgi.runtime import Runtime, make_runtime, torch_threads
+from diffgi.pipeline_base import _Pipeline, _timed, _with  # noqa: F401 (_with: named here for the tests)
+from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
-
-class _Pipeline:
-    """Shared: the folder format, the sampler call and the decoding of a latent."""
-
-    default_folder: str
-    # intra-op threads of the networks (sampling and decoding); None: torch's setting, as every other stage.
-    # Convolutions gain from every core where the small-op stages (DMS, the finish) stall one another
-    # (benchmarks/bench_threads.py), so a drape process runs those on one thread and the networks on all.
-    network_threads: int | None = None
-
-    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig) -> None:
-        self.vae = vae.eval()
-        self.vae.ae.use_subpixel_upsampling()  # inference only: the same decode, fewer multiply-adds
-        self.generator = generator.eval()
-        self.runtime = Runtime("torch", self.generator, self.vae.decode)
-        self.config = config
-
-    # -- folders ---------------------------------------------------------------------------------------------
-    def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None) -> None:
-        """Write ``pipeline.json``, ``vae/`` and ``generator/``.
-
-        Args:
-            folder: the pipeline folder.
-            shared_vae: write the VAE to this folder instead (e.g. one VAE beside several
-                pipelines); ``pipeline.json`` records it relative to ``folder``.
-        """
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        vae_dir = Path(shared_vae) if shared_vae is not None else folder / "vae"
-        self.vae.save_pretrained(vae_dir)
-        self.config = replace(self.config, vae=Path(os.path.relpath(vae_dir, folder)).as_posix())
-        self.generator.save_pretrained(folder / "generator")
-        self._save_extra(folder)
-        write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
-                                                      indent=1) + "\n")
-
-    def _save_extra(self, folder: Path) -> None:
-        pass
-
-    @classmethod
-    def from_pretrained(cls, folder: str | os.PathLike[str] | None = None, runtime: str | None = None):
-        """Load a pipeline folder (default: the weights shipped in ``resources/weights``).
-
-        ``runtime``: what runs the networks, ``onnx`` or ``torch`` (default ``$DIFFGI_RUNTIME``, else ``onnx``;
-        see :mod:`diffgi.runtime`). The drape pipeline runs its generator and decoder by ONNX Runtime where it
-        can, and falls back to torch (``pipe.runtime.reason`` says why).
-
-        Raises:
-            FileNotFoundError: a missing folder or part of it.
-            ValueError: a folder of another pipeline, or parts that do not fit together.
-        """
-        folder = Path(folder) if folder is not None else default_weights() / cls.default_folder
-        config = read_config(folder, cls.__name__)
-        vae = DiffGIVAE.from_pretrained(folder / config.vae)
-        generator = cls._generator_class().from_pretrained(folder / "generator")
-        pipe = cls._assemble(folder, vae, generator, config)
-        probe = pipe._probe_condition()
-        if probe is not None:
-            files = [folder / config.vae / "model.safetensors", folder / "generator" / "model.safetensors"]
-            h = config.resolution // 8
-            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime)
-        return pipe
-
-    def _probe_condition(self) -> dict[str, torch.Tensor] | None:
-        """A condition of batch 2 to check an exported generator on; ``None``: this pipeline runs on torch."""
-        return None
-
-    @classmethod
-    def _assemble(cls, folder: Path, vae, generator, config):
-        return cls(vae, generator, config)
-
-    # -- stages ----------------------------------------------------------------------------------------------
-    def _noise(self, seed: int, count: int = 1) -> torch.Tensor:
-        """``(count, 4, h, w)`` noise from one seed; its first row is the noise of ``count = 1``."""
-        h = self.config.resolution // 8
-        return flow.noise_like((count, 4, h, h), seed)
-
-    @torch.no_grad()
-    def _sample(self, noise: torch.Tensor, cond: dict, uncond: dict | None, steps: int | None,
-                mask: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
-        c = self.config
-        guidance = c.guidance if uncond is not None else 1.0
-        with torch_threads(self.network_threads):
-            return flow.sample(self.runtime.velocity, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
-                               guidance=guidance, mask=mask, reference=reference)
-
-    @torch.no_grad()
-    def encode(self, gi: GeometryImage) -> torch.Tensor:
-        """``(1, 4, h, w)`` the normalised latent (posterior mean) of a geometry image, in this pipeline's
-        position frame: the inverse of the decoding, e.g. for ``DrapePipeline(latent=...)``."""
-        c = self.config
-        x = np.concatenate([self._to_frame(gi.position), gi.tsdf[None] / gi.meta.truncation])
-        mean = self.vae.encode(torch.from_numpy(x.astype(np.float32))[None]).mean
-        shift = torch.tensor(c.latent_shift, dtype=mean.dtype).view(1, -1, 1, 1)
-        scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
-        return (mean - shift) / scale
-
-    @torch.no_grad()
-    def _decode(self, z: torch.Tensor) -> torch.Tensor:
-        c = self.config
-        shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)
-        scale = torch.tensor(c.latent_scale, dtype=z.dtype).view(1, -1, 1, 1)
-        with torch_threads(self.network_threads):
-            return self.runtime.decode(z * scale + shift)[0]
-
-    def _positions(self, x: torch.Tensor) -> np.ndarray:
-        c = self.config
-        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
-        return x[:3].numpy().astype(np.float32) * np.float32(c.frame_scale) + center
-
-    def _to_frame(self, p_3rr: np.ndarray) -> np.ndarray:
-        """Metres ``(3, R, R)`` -> the VAE's position frame: the inverse of :meth:`_positions`."""
-        c = self.config
-        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
-        return ((p_3rr - center) / np.float32(c.frame_scale)).astype(np.float32)
-
-    def _meta(self, layout: Layout | None, seams: tuple[dict, ...], source: str) -> GIMeta:
-        c = self.config
-        charts = layout.charts if layout is not None else ()
-        return GIMeta(resolution=c.resolution, base_resolution=c.base_resolution, truncation=c.truncation,
-                      tsdf_method="exact", px_per_uv=layout.px_per_uv if layout else 1.0,
-                      padding=layout.padding if layout else 0.0, fill_ratio=layout.fill_ratio if layout else 0.0,
-                      charts=charts, seams=seams, center=tuple(c.frame_center), scale=float(c.frame_scale),
-                      source=source)
-
-
-def _timed(timings: dict[str, float], stage: str, t0: float) -> float:
-    now = time.perf_counter()
-    timings[stage] = timings.get(stage, 0.0) + now - t0
-    return now
-
-
-def _free_garment(pipe: _Pipeline, z: torch.Tensor, timings: dict[str, float], t0: float,
-                  weld_tolerance: float, source: str) -> GarmentResult:
-    """Decode the latent of a garment that has no pattern: its charts are the TSDF's connected components.
-
-    ``t0`` is when the whole call started (for ``timings["total"]``).
-    """
-    from scipy import ndimage
-
-    from diffgi.charts import ChartPlacement
-
-    t = time.perf_counter()
-    x = pipe._decode(z)
-    t = _timed(timings, "decode", t)
-    tsdf = (x[3].clamp(-1, 1) * pipe.config.truncation).numpy().astype(np.float32)
-    comp, n = ndimage.label(tsdf > 0)
-    charts = tuple(ChartPlacement(f"chart_{k}", (0.0, 0.0), (1.0, 1.0), 0, (0.0, 0.0)) for k in range(n))
-    meta = replace(pipe._meta(None, (), source), charts=charts)
-    gi = GeometryImage(pipe._positions(x), tsdf, (comp - 1).astype(np.int32), meta)
-    dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
-    if len(dms.faces_f3) == 0:
-        raise ValueError("the generated garment has no surface; try another seed or more steps")
-    mesh = dms.to_uvmesh(meta.chart_names)
-    t = _timed(timings, "dms", t)
-    if weld_tolerance > 0:
-        from diffgi.seams import weld_by_proximity
-
-        mesh, _ = weld_by_proximity(mesh, weld_tolerance)
-    _timed(timings, "weld", t)
-    timings["total"] = time.perf_counter() - t0
-    return GarmentResult(mesh, gi, z, None, timings)
-
-
-class LabelPipeline(_Pipeline):
-    """A garment family name -> a garment, with classifier-free guidance."""
-
-    default_folder = "label"
-
-    @staticmethod
-    def _generator_class():
-        from diffgi.models.dit import LabelDiT
-
-        return LabelDiT
-
-    def __call__(self, label: str, seed: int = 0, steps: int | None = None, guidance: float | None = None,
-                 weld_tolerance: float = 0.004) -> GarmentResult:
-        """Generate one garment of class ``label``.
-
-        Raises:
-            ValueError: a label the model does not know (the message lists the known ones).
-        """
-        from diffgi.models.conditioning import LabelVocabulary
-
-        vocab = LabelVocabulary(self.config.labels)
-        index = vocab.index(label)
-        t0 = time.perf_counter()
-        timings: dict[str, float] = {}
-        cond = {"labels": torch.tensor([index])}
-        uncond = {"labels": torch.tensor([vocab.null_index])}
-        pipe = self if guidance is None else _with(self, guidance=guidance)
-        z = pipe._sample(self._noise(seed), cond, uncond if pipe.config.guidance != 1.0 else None, steps)
-        _timed(timings, "sampling", t0)
-        return _free_garment(self, z, timings, t0, weld_tolerance, f"label:{label}")
-
-
-class ImagePipeline(_Pipeline):
-    """A front-view normal map (``(H, W, 3)`` uint8) -> a garment, through DINOv2 tokens."""
-
-    default_folder = "image"
-
-    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig, encoder) -> None:
-        super().__init__(vae, generator, config)
-        self.encoder = encoder
-
-    @staticmethod
-    def _generator_class():
-        from diffgi.models.dit import ImageDiT
-
-        return ImageDiT
-
-    def _save_extra(self, folder: Path) -> None:
-        self.encoder.model.save_pretrained(str(folder / "dino"), safe_serialization=True)
-
-    @classmethod
-    def _assemble(cls, folder: Path, vae, generator, config):
-        from diffgi.models.conditioning import DinoEncoder
-
-        return cls(vae, generator, config, DinoEncoder.from_pretrained(folder / "dino"))
-
-    def __call__(self, image: np.ndarray, seed: int = 0, steps: int | None = None, guidance: float | None = None,
-                 weld_tolerance: float = 0.004) -> GarmentResult:
-        """Generate the garment seen in ``image``.
-
-        Raises:
-            ValueError: an image of the wrong shape, dtype or mode.
-        """
-        image = np.asarray(image)
-        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-            raise ValueError(f"expected an (H, W, 3) uint8 RGB normal map, got {image.shape} {image.dtype}")
-        t0 = time.perf_counter()
-        timings: dict[str, float] = {}
-        with torch.no_grad():
-            tokens = self.encoder.encode(image[None])
-        pipe = self if guidance is None else _with(self, guidance=guidance)
-        uncond = {"tokens": torch.zeros_like(tokens)} if pipe.config.guidance != 1.0 else None
-        z = pipe._sample(self._noise(seed), {"tokens": tokens}, uncond, steps)
-        _timed(timings, "sampling", t0)
-        return _free_garment(self, z, timings, t0, weld_tolerance, "image")
-
-
-def _with(pipe: _Pipeline, **changes) -> _Pipeline:
-    """A shallow copy of a pipeline with some sampler settings changed."""
-    import copy
-
-    other = copy.copy(pipe)
-    other.config = replace(pipe.config, **changes)
-    return other
 
 
 @dataclass(frozen=True)

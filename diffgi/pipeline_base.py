@@ -1,0 +1,167 @@
+"""What every generation pipeline shares: the folder format, the sampler call and the decoding of a latent.
+
+:class:`_Pipeline` is the base of :class:`~diffgi.pipeline.DrapePipeline`,
+:class:`~diffgi.free_pipelines.LabelPipeline` and :class:`~diffgi.free_pipelines.ImagePipeline`.
+A pipeline folder holds ``pipeline.json`` (task, sampler, latent statistics, labels, frame),
+``vae/`` and ``generator/`` (``config.json`` + ``model.safetensors`` each) and, for images, ``dino/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from diffgi import flow
+from diffgi.atomic import write_text_atomic
+from diffgi.charts import Layout
+from diffgi.geometry_image import GeometryImage, GIMeta
+from diffgi.models.vae import DiffGIVAE
+from diffgi.paths import default_weights
+from diffgi.pipeline_config import CONFIG, PipelineConfig, read_config
+from diffgi.runtime import Runtime, make_runtime, torch_threads
+
+
+class _Pipeline:
+    """Shared: the folder format, the sampler call and the decoding of a latent."""
+
+    default_folder: str
+    # intra-op threads of the networks (sampling and decoding); None: torch's setting, as every other stage.
+    # Convolutions gain from every core where the small-op stages (DMS, the finish) stall one another
+    # (benchmarks/bench_threads.py), so a drape process runs those on one thread and the networks on all.
+    network_threads: int | None = None
+
+    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig) -> None:
+        self.vae = vae.eval()
+        self.vae.ae.use_subpixel_upsampling()  # inference only: the same decode, fewer multiply-adds
+        self.generator = generator.eval()
+        self.runtime = Runtime("torch", self.generator, self.vae.decode)
+        self.config = config
+
+    # -- folders ---------------------------------------------------------------------------------------------
+    def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None) -> None:
+        """Write ``pipeline.json``, ``vae/`` and ``generator/``.
+
+        Args:
+            folder: the pipeline folder.
+            shared_vae: write the VAE to this folder instead (e.g. one VAE beside several
+                pipelines); ``pipeline.json`` records it relative to ``folder``.
+        """
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        vae_dir = Path(shared_vae) if shared_vae is not None else folder / "vae"
+        self.vae.save_pretrained(vae_dir)
+        self.config = replace(self.config, vae=Path(os.path.relpath(vae_dir, folder)).as_posix())
+        self.generator.save_pretrained(folder / "generator")
+        self._save_extra(folder)
+        write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
+                                                      indent=1) + "\n")
+
+    def _save_extra(self, folder: Path) -> None:
+        pass
+
+    @classmethod
+    def from_pretrained(cls, folder: str | os.PathLike[str] | None = None, runtime: str | None = None):
+        """Load a pipeline folder (default: the weights shipped in ``resources/weights``).
+
+        ``runtime``: what runs the networks, ``onnx`` or ``torch`` (default ``$DIFFGI_RUNTIME``, else ``onnx``;
+        see :mod:`diffgi.runtime`). The drape pipeline runs its generator and decoder by ONNX Runtime where it
+        can, and falls back to torch (``pipe.runtime.reason`` says why).
+
+        Raises:
+            FileNotFoundError: a missing folder or part of it.
+            ValueError: a folder of another pipeline, or parts that do not fit together.
+        """
+        folder = Path(folder) if folder is not None else default_weights() / cls.default_folder
+        config = read_config(folder, cls.__name__)
+        vae = DiffGIVAE.from_pretrained(folder / config.vae)
+        generator = cls._generator_class().from_pretrained(folder / "generator")
+        pipe = cls._assemble(folder, vae, generator, config)
+        probe = pipe._probe_condition()
+        if probe is not None:
+            files = [folder / config.vae / "model.safetensors", folder / "generator" / "model.safetensors"]
+            h = config.resolution // 8
+            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime)
+        return pipe
+
+    def _probe_condition(self) -> dict[str, torch.Tensor] | None:
+        """A condition of batch 2 to check an exported generator on; ``None``: this pipeline runs on torch."""
+        return None
+
+    @classmethod
+    def _assemble(cls, folder: Path, vae, generator, config):
+        return cls(vae, generator, config)
+
+    # -- stages ----------------------------------------------------------------------------------------------
+    def _noise(self, seed: int, count: int = 1) -> torch.Tensor:
+        """``(count, 4, h, w)`` noise from one seed; its first row is the noise of ``count = 1``."""
+        h = self.config.resolution // 8
+        return flow.noise_like((count, 4, h, h), seed)
+
+    @torch.no_grad()
+    def _sample(self, noise: torch.Tensor, cond: dict, uncond: dict | None, steps: int | None,
+                mask: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
+        c = self.config
+        guidance = c.guidance if uncond is not None else 1.0
+        with torch_threads(self.network_threads):
+            return flow.sample(self.runtime.velocity, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
+                               guidance=guidance, mask=mask, reference=reference)
+
+    @torch.no_grad()
+    def encode(self, gi: GeometryImage) -> torch.Tensor:
+        """``(1, 4, h, w)`` the normalised latent (posterior mean) of a geometry image, in this pipeline's
+        position frame: the inverse of the decoding, e.g. for ``DrapePipeline(latent=...)``."""
+        c = self.config
+        x = np.concatenate([self._to_frame(gi.position), gi.tsdf[None] / gi.meta.truncation])
+        mean = self.vae.encode(torch.from_numpy(x.astype(np.float32))[None]).mean
+        shift = torch.tensor(c.latent_shift, dtype=mean.dtype).view(1, -1, 1, 1)
+        scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
+        return (mean - shift) / scale
+
+    @torch.no_grad()
+    def _decode(self, z: torch.Tensor) -> torch.Tensor:
+        c = self.config
+        shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)
+        scale = torch.tensor(c.latent_scale, dtype=z.dtype).view(1, -1, 1, 1)
+        with torch_threads(self.network_threads):
+            return self.runtime.decode(z * scale + shift)[0]
+
+    def _positions(self, x: torch.Tensor) -> np.ndarray:
+        c = self.config
+        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+        return x[:3].numpy().astype(np.float32) * np.float32(c.frame_scale) + center
+
+    def _to_frame(self, p_3rr: np.ndarray) -> np.ndarray:
+        """Metres ``(3, R, R)`` -> the VAE's position frame: the inverse of :meth:`_positions`."""
+        c = self.config
+        center = np.asarray(c.frame_center, dtype=np.float32)[:, None, None]
+        return ((p_3rr - center) / np.float32(c.frame_scale)).astype(np.float32)
+
+    def _meta(self, layout: Layout | None, seams: tuple[dict, ...], source: str) -> GIMeta:
+        c = self.config
+        charts = layout.charts if layout is not None else ()
+        return GIMeta(resolution=c.resolution, base_resolution=c.base_resolution, truncation=c.truncation,
+                      tsdf_method="exact", px_per_uv=layout.px_per_uv if layout else 1.0,
+                      padding=layout.padding if layout else 0.0, fill_ratio=layout.fill_ratio if layout else 0.0,
+                      charts=charts, seams=seams, center=tuple(c.frame_center), scale=float(c.frame_scale),
+                      source=source)
+
+
+def _timed(timings: dict[str, float], stage: str, t0: float) -> float:
+    now = time.perf_counter()
+    timings[stage] = timings.get(stage, 0.0) + now - t0
+    return now
+
+
+def _with(pipe: _Pipeline, **changes) -> _Pipeline:
+    """A shallow copy of a pipeline with some sampler settings changed."""
+    import copy
+
+    other = copy.copy(pipe)
+    other.config = replace(pipe.config, **changes)
+    return other
