@@ -9,13 +9,15 @@ Three stages, in this order (:class:`Finish`):
   where each vertex started (the pattern's placement, :func:`~diffgi.garment.layout.mesh_placement`), back toward
   it to where it leaves the body, which keeps a leg or sleeve the generator put into a limb on its own side of it.
 
-A :class:`Finish` is made once per mesh topology (a pattern in a layout) and applied to any positions of it.
+A :class:`Finish` is made once per mesh topology (a pattern in a layout) and applied to any positions of it. Its
+systems may be built on another thread (:mod:`diffgi.plan_ahead` builds them while the networks run): each is
+built once, under a lock.
 """
 
 from __future__ import annotations
 
+import threading
 import time
-from functools import cached_property
 
 import numpy as np
 
@@ -42,16 +44,25 @@ class Finish:
 
     def __init__(self, mesh: UVMesh, anchor: float, inner: int) -> None:
         self.mesh, self.anchor, self.inner = mesh, anchor, inner
+        self._lock = threading.Lock()
+        self._relaxer: EdgeRelax | None = None
+        self._smoother: TaubinSmooth | None = None
 
-    @cached_property
+    @property
     def relaxer(self) -> EdgeRelax:
-        """The isometric relax of the mesh."""
-        return EdgeRelax(self.mesh, self.anchor, inner=self.inner)
+        """The isometric relax of the mesh, built on first use."""
+        with self._lock:
+            if self._relaxer is None:
+                self._relaxer = EdgeRelax(self.mesh, self.anchor, inner=self.inner)
+            return self._relaxer
 
-    @cached_property
+    @property
     def smoother(self) -> TaubinSmooth:
-        """The Taubin smoothing of the mesh (over its edges)."""
-        return TaubinSmooth(rest_edges(self.mesh)[0], len(self.mesh.verts_v3))
+        """The Taubin smoothing of the mesh (over its edges), built on first use."""
+        with self._lock:
+            if self._smoother is None:
+                self._smoother = TaubinSmooth(rest_edges(self.mesh)[0], len(self.mesh.verts_v3))
+            return self._smoother
 
     def __call__(self, verts_v3: np.ndarray, smooth: int, relax: int, rounds: int, collider=None,
                  clearance: float = 0.0, timings: dict[str, float] | None = None,

@@ -16,20 +16,21 @@ The folder format and the sampler and decoder calls they share are :mod:`diffgi.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future
 from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
 from diffgi.charts import Layout
-from diffgi.finish import Finish
 from diffgi.free_pipelines import ImagePipeline, LabelPipeline
 from diffgi.geometry_image import GeometryImage
 from diffgi.mesh import UVMesh
-from diffgi.mesh_plan import MeshPlan, mesh_plan, nearest_chart
+from diffgi.mesh_plan import nearest_chart
 from diffgi.paths import default_weights
 from diffgi.pipeline_base import _Pipeline, _timed, _with  # noqa: F401 (_with: named here for the tests)
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
+from diffgi.plan_ahead import PlanAhead, Prepared, downsample, prepare
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
@@ -105,7 +106,8 @@ class DrapePipeline(_Pipeline):
     def __call__(self, pattern, seed: int = 0, steps: int | None = None, exact_boundary: bool = True,
                  weld: bool = True, edit: Edit | None = None, collide: bool = True,
                  latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None,
-                 ensemble: int | None = None, smooth: int | None = None) -> GarmentResult:
+                 ensemble: int | None = None, smooth: int | None = None,
+                 mesh_resolution: int | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -132,19 +134,33 @@ class DrapePipeline(_Pipeline):
                 (e.g. a quick preview of a pipeline that averages several). Unused with ``latent``.
             smooth: iterations of Taubin smoothing (:class:`~diffgi.smooth.TaubinSmooth`) after welding and
                 before the relax; default ``config.smooth``, ``0`` none.
+            mesh_resolution: extract the mesh at this coarser resolution (``config.resolution`` divided by a
+                power of two, at least 32), from the decoded positions averaged over the pixels each coarse
+                pixel covers and the pattern's exact TSDF there: about a quarter of the vertices at half the
+                resolution, for a quick preview. Default ``config.resolution``. The result's geometry image is
+                the decoded one at ``config.resolution`` either way. Needs ``exact_boundary``.
+
+        The pattern's half of the drape (the mesh plan and the finish's systems, :mod:`diffgi.plan_ahead`) is made
+        on a background thread while the networks run, and kept for the last few patterns.
 
         Raises:
             ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, a
-                negative ``relax`` or ``smooth``, or an ``ensemble`` below 1.
+                negative ``relax`` or ``smooth``, an ``ensemble`` below 1, or a ``mesh_resolution`` that is not
+                the resolution over a power of two (or without ``exact_boundary``).
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
-        relax = self.config.relax if relax is None else relax
+        c = self.config
+        relax = c.relax if relax is None else relax
         if relax < 0:
             raise ValueError(f"relax must be >= 0 steps, got {relax}")
-        k = self.config.ensemble if ensemble is None else int(ensemble)
+        k = c.ensemble if ensemble is None else int(ensemble)
         if k < 1:
             raise ValueError(f"ensemble must be >= 1 sample, got {ensemble}")
+        smooth = c.smooth if smooth is None else smooth
+        if smooth < 0:
+            raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
+        r_mesh = self._mesh_resolution(mesh_resolution, exact_boundary)
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
         if latent is not None:
@@ -152,14 +168,16 @@ class DrapePipeline(_Pipeline):
             h = self.config.resolution // 8
             if tuple(z.shape) != (1, 4, h, h):
                 raise ValueError(f"the latent is {tuple(z.shape)}; this pipeline decodes (1, 4, {h}, {h})")
-            if [c.name for c in given.charts] != pattern.panel_names:
-                raise ValueError(f"the latent's layout has the charts {[c.name for c in given.charts]}, not the "
+            if [ch.name for ch in given.charts] != pattern.panel_names:
+                raise ValueError(f"the latent's layout has the charts {[ch.name for ch in given.charts]}, not the "
                                  f"pattern's panels {pattern.panel_names}")
             cond, tsdf, chart, layout = self.condition(pattern, given)
+            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary else None
             t = _timed(timings, "condition", t0)
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
+            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary else None
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
@@ -184,25 +202,19 @@ class DrapePipeline(_Pipeline):
             chart = nearest_chart(chart, tsdf)
         gi = GeometryImage(pos, tsdf.astype(np.float32), chart, self._meta(layout, seams_meta(pattern), pattern.name))
         t = _timed(timings, "decode", t)
-        plan = self._plan(pattern, layout, gi, weld) if exact_boundary else mesh_plan(pattern, layout, gi, weld)
+        if ahead is not None:
+            prep = self._plans.result(*ahead)
+        else:
+            prep = prepare(pattern, layout, gi.meta, gi.tsdf, gi.chart, weld, c.relax_anchor, c.relax_inner,
+                           collide and c.push_out == "start")
+        plan, finish, starts = prep.plan, prep.finish, prep.starts_v3 if collide else None
         t = _timed(timings, "dms", t)
-        flat = gi.position.reshape(3, -1).T.astype(np.float64)  # (R R, 3)
+        flat = downsample(gi.position, prep.resolution).reshape(3, -1).T.astype(np.float64)  # (r r, 3)
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
-        c = self.config
-        smooth = c.smooth if smooth is None else smooth
-        if smooth < 0:
-            raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
-        finish = (self._kept("_finishes", (pattern, layout, weld, c.relax_anchor, c.relax_inner),
-                             lambda: Finish(plan.mesh, c.relax_anchor, c.relax_inner))
-                  if exact_boundary else Finish(plan.mesh, c.relax_anchor, c.relax_inner))
-        starts = None
-        if collide and c.push_out == "start":
-            from diffgi.garment.layout import mesh_placement
-
-            starts = (self._kept("_starts", (pattern, layout, weld), lambda: mesh_placement(pattern, plan.mesh))
-                      if exact_boundary else mesh_placement(pattern, plan.mesh))
+        if relax == 0 and c.relax > 0 and ahead is not None:  # a preview: the full drape after it relaxes
+            self._plans.after(lambda: finish.relaxer)
         verts, moved_any = finish(mesh.verts_v3, smooth, relax, c.relax_rounds, self.collider if collide else None,
                                   self.clearance, timings, starts)
         mesh = replace(mesh, verts_v3=verts)
@@ -235,15 +247,34 @@ class DrapePipeline(_Pipeline):
             self.__dict__["_collider"] = BodyCollider(self.body)
         return self.__dict__["_collider"]
 
-    def _plan(self, pattern, layout: Layout, gi: GeometryImage, weld: bool) -> MeshPlan:
-        """The mesh plan of a pattern in a layout, made once and kept for the last few patterns."""
-        return self._kept("_plans", (pattern, layout, weld), lambda: mesh_plan(pattern, layout, gi, weld))
+    @property
+    def _plans(self) -> PlanAhead[Prepared]:
+        """The pattern halves of drapes (:mod:`diffgi.plan_ahead`), made ahead and kept for the last 4 patterns."""
+        if "_plan_ahead" not in self.__dict__:
+            self.__dict__["_plan_ahead"] = PlanAhead(size=4)
+        return self.__dict__["_plan_ahead"]
 
-    def _kept(self, store: str, key: tuple, make, size: int = 4):
-        """``make()`` once per key, kept in the pipeline's ``store`` for the last ``size`` keys."""
-        kept = self.__dict__.setdefault(store, {})
-        if key not in kept:
-            if len(kept) >= size:
-                kept.pop(next(iter(kept)))
-            kept[key] = make()
-        return kept[key]
+    def _prepare(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool,
+                 resolution: int) -> tuple[tuple, Future]:
+        """Start (or find) the pattern's half of a drape: ``(key, job)`` for :meth:`PlanAhead.result`."""
+        from diffgi.garment.layout import seams_meta
+
+        c = self.config
+        starts = c.push_out == "start"
+        key = (pattern, layout, weld, resolution, c.relax_anchor, c.relax_inner, starts)
+        meta = self._meta(layout, seams_meta(pattern), pattern.name)
+        return key, self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,
+                                                           c.relax_inner, starts, resolution))
+
+    def _mesh_resolution(self, given: int | None, exact_boundary: bool) -> int:
+        """The resolution a drape's mesh is extracted at (see ``mesh_resolution`` in :meth:`__call__`)."""
+        r = self.config.resolution
+        if given is None or int(given) == r:
+            return r
+        given = int(given)
+        f = r // given if given > 0 else 0
+        if given < 32 or f * given != r or f & (f - 1):
+            raise ValueError(f"mesh_resolution must be {r} over a power of two, at least 32, got {given}")
+        if not exact_boundary:
+            raise ValueError("mesh_resolution below the geometry image's needs exact_boundary (the pattern's TSDF)")
+        return given

@@ -362,6 +362,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
                    encoded: bool = False,
                    ensemble: int | None = None,
                    relax: int | None = None,
+                   mesh_resolution: int | None = None,
                    tags: tuple[str, ...] = (),
                    families: list[str] | None = None,
                    own_body: bool = True) -> tuple[dict[str, float], list[dict[str, float]]]:
@@ -380,7 +381,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     With ``encoded`` every garment is made by :func:`encoded_drape` instead (the VAE's share of the
     error; needs the dataset's ``gi.exr``). ``ensemble`` overrides the pipeline's number of samples
     averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
-    (``PipelineConfig.relax``).
+    (``PipelineConfig.relax``), ``mesh_resolution`` the resolution its mesh is extracted at (a coarser one, as the
+    app's preview has; ``DrapePipeline``'s argument of that name).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -414,7 +416,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
         if encoded:
             result = encoded_drape(pipe, folder, pattern, seed + i)
         else:
-            result = pipe(pattern, seed=seed + i, steps=steps)
+            result = pipe(pattern, seed=seed + i, steps=steps, mesh_resolution=mesh_resolution)
         report = plausibility(result.mesh, collider=pipe.collider)
         rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed),
                      "plausible": float(not report.problems), "empty": 0.0})

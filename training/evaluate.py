@@ -297,7 +297,8 @@ def _main_drape(args: argparse.Namespace) -> int:
         tags, families = split_tags(args.held_out), []
         means, per_garment = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed,
                                                        args.steps, args.samples, ensemble=args.ensemble,
-                                                       relax=args.relax, tags=tags, families=families,
+                                                       relax=args.relax, mesh_resolution=args.mesh_resolution,
+                                                       tags=tags, families=families,
                                                        own_body=not args.default_body)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
                                              args.samples, encoded=True, relax=args.relax, tags=tags,
@@ -311,6 +312,8 @@ def _main_drape(args: argparse.Namespace) -> int:
         steps += f", mean of {args.ensemble} samples"
     if args.relax is not None:
         steps += f", {args.relax} relax steps"
+    if args.mesh_resolution:
+        steps += f", mesh at {args.mesh_resolution} px"
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
     if len(set(families)) > 1:
@@ -358,6 +361,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="drape: also score the physics drapes encoded and decoded by the pipeline (no sampling)")
     gen.add_argument("--ensemble", type=int, help="drape: samples averaged per garment (default the pipeline's)")
     gen.add_argument("--relax", type=int, help="drape: steps of isometric relax (default the pipeline's; 0 none)")
+    gen.add_argument("--mesh-resolution", type=int,
+                     help="drape: extract the mesh at this coarser resolution, as the app's preview does (e.g. 128)")
     gen.add_argument("--default-body", action="store_true",
                      help="drape: push out of and judge against the default mannequin, not each garment's own body")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")

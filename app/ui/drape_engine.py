@@ -2,7 +2,7 @@
 
 :class:`DrapeEngine` holds the pipeline and the last result (for local edits) and turns a
 :class:`DrapeRequest` into ``(request as it ran, GarmentResult)``. A request marked ``preview`` is
-draped quickly (:data:`PREVIEW_ENSEMBLE` sample, :data:`PREVIEW_RELAX` relax steps) and is never kept
+draped quickly (:func:`preview_settings`: one sample, no relax, a coarser mesh) and is never kept
 as the last result: local edits, the preview's and the full drape's after it alike, are held to the
 last *full* drape. :func:`serve` is the loop of the
 drape process (:mod:`app.ui.drape_worker` starts it with ``multiprocessing``'s *spawn*): the GUI
@@ -30,6 +30,21 @@ PREVIEW_ENSEMBLE = 1  # samples in a preview drape (the full drape averages the 
 # Relax steps in a preview: none. On the shipped weights the 10 steps are about 40 % of a one-sample drape (1104 vs
 # 660 ms on a loaded 2-core machine, docs/results.md); without them a preview costs what the <= 250 ms target allows.
 PREVIEW_RELAX = 0
+# A preview's mesh is extracted at the geometry image's resolution over this (``mesh_resolution``): a quarter of the
+# vertices, so its smoothing, push-out, transfer and first frame cost a quarter (tee: 46k -> 12k vertices, the
+# finish 190 -> 50 ms; docs/results.md). The full drape after it has every vertex.
+PREVIEW_COARSEN = 2
+
+
+def preview_settings(pipeline) -> dict:
+    """The keyword arguments that make ``pipeline``'s drape a preview: :data:`PREVIEW_ENSEMBLE` sample,
+    :data:`PREVIEW_RELAX` relax steps and, where the pipeline says its resolution, the mesh at that over
+    :data:`PREVIEW_COARSEN`."""
+    quick: dict = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX}
+    resolution = getattr(getattr(pipeline, "config", None), "resolution", None)
+    if isinstance(resolution, int) and resolution // PREVIEW_COARSEN >= 32:
+        quick["mesh_resolution"] = resolution // PREVIEW_COARSEN
+    return quick
 
 
 def process_threads() -> list[int]:
@@ -221,7 +236,7 @@ class DrapeEngine:
         if panels is not None and self._last_result is not None:
             edit = Edit(self._last_result, tuple(panels))
         preview = request.preview and previews(pipeline)
-        quick = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX} if preview else {}
+        quick = preview_settings(pipeline) if preview else {}
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:
             self._last_result, self._last_key = result, (pattern, request.seed, request.collide)

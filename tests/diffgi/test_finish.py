@@ -42,7 +42,7 @@ def test_the_finish_smooths_relaxes_and_pushes_out_in_rounds(skirt):
     timings: dict[str, float] = {}
     same, none_moved = finish(rough, smooth=0, relax=0, rounds=3)
     assert np.array_equal(same, rough) and not none_moved.any()
-    assert "relaxer" not in finish.__dict__ and "smoother" not in finish.__dict__  # nothing built for nothing
+    assert finish._relaxer is None and finish._smoother is None  # nothing built for nothing
     floor = _Floor()
     out, moved = finish(rough, smooth=5, relax=12, rounds=3, collider=floor, clearance=0.001, timings=timings)
     assert floor.calls == 3 and set(timings) == {"smooth", "relax", "collide"}
@@ -77,3 +77,13 @@ def test_given_starts_the_push_out_goes_back_toward_them(skirt):
     middle = (np.abs(verts[:, :2]) < 0.12).all(axis=1)  # nearer the back face than any side face
     assert middle.any() and moved[inside].all()
     assert (near[middle, 2] < -0.2).all() and (back[middle, 2] > 0.2).all()  # behind the block; in front of it
+
+
+def test_systems_built_on_two_threads_at_once_are_built_once(skirt):
+    from concurrent.futures import ThreadPoolExecutor
+
+    finish = Finish(skirt, anchor=1e-4, inner=10)
+    with ThreadPoolExecutor(4) as pool:
+        smoothers = list(pool.map(lambda _: finish.smoother, range(4)))
+        relaxers = list(pool.map(lambda _: finish.relaxer, range(4)))
+    assert all(s is smoothers[0] for s in smoothers) and all(r is relaxers[0] for r in relaxers)

@@ -251,7 +251,7 @@ def test_push_out_toward_the_placement(drape_pipe, tee):
     pipe.body = drape_pipe.body
     free = pipe(pattern, seed=2, collide=False, relax=0)
     got = pipe(pattern, seed=2)
-    plan_mesh = next(iter(pipe._plans.values())).mesh
+    plan_mesh = free.mesh  # the planned mesh's faces, UVs and groups (its rest shape)
     starts = mesh_placement(pattern, plan_mesh)
     relaxer, col = EdgeRelax(plan_mesh, set_up.relax_anchor, inner=4), pipe.collider
     v, moved = free.mesh.verts_v3, np.zeros(len(free.mesh.verts_v3), dtype=bool)

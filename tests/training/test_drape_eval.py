@@ -124,6 +124,21 @@ def test_evaluate_task_drape_can_relax(pipe_folder, data, capsys):
     assert "--relax must be >= 0" in capsys.readouterr().err
 
 
+def test_evaluate_task_drape_at_a_coarser_mesh(pipe_folder, data, capsys):
+    """``--mesh-resolution r``: the drapes' meshes extracted at ``r`` (the app's preview), scored as any other."""
+    r = DrapePipeline.from_pretrained(pipe_folder).config.resolution
+    full, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False)
+    coarse, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False,
+                                          mesh_resolution=r // 2)
+    assert coarse["garments"] == full["garments"] == 2
+    assert coarse["vertex error (cm)"] != full["vertex error (cm)"]
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--mesh-resolution", str(r // 2),
+                        "--samples", "2000"])
+    assert rc == 0 and f"mesh at {r // 2} px" in capsys.readouterr().out
+    assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--mesh-resolution", "7"]) == 2
+    assert "mesh_resolution must be" in capsys.readouterr().err
+
+
 def test_encoded_drapes_score_the_vae_alone(pipe_folder, data, capsys):
     """``--encoded``: the physics drape's own geometry image goes through the VAE, no sampling."""
     pipe = DrapePipeline.from_pretrained(pipe_folder)

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 from helpers import tiny_drape_pipeline
 
 from app.ui.drape_engine import (
+    PREVIEW_COARSEN,
     PREVIEW_ENSEMBLE,
     PREVIEW_RELAX,
     DrapeEngine,
@@ -58,8 +60,10 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
     assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first
     reference = three(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
-                      relax=PREVIEW_RELAX)
+                      relax=PREVIEW_RELAX, mesh_resolution=three.config.resolution // PREVIEW_COARSEN)
     assert torch.equal(quick.latent, reference.latent) and "relax" not in quick.timings
+    assert np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)
+    assert len(quick.mesh.verts_v3) < 0.4 * len(engine.last_result.mesh.verts_v3)  # the preview's coarser mesh
     keep = _held(three, quick, first, sleeves, shorter.panel_names)
     assert keep.any() and (~keep).any() and torch.equal(quick.latent[0][:, keep], first.latent[0][:, keep])
     # the full drape that follows still sees the sleeves changed (the preview did not become the last drape)

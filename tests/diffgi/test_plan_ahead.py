@@ -1,0 +1,123 @@
+"""The pattern's half of a drape made ahead on a thread, and the mesh extracted at a coarser resolution."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+import numpy as np
+import pytest
+from helpers import tiny_drape_pipeline
+
+from diffgi.garment import templates
+from diffgi.garment.layout import chart_map, pattern_layout, pattern_tsdf, seams_meta
+from diffgi.geometry_image import GeometryImage
+from diffgi.mesh_plan import mesh_plan
+from diffgi.metrics import boundary_edges
+from diffgi.plan_ahead import PlanAhead, downsample, prepare
+
+
+@pytest.fixture(scope="module")
+def drape_pipe():
+    return tiny_drape_pipeline()
+
+
+@pytest.fixture(scope="module")
+def tee():
+    return templates.make("tee")
+
+
+def test_a_key_is_made_once_and_a_failure_is_not_kept():
+    ahead: PlanAhead[int] = PlanAhead(size=2)
+    calls: list[str] = []
+    gate = threading.Event()
+
+    def make(name: str, fail: bool = False):
+        def run():
+            gate.wait(5)
+            calls.append(name)
+            if fail:
+                raise ValueError(f"{name} failed")
+            return len(calls)
+        return run
+
+    job = ahead.start("a", make("a"))
+    assert ahead.start("a", make("a again")) is job  # started, not yet done: the same job
+    gate.set()
+    assert ahead.result("a", job) == 1 and ahead.result("a", ahead.start("a", make("a again"))) == 1
+    bad = ahead.start("b", make("b", fail=True))
+    with pytest.raises(ValueError, match="b failed"):
+        ahead.result("b", bad)
+    retried = ahead.start("b", make("b again"))
+    assert retried is not bad and ahead.result("b", retried) == 3
+    ahead.start("c", make("c"))  # a third key drops the oldest
+    assert len(ahead) == 2 and ahead.result("d", ahead.start("a", make("a made anew"))) == 5
+    done = threading.Event()
+    ahead.after(done.set)
+    assert done.wait(5) and calls == ["a", "b", "b again", "c", "a made anew"]
+
+
+def test_the_plan_made_ahead_is_the_plan_of_the_decoded_image(drape_pipe, tee):
+    """The plan reads the TSDF and the chart map alone, so made before the decode it is the same plan."""
+    r = drape_pipe(tee, seed=1)
+    meta = r.gi.meta
+    ahead = prepare(tee, r.layout, meta, r.gi.tsdf, r.gi.chart, True, 1e-4, 4, starts=True)
+    inline = mesh_plan(tee, r.layout, r.gi, True)
+    assert abs(ahead.plan.blend - inline.blend).max() == 0
+    assert np.array_equal(ahead.plan.mesh.faces_f3, inline.mesh.faces_f3)
+    assert ahead.finish._smoother is not None and ahead.starts_v3.shape == (len(inline.mesh.verts_v3), 3)
+    assert ahead.resolution == meta.resolution
+
+
+def test_downsample_averages_the_pixels_each_coarse_pixel_covers():
+    p = np.arange(3 * 8 * 8, dtype=np.float32).reshape(3, 8, 8)
+    d = downsample(p, 4)
+    assert d.shape == (3, 4, 4) and d[1, 2, 3] == p[1, 4:6, 6:8].mean()
+    assert downsample(p, 8) is p
+    with pytest.raises(ValueError, match="does not divide"):
+        downsample(p, 3)
+
+
+def test_a_coarse_mesh_is_the_plan_of_the_averaged_positions(drape_pipe, tee):
+    """``mesh_resolution``: the mesh extracted at half the resolution from the decoded positions averaged 2 x 2 and
+    the pattern's exact TSDF there; about a quarter of the vertices, still welded into one piece, its edges the
+    drawn edges; the geometry image it returns is the full one."""
+    full = drape_pipe(tee, seed=2, smooth=0, relax=0, collide=False)
+    r = drape_pipe.config.resolution
+    coarse = drape_pipe(tee, seed=2, smooth=0, relax=0, collide=False, mesh_resolution=r // 2)
+    assert np.array_equal(coarse.gi.position, full.gi.position) and coarse.gi.resolution == r
+    layout = pattern_layout(tee, drape_pipe.config.base_resolution)
+    tsdf = pattern_tsdf(tee, layout, r // 2, drape_pipe.config.truncation)
+    chart = np.where(tsdf > 0, chart_map(tee, layout, r // 2), -1).astype(np.int32)
+    meta = dataclasses.replace(drape_pipe._meta(layout, seams_meta(tee), tee.name), resolution=r // 2)
+    gi = GeometryImage(downsample(full.gi.position, r // 2), tsdf, chart, meta)
+    plan = mesh_plan(tee, layout, gi, True)
+    want = plan.blend @ gi.position.reshape(3, -1).T.astype(np.float64)
+    np.testing.assert_allclose(coarse.mesh.verts_v3, want, atol=1e-9)
+    assert 0.15 < len(coarse.mesh.verts_v3) / len(full.mesh.verts_v3) < 0.4
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = coarse.mesh.faces_f3
+    n = len(coarse.mesh.verts_v3)
+    adj = coo_matrix((np.ones(2 * len(f)), (f[:, [0, 1]].ravel(), f[:, [1, 2]].ravel())), shape=(n, n))
+    assert connected_components(adj, directed=False)[0] == 1
+    loose = drape_pipe(tee, seed=2, weld=False, mesh_resolution=r // 2)  # one UV per vertex before the weld
+    edges = boundary_edges(loose.mesh.faces_f3)
+    for k, panel in enumerate(tee.panels):
+        on = np.isin(edges, loose.mesh.faces_f3[loose.mesh.face_groups_f == k]).all(axis=1)
+        uv = loose.mesh.uvs_t2[np.unique(edges[on])]
+        a = panel.outline(0.05)
+        ab = np.roll(a, -1, axis=0) - a
+        t = np.clip(((uv[:, None] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0, 1)
+        near = np.linalg.norm(uv[:, None] - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
+        assert np.percentile(near, 99) < 0.1, (panel.name, near.max())  # cm from the drawn outline
+
+
+def test_bad_mesh_resolutions_are_refused(drape_pipe, tee):
+    r = drape_pipe.config.resolution
+    for bad in (r // 3, 3 * r // 4, 16, 2 * r):
+        with pytest.raises(ValueError, match="mesh_resolution"):
+            drape_pipe(tee, seed=0, mesh_resolution=bad)
+    with pytest.raises(ValueError, match="exact_boundary"):
+        drape_pipe(tee, seed=0, mesh_resolution=r // 2, exact_boundary=False)
