@@ -1,7 +1,7 @@
 """End-to-end DrapePipeline latency on this machine's CPU: p50/p95 and the time of each stage.
 
     python benchmarks/bench_pipeline.py [--runs 20] [--weights DIR] [--family tee] [--runtimes onnx,torch]
-        [--threads N]
+        [--threads N] [--preview] [--error-data DIR [--error-limit N]]
 
 Drapes a template pattern ``--runs`` times (seeds 0..runs-1) with the default
 layout (UNet-Tiny + the small VAE; the shipped weights when present, random
@@ -12,6 +12,12 @@ once and kept; a second series drapes a different pattern (a sleeve edit)
 every run, so each pays for its plan. Reference: the small VAE's decode alone, measured in the
 same run. Each runtime of ``--runtimes`` (diffgi.runtime: ONNX Runtime, torch) drapes in turn, run by run, and
 the p50s are compared with the last one's. Target: p50 <= 0.25 s.
+
+``--preview``: the routes of the app's preview of an edit (one sample, no relax; a sleeve edit every run, so each
+pays for its mesh plan), run by run against the preview as it was before (the plan made after the decode, the
+mesh at full resolution, 4 steps): the plan made ahead on a background thread, the mesh at half the resolution,
+and 2 sampler steps. With ``--error-data DIR`` (a drape dataset) each route's drape error on its test split is
+measured too (``training.drape_eval.evaluate_drape``; minutes), so no route buys speed with unseen quality loss.
 """
 
 from __future__ import annotations
@@ -38,6 +44,10 @@ def main() -> None:
     parser.add_argument("--runtimes", default="onnx,torch",
                         help="what runs the networks, each measured in turn, run by run (default onnx,torch)")
     parser.add_argument("--threads", type=int, help="torch (and ONNX Runtime) intra-op threads")
+    parser.add_argument("--preview", action="store_true", help="the routes of the app's preview, against today's")
+    parser.add_argument("--error-data", help="with --preview: a drape dataset; each route's error on its test split")
+    parser.add_argument("--error-limit", type=int, default=0, help="garments of the test split scored (0: all)")
+    parser.add_argument("--held-out", default="outfit", help="tags held out of training (the test split's rule)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -52,6 +62,9 @@ def main() -> None:
             pipes[rt] = DrapePipeline(DiffGIVAE("small"), unet_from_preset("UNet-Tiny"), PipelineConfig("occupancy"))
             what = "random weights (no shipped weights yet)"
     pattern = templates.make(args.family)
+    if args.preview:
+        preview_routes(pipes[runtimes[0]], folder, pattern, args)
+        return
     weld = not args.no_weld
     for pipe in pipes.values():
         pipe(pattern, seed=0, weld=weld)  # warm-up
@@ -75,6 +88,69 @@ def main() -> None:
         ref = runtimes[-1]
         print("  p50 against " + ref + ": " + ", ".join(f"{rt} {p50s[rt]:.0f} / {p50s[ref]:.0f} ms = "
                                                       f"{p50s[rt] / p50s[ref]:.2f}x" for rt in runtimes[:-1]))
+
+
+# (name, plan ahead, mesh resolution divisor, sampler steps or None for the pipeline's); the first is the reference
+PREVIEW_ROUTES = (
+    ("before: plan after the decode, full mesh", False, 1, None),
+    ("plan made ahead", True, 1, None),
+    ("plan ahead + mesh at half resolution", True, 2, None),
+    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2),
+)
+
+
+def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
+    """Time (and with ``--error-data`` score) each of :data:`PREVIEW_ROUTES` on sleeve edits, run by run."""
+    from diffgi.pipeline import _with
+
+    base = templates.Design()
+    r = pipe.config.resolution
+    pipes = []
+    for _, ahead, _div, _ in PREVIEW_ROUTES:
+        p = _with(pipe)
+        p.__dict__.pop("_plan_ahead", None)  # each route its own store of plans
+        p.plan_ahead = ahead
+        pipes.append(p)
+    times: list[list[float]] = [[] for _ in PREVIEW_ROUTES]
+    stages: list[list[dict]] = [[] for _ in PREVIEW_ROUTES]
+    for k in range(args.runs + 1):  # a new pattern every run; the first run warms every route up, untimed
+        edit = templates.make(args.family, design=dataclasses.replace(base, sleeve_length=base.sleeve_length - 0.3 * k))
+        for i, ((_, _, div, steps), p) in enumerate(zip(PREVIEW_ROUTES, pipes, strict=True)):
+            got = p(edit, seed=k, ensemble=1, relax=0, mesh_resolution=r // div, steps=steps)
+            if k > 0:
+                times[i].append(got.timings["total"] * 1e3)
+                stages[i].append(got.timings)
+    print(f"Preview of an edit ({args.family}, a sleeve edit every run, one sample, no relax), runtime "
+          f"{pipe.runtime.name}, torch threads {torch.get_num_threads()}, network threads {pipe.network_threads}; "
+          f"{args.runs} runs")
+    ref = float(np.median(times[0]))
+    errors = preview_errors(folder, args) if args.error_data else [None] * len(PREVIEW_ROUTES)
+    for (name, *_), t, st, err in zip(PREVIEW_ROUTES, times, stages, errors, strict=True):
+        p50, p95 = np.percentile(t, [50, 95])
+        parts = ", ".join(f"{s} {np.median([x.get(s, 0.0) for x in st]) * 1e3:.0f}"
+                          for s in ("condition", "sampling", "decode", "dms", "smooth", "collide"))
+        e = "" if err is None else f"; test vertex error {err[0]:.3f} cm (p95 {err[1]:.3f}), plausible {err[2]:.0%}"
+        print(f"  {name:48s} p50 {p50:6.0f} ms  p95 {p95:6.0f} ms  = {p50 / ref:.2f}x  ({parts} ms){e}")
+    print("  target: an edit's first drape <= 250 ms")
+
+
+def preview_errors(folder, args) -> list[tuple[float, float, float]]:
+    """Each preview route's drape error on the test split: (mean, p95 vertex error in cm, share plausible)."""
+    from training.drape_eval import evaluate_drape
+
+    tags = tuple(t for t in args.held_out.split(",") if t)
+    out: dict[tuple, tuple[float, float, float]] = {}
+    resolution = DrapePipeline.from_pretrained(folder).config.resolution
+    rows = []
+    for _, _, div, steps in PREVIEW_ROUTES:  # planning ahead changes no drape: a route's error is its mesh and steps'
+        if (div, steps) not in out:
+            means, _ = evaluate_drape(folder, args.error_data, "test", args.error_limit, steps=steps, samples=20000,
+                                      progress=False, ensemble=1, relax=0, mesh_resolution=resolution // div,
+                                      tags=tags)
+            out[div, steps] = (means["vertex error (cm)"], means["p95 vertex error (cm)"],
+                               means["plausible"])
+        rows.append(out[div, steps])
+    return rows
 
 
 def report(pipe: DrapePipeline, results: list, cold: np.ndarray, pattern, args, what: str) -> float:

@@ -31,9 +31,22 @@ from diffgi.paths import default_weights
 from diffgi.pipeline_base import _Pipeline, _timed, _with  # noqa: F401 (_with: named here for the tests)
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
 from diffgi.plan_ahead import PlanAhead, Prepared, downsample, prepare
+from diffgi.runtime import torch_threads
 
 __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
            "PipelineConfig", "default_weights"]
+
+
+KEPT_LATENTS = 2  # results whose decoder statistics ``keep_for_edits`` keeps
+REGION_HALO = 4  # latent cells a region decode grows its window by (docs/results.md: 1-3 mm from the whole decode)
+REGION_SHARE = 0.6  # a window grown by its halo over more of the latent than this is decoded whole
+
+
+def _latent_key(z: torch.Tensor) -> str:
+    """A key for a latent's values."""
+    import hashlib
+
+    return hashlib.sha1(z.detach().contiguous().numpy().tobytes()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -107,7 +120,8 @@ class DrapePipeline(_Pipeline):
                  weld: bool = True, edit: Edit | None = None, collide: bool = True,
                  latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None,
                  ensemble: int | None = None, smooth: int | None = None,
-                 mesh_resolution: int | None = None) -> GarmentResult:
+                 mesh_resolution: int | None = None, keep_for_edits: bool = False,
+                 region_decode: bool = False) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -139,6 +153,14 @@ class DrapePipeline(_Pipeline):
                 pixel covers and the pattern's exact TSDF there: about a quarter of the vertices at half the
                 resolution, for a quick preview. Default ``config.resolution``. The result's geometry image is
                 the decoded one at ``config.resolution`` either way. Needs ``exact_boundary``.
+            keep_for_edits: decode by torch recording the decoder's GroupNorm statistics, kept for the last
+                :data:`KEPT_LATENTS` results, so that a ``region_decode`` edit of this result decodes only its window
+                (the decode then costs torch's time rather than ONNX Runtime's).
+            region_decode: with an ``edit`` of a result made with ``keep_for_edits`` (in the same layout), decode only
+                the window of the latent cells the edit re-sampled, grown by a halo
+                (:func:`~diffgi.models.region_decode.decode_region`), and take every other pixel's position from
+                the previous result's geometry image: the held panels stay exactly where they were. A quick preview
+                of a local edit; otherwise (or when the window is most of the latent) the whole decode.
 
         The pattern's half of the drape (the mesh plan and the finish's systems, :mod:`diffgi.plan_ahead`) is made
         on a background thread while the networks run, and kept for the last few patterns.
@@ -161,8 +183,10 @@ class DrapePipeline(_Pipeline):
         if smooth < 0:
             raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
         r_mesh = self._mesh_resolution(mesh_resolution, exact_boundary)
+        early = self.plan_ahead
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
+        mask = None
         if latent is not None:
             z, given = latent
             h = self.config.resolution // 8
@@ -172,12 +196,12 @@ class DrapePipeline(_Pipeline):
                 raise ValueError(f"the latent's layout has the charts {[ch.name for ch in given.charts]}, not the "
                                  f"pattern's panels {pattern.panel_names}")
             cond, tsdf, chart, layout = self.condition(pattern, given)
-            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary else None
+            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary and early else None
             t = _timed(timings, "condition", t0)
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
-            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary else None
+            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary and early else None
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
@@ -194,14 +218,20 @@ class DrapePipeline(_Pipeline):
                 if mask is not None:  # held cells stay the previous latent bit for bit
                     z = torch.where(mask == 0, reference, z)
         t = _timed(timings, "sampling", t)
-        x = self._decode(z)
+        window = self._window(mask, edit) if region_decode and exact_boundary else None
+        if window is not None:
+            x, pos = None, self._region_positions(z, window, edit.previous)
+        else:
+            x = self._decode(z, keep=keep_for_edits)
+            pos = self._positions(x)
         t = _timed(timings, "decode", t)
-        pos = self._positions(x)
         if not exact_boundary:
             tsdf = (x[3].clamp(-1, 1) * self.config.truncation).numpy().astype(np.float32)
             chart = nearest_chart(chart, tsdf)
         gi = GeometryImage(pos, tsdf.astype(np.float32), chart, self._meta(layout, seams_meta(pattern), pattern.name))
         t = _timed(timings, "decode", t)
+        if exact_boundary and ahead is None:  # plan_ahead off: the pattern's half made now, after the decode
+            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh)
         if ahead is not None:
             prep = self._plans.result(*ahead)
         else:
@@ -223,6 +253,9 @@ class DrapePipeline(_Pipeline):
         return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed)
 
     clearance: float = 0.003  # metres between the body and a pushed-out vertex
+    # make the pattern's half of a drape on the background thread while the networks run (False: after the decode,
+    # as a reference for benchmarks/bench_pipeline.py; the drape is the same either way)
+    plan_ahead: bool = True
 
     @property
     def body(self) -> UVMesh:
@@ -265,6 +298,50 @@ class DrapePipeline(_Pipeline):
         meta = self._meta(layout, seams_meta(pattern), pattern.name)
         return key, self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,
                                                            c.relax_inner, starts, resolution))
+
+    def _decode(self, z: torch.Tensor, keep: bool = False) -> torch.Tensor:
+        """The decoded ``(C, R, R)`` image of a normalised latent; with ``keep``, by torch, its GroupNorm statistics
+        kept for :meth:`_region_positions`."""
+        if not keep:
+            return super()._decode(z)
+        from diffgi.models.region_decode import decode_recording
+
+        with torch_threads(self.network_threads):
+            x, stats = decode_recording(self.vae.ae, self._raw(z))
+        kept = self.__dict__.setdefault("_norms", {})
+        kept[_latent_key(z)] = stats
+        while len(kept) > KEPT_LATENTS:
+            kept.pop(next(iter(kept)))
+        return x[0]
+
+    def _window(self, mask: torch.Tensor | None, edit: Edit | None) -> tuple[tuple[int, int], tuple[int, int]] | None:
+        """The latent cells a region decode of an edit covers, ``(rows, cols)``; ``None``: decode it whole (no mask,
+        no statistics kept for the previous latent, or a window that is most of the latent)."""
+        if mask is None or edit is None or _latent_key(edit.previous.latent) not in self.__dict__.get("_norms", {}):
+            return None
+        sel = mask[0, 0].numpy() > 0
+        if not sel.any():
+            return None
+        rows, cols = np.flatnonzero(sel.any(axis=1)), np.flatnonzero(sel.any(axis=0))
+        (a, b), (c, e) = (int(rows[0]), int(rows[-1]) + 1), (int(cols[0]), int(cols[-1]) + 1)
+        h, w = sel.shape
+        g = REGION_HALO
+        grown = (min(b + g, h) - max(a - g, 0)) * (min(e + g, w) - max(c - g, 0))
+        return ((a, b), (c, e)) if grown <= REGION_SHARE * h * w else None
+
+    def _region_positions(self, z: torch.Tensor, window, previous: GarmentResult) -> np.ndarray:
+        """``(3, R, R)`` positions (metres): the previous result's, with the window decoded from ``z``."""
+        from diffgi.models.region_decode import decode_region
+
+        (a, b), (c, e) = window
+        stats = self.__dict__["_norms"][_latent_key(previous.latent)]
+        with torch_threads(self.network_threads):
+            x, (r0, c0) = decode_region(self.vae.ae, self._raw(z), (a, b), (c, e), stats, REGION_HALO)
+        pos = previous.gi.position.copy()
+        part = x[0, :3, (a - r0) * 8:(b - r0) * 8, (c - c0) * 8:(e - c0) * 8].numpy()
+        center = np.asarray(self.config.frame_center, dtype=np.float32)[:, None, None]
+        pos[:, a * 8:b * 8, c * 8:e * 8] = part * np.float32(self.config.frame_scale) + center
+        return pos
 
     def _mesh_resolution(self, given: int | None, exact_boundary: bool) -> int:
         """The resolution a drape's mesh is extracted at (see ``mesh_resolution`` in :meth:`__call__`)."""

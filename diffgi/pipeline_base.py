@@ -123,13 +123,17 @@ class _Pipeline:
         scale = torch.tensor(c.latent_scale, dtype=mean.dtype).view(1, -1, 1, 1)
         return (mean - shift) / scale
 
-    @torch.no_grad()
-    def _decode(self, z: torch.Tensor) -> torch.Tensor:
+    def _raw(self, z: torch.Tensor) -> torch.Tensor:
+        """A normalised latent in the VAE's own scale (what its decoder takes)."""
         c = self.config
         shift = torch.tensor(c.latent_shift, dtype=z.dtype).view(1, -1, 1, 1)
         scale = torch.tensor(c.latent_scale, dtype=z.dtype).view(1, -1, 1, 1)
+        return z * scale + shift
+
+    @torch.no_grad()
+    def _decode(self, z: torch.Tensor) -> torch.Tensor:
         with torch_threads(self.network_threads):
-            return self.runtime.decode(z * scale + shift)[0]
+            return self.runtime.decode(self._raw(z))[0]
 
     def _positions(self, x: torch.Tensor) -> np.ndarray:
         c = self.config

@@ -36,15 +36,34 @@ PREVIEW_RELAX = 0
 PREVIEW_COARSEN = 2
 
 
+def _takes(pipeline, name: str) -> bool:
+    """Whether calling ``pipeline`` takes the keyword ``name`` by name (a stand-in taking ``**kwargs`` does not)."""
+    import inspect
+
+    try:
+        return name in inspect.signature(pipeline).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def preview_settings(pipeline) -> dict:
     """The keyword arguments that make ``pipeline``'s drape a preview: :data:`PREVIEW_ENSEMBLE` sample,
     :data:`PREVIEW_RELAX` relax steps and, where the pipeline says its resolution, the mesh at that over
-    :data:`PREVIEW_COARSEN`."""
+    :data:`PREVIEW_COARSEN`; where it can, a local edit's preview decodes only the latent cells it re-sampled
+    (``region_decode``: the tee's sleeve 200 against 650 ms, docs/results.md)."""
     quick: dict = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX}
     resolution = getattr(getattr(pipeline, "config", None), "resolution", None)
     if isinstance(resolution, int) and resolution // PREVIEW_COARSEN >= 32:
         quick["mesh_resolution"] = resolution // PREVIEW_COARSEN
+    if _takes(pipeline, "region_decode"):
+        quick["region_decode"] = True
     return quick
+
+
+def full_settings(pipeline) -> dict:
+    """The keyword arguments of a full drape: where the pipeline can, it keeps what the previews of its edits need
+    (``keep_for_edits``)."""
+    return {"keep_for_edits": True} if _takes(pipeline, "keep_for_edits") else {}
 
 
 def process_threads() -> list[int]:
@@ -236,7 +255,7 @@ class DrapeEngine:
         if panels is not None and self._last_result is not None:
             edit = Edit(self._last_result, tuple(panels))
         preview = request.preview and previews(pipeline)
-        quick = preview_settings(pipeline) if preview else {}
+        quick = preview_settings(pipeline) if preview else full_settings(pipeline)
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:
             self._last_result, self._last_key = result, (pattern, request.seed, request.collide)

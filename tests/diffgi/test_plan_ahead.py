@@ -121,3 +121,16 @@ def test_bad_mesh_resolutions_are_refused(drape_pipe, tee):
             drape_pipe(tee, seed=0, mesh_resolution=bad)
     with pytest.raises(ValueError, match="exact_boundary"):
         drape_pipe(tee, seed=0, mesh_resolution=r // 2, exact_boundary=False)
+
+
+def test_planning_ahead_changes_no_drape(drape_pipe, tee):
+    """The pattern's half made on the background thread or after the decode: the same garment, bit for bit."""
+    from diffgi.pipeline import _with
+
+    ahead = drape_pipe(tee, seed=4, relax=2)
+    later = _with(drape_pipe)
+    later.plan_ahead = False
+    later.__dict__.pop("_plan_ahead", None)  # its own store: nothing made ahead
+    after = later(tee, seed=4, relax=2)
+    assert np.array_equal(ahead.mesh.verts_v3, after.mesh.verts_v3)
+    assert np.array_equal(ahead.mesh.faces_f3, after.mesh.faces_f3)

@@ -49,6 +49,15 @@ def _held(pipe, after, before, panels: tuple[str, ...], names: list[str]) -> tor
     return pipe.edit_mask([after.gi.chart, before.gi.chart], [names.index(p) for p in panels])[0, 0] == 0
 
 
+def _window_pixels(pipe, after, before, panels: tuple[str, ...], names: list[str]) -> np.ndarray:
+    """``(R, R)`` the pixels a region decode of a local edit of ``panels`` decodes."""
+    mask = pipe.edit_mask([after.gi.chart, before.gi.chart], [names.index(p) for p in panels])
+    (a, b), (c, e) = pipe._window(mask, Edit(before, panels))
+    out = np.zeros(after.gi.chart.shape, dtype=bool)
+    out[8 * a:8 * b, 8 * c:8 * e] = True
+    return out
+
+
 def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, tees):
     tee, shorter, sleeves = tees
     engine = DrapeEngine(lambda: three)
@@ -60,7 +69,8 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
     assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first
     reference = three(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
-                      relax=PREVIEW_RELAX, mesh_resolution=three.config.resolution // PREVIEW_COARSEN)
+                      relax=PREVIEW_RELAX, mesh_resolution=three.config.resolution // PREVIEW_COARSEN,
+                      region_decode=True)
     assert torch.equal(quick.latent, reference.latent) and "relax" not in quick.timings
     assert np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)
     assert len(quick.mesh.verts_v3) < 0.4 * len(engine.last_result.mesh.verts_v3)  # the preview's coarser mesh
@@ -70,6 +80,8 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     ran, full = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True))
     assert not ran.preview and ran.edit_panels == sleeves and engine.last_result is full
     assert torch.equal(full.latent, three(shorter, seed=5, collide=False, edit=Edit(first, sleeves)).latent)
+    held = ~_window_pixels(three, quick, first, sleeves, shorter.panel_names)  # the preview decoded the sleeves' window
+    assert held.any() and np.array_equal(quick.gi.position[:, held], first.gi.position[:, held])
     assert torch.equal(full.latent[0][:, keep], first.latent[0][:, keep]) and "relax" in full.timings
     assert not torch.equal(full.latent, quick.latent)
     # nothing changed since the full drape: a preview asked for gives that drape, as the full one
