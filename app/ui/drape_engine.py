@@ -34,6 +34,10 @@ PREVIEW_RELAX = 0
 # vertices, so its smoothing, push-out, transfer and first frame cost a quarter (tee: 46k -> 12k vertices, the
 # finish 190 -> 50 ms; docs/results.md). The full drape after it has every vertex.
 PREVIEW_COARSEN = 2
+# Sampler steps of a preview, where the pipeline takes more: on the test split a one-sample preview with its mesh at
+# half resolution lands 6.757 cm from the physics drape with 2 steps against 6.713 cm with the shipped 4
+# (docs/results.md), for half the sampling time.
+PREVIEW_STEPS = 2
 
 
 def _takes(pipeline, name: str) -> bool:
@@ -48,11 +52,15 @@ def _takes(pipeline, name: str) -> bool:
 
 def preview_settings(pipeline) -> dict:
     """The keyword arguments that make ``pipeline``'s drape a preview: :data:`PREVIEW_ENSEMBLE` sample,
-    :data:`PREVIEW_RELAX` relax steps and, where the pipeline says its resolution, the mesh at that over
-    :data:`PREVIEW_COARSEN`; where it can, a local edit's preview decodes only the latent cells it re-sampled
-    (``region_decode``: the tee's sleeve 200 against 650 ms, docs/results.md)."""
+    :data:`PREVIEW_RELAX` relax steps, at most :data:`PREVIEW_STEPS` sampler steps and, where the pipeline says its
+    resolution, the mesh at that over :data:`PREVIEW_COARSEN`; where it can, a local edit's preview decodes only the
+    latent cells it re-sampled (``region_decode``: a tee sleeve's in about a third of the whole decode's time,
+    docs/results.md)."""
     quick: dict = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX}
-    resolution = getattr(getattr(pipeline, "config", None), "resolution", None)
+    config = getattr(pipeline, "config", None)
+    if isinstance(getattr(config, "steps", None), int) and config.steps > PREVIEW_STEPS:
+        quick["steps"] = PREVIEW_STEPS
+    resolution = getattr(config, "resolution", None)
     if isinstance(resolution, int) and resolution // PREVIEW_COARSEN >= 32:
         quick["mesh_resolution"] = resolution // PREVIEW_COARSEN
     if _takes(pipeline, "region_decode"):

@@ -13,6 +13,7 @@ from app.ui.drape_engine import (
     PREVIEW_COARSEN,
     PREVIEW_ENSEMBLE,
     PREVIEW_RELAX,
+    PREVIEW_STEPS,
     DrapeEngine,
     DrapeRequest,
     network_threads,
@@ -70,7 +71,7 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first
     reference = three(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
                       relax=PREVIEW_RELAX, mesh_resolution=three.config.resolution // PREVIEW_COARSEN,
-                      region_decode=True)
+                      region_decode=True, steps=min(three.config.steps, PREVIEW_STEPS))
     assert torch.equal(quick.latent, reference.latent) and "relax" not in quick.timings
     assert np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)
     assert len(quick.mesh.verts_v3) < 0.4 * len(engine.last_result.mesh.verts_v3)  # the preview's coarser mesh
