@@ -13,11 +13,12 @@ every run, so each pays for its plan. Reference: the small VAE's decode alone, m
 same run. Each runtime of ``--runtimes`` (diffgi.runtime: ONNX Runtime, torch) drapes in turn, run by run, and
 the p50s are compared with the last one's. Target: p50 <= 0.25 s.
 
-``--preview``: the routes of the app's preview of an edit (one sample, no relax; a sleeve edit every run, so each
-pays for its mesh plan), run by run against the preview as it was before (the plan made after the decode, the
-mesh at full resolution, 4 steps): the plan made ahead on a background thread, the mesh at half the resolution,
-and 2 sampler steps. With ``--error-data DIR`` (a drape dataset) each route's drape error on its test split is
-measured too (``training.drape_eval.evaluate_drape``; minutes), so no route buys speed with unseen quality loss.
+``--preview``: the routes of the app's preview of a local edit (one sample, no relax; a sleeve edit of one full
+drape every run, so each pays for its mesh plan), run by run against the preview as it was before (the plan made
+after the decode, the mesh at full resolution, 4 steps): the plan made ahead on a background thread, the mesh at
+half the resolution, 2 sampler steps, and the decode of the edited cells' windows alone. With ``--error-data DIR``
+(a drape dataset) each route's drape error on its test split is measured too
+(``training.drape_eval.evaluate_drape``; minutes), so no route buys speed with unseen quality loss.
 """
 
 from __future__ import annotations
@@ -90,37 +91,44 @@ def main() -> None:
                                                       f"{p50s[rt] / p50s[ref]:.2f}x" for rt in runtimes[:-1]))
 
 
-# (name, plan ahead, mesh resolution divisor, sampler steps or None for the pipeline's); the first is the reference
+# (name, plan ahead, mesh resolution divisor, sampler steps or None for the pipeline's, region decode); the first is
+# the reference
 PREVIEW_ROUTES = (
-    ("before: plan after the decode, full mesh", False, 1, None),
-    ("plan made ahead", True, 1, None),
-    ("plan ahead + mesh at half resolution", True, 2, None),
-    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2),
+    ("before: plan after the decode, full mesh", False, 1, None, False),
+    ("plan made ahead", True, 1, None, False),
+    ("plan ahead + mesh at half resolution", True, 2, None, False),
+    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2, False),
+    ("... + region decode (as the app runs)", True, 2, 2, True),
 )
 
 
 def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
-    """Time (and with ``--error-data`` score) each of :data:`PREVIEW_ROUTES` on sleeve edits, run by run."""
-    from diffgi.pipeline import _with
+    """Time (and with ``--error-data`` score) each of :data:`PREVIEW_ROUTES` on sleeve edits of one full drape (kept
+    for edits), run by run."""
+    from diffgi.pipeline import Edit, _with
 
     base = templates.Design()
     r = pipe.config.resolution
     pipes = []
-    for _, ahead, _div, _ in PREVIEW_ROUTES:
+    for _, ahead, *_ in PREVIEW_ROUTES:
         p = _with(pipe)
         p.__dict__.pop("_plan_ahead", None)  # each route its own store of plans
         p.plan_ahead = ahead
         pipes.append(p)
+    first = pipes[-1](pattern, seed=0, keep_for_edits=True)
+    sleeves = tuple(n for n in pattern.panel_names if "sleeve" in n)
     times: list[list[float]] = [[] for _ in PREVIEW_ROUTES]
     stages: list[list[dict]] = [[] for _ in PREVIEW_ROUTES]
     for k in range(args.runs + 1):  # a new pattern every run; the first run warms every route up, untimed
-        edit = templates.make(args.family, design=dataclasses.replace(base, sleeve_length=base.sleeve_length - 0.3 * k))
-        for i, ((_, _, div, steps), p) in enumerate(zip(PREVIEW_ROUTES, pipes, strict=True)):
-            got = p(edit, seed=k, ensemble=1, relax=0, mesh_resolution=r // div, steps=steps)
+        edited = templates.make(args.family,
+                                design=dataclasses.replace(base, sleeve_length=base.sleeve_length - 0.3 * (k + 1)))
+        for i, ((_, _, div, steps, region), p) in enumerate(zip(PREVIEW_ROUTES, pipes, strict=True)):
+            got = p(edited, seed=0, edit=Edit(first, sleeves) if sleeves else None, ensemble=1, relax=0,
+                    mesh_resolution=r // div, steps=steps, region_decode=region)
             if k > 0:
                 times[i].append(got.timings["total"] * 1e3)
                 stages[i].append(got.timings)
-    print(f"Preview of an edit ({args.family}, a sleeve edit every run, one sample, no relax), runtime "
+    print(f"Preview of a local edit ({args.family}, a sleeve edit every run, one sample, no relax), runtime "
           f"{pipe.runtime.name}, torch threads {torch.get_num_threads()}, network threads {pipe.network_threads}; "
           f"{args.runs} runs")
     ref = float(np.median(times[0]))
@@ -142,7 +150,7 @@ def preview_errors(folder, args) -> list[tuple[float, float, float]]:
     out: dict[tuple, tuple[float, float, float]] = {}
     resolution = DrapePipeline.from_pretrained(folder).config.resolution
     rows = []
-    for _, _, div, steps in PREVIEW_ROUTES:  # planning ahead changes no drape: a route's error is its mesh and steps'
+    for _, _, div, steps, _ in PREVIEW_ROUTES:  # planning ahead changes no drape; the region decode is of edits only
         if (div, steps) not in out:
             means, _ = evaluate_drape(folder, args.error_data, "test", args.error_limit, steps=steps, samples=20000,
                                       progress=False, ensemble=1, relax=0, mesh_resolution=resolution // div,

@@ -62,9 +62,8 @@ def main() -> None:
             whole = pipe(edited, seed=0, edit=edit, **quick)
             region = pipe(edited, seed=0, edit=edit, region_decode=True, **quick)
             _, _, chart, _ = pipe.condition(edited, before.layout)
-            window = pipe._window(pipe.edit_mask([chart, before.gi.chart], [k]), edit)
-            share = 1.0 if window is None else ((window[0][1] - window[0][0]) * (window[1][1] - window[1][0])
-                                                / (r // 8) ** 2)
+            window = pipe._windows(pipe.edit_mask([chart, before.gi.chart], [k]), edit)
+            share = 1.0 if window is None else sum((b - a) * (e - c) for (a, b), (c, e) in window) / (r // 8) ** 2
             off = np.linalg.norm(region.mesh.verts_v3 - whole.mesh.verts_v3, axis=1) * 1e3
             px = chart == k  # the edited panel's pixels: how far the edit moved them (the whole decode)
             moved = np.linalg.norm(whole.gi.position[:, px] - before.gi.position[:, px], axis=0).mean() * 1e3

@@ -39,7 +39,7 @@ __all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePi
 
 KEPT_LATENTS = 2  # results whose decoder statistics ``keep_for_edits`` keeps
 REGION_HALO = 4  # latent cells a region decode grows its window by (docs/results.md: 1-3 mm from the whole decode)
-REGION_SHARE = 0.6  # a window grown by its halo over more of the latent than this is decoded whole
+REGION_SHARE = 0.6  # windows grown by their halo over more of the latent than this: the whole decode
 
 
 def _latent_key(z: torch.Tensor) -> str:
@@ -153,11 +153,11 @@ class DrapePipeline(_Pipeline):
                 pixel covers and the pattern's exact TSDF there: about a quarter of the vertices at half the
                 resolution, for a quick preview. Default ``config.resolution``. The result's geometry image is
                 the decoded one at ``config.resolution`` either way. Needs ``exact_boundary``.
-            keep_for_edits: decode by torch recording the decoder's GroupNorm statistics, kept for the last
+            keep_for_edits: decode recording the decoder's GroupNorm statistics, kept for the last
                 :data:`KEPT_LATENTS` results, so that a ``region_decode`` edit of this result decodes only its window
-                (the decode then costs torch's time rather than ONNX Runtime's).
+                (by the runtime's recording decoder: the decode's own time).
             region_decode: with an ``edit`` of a result made with ``keep_for_edits`` (in the same layout), decode only
-                the window of the latent cells the edit re-sampled, grown by a halo
+                the windows of the latent cells the edit re-sampled (one per connected piece), grown by a halo
                 (:func:`~diffgi.models.region_decode.decode_region`), and take every other pixel's position from
                 the previous result's geometry image: the held panels stay exactly where they were. A quick preview
                 of a local edit; otherwise (or when the window is most of the latent) the whole decode.
@@ -218,9 +218,9 @@ class DrapePipeline(_Pipeline):
                 if mask is not None:  # held cells stay the previous latent bit for bit
                     z = torch.where(mask == 0, reference, z)
         t = _timed(timings, "sampling", t)
-        window = self._window(mask, edit) if region_decode and exact_boundary else None
-        if window is not None:
-            x, pos = None, self._region_positions(z, window, edit.previous)
+        boxes = self._windows(mask, edit) if region_decode and exact_boundary else None
+        if boxes is not None:
+            x, pos = None, self._region_positions(z, boxes, edit.previous)
         else:
             x = self._decode(z, keep=keep_for_edits)
             pos = self._positions(x)
@@ -300,47 +300,52 @@ class DrapePipeline(_Pipeline):
                                                            c.relax_inner, starts, resolution))
 
     def _decode(self, z: torch.Tensor, keep: bool = False) -> torch.Tensor:
-        """The decoded ``(C, R, R)`` image of a normalised latent; with ``keep``, by torch, its GroupNorm statistics
-        kept for :meth:`_region_positions`."""
+        """The decoded ``(C, R, R)`` image of a normalised latent; with ``keep``, its GroupNorm statistics kept for
+        :meth:`_region_positions` (decoded by the runtime's recording decoder, which costs what the decode does)."""
         if not keep:
             return super()._decode(z)
         from diffgi.models.region_decode import decode_recording
 
-        with torch_threads(self.network_threads):
-            x, stats = decode_recording(self.vae.ae, self._raw(z))
+        record = self.runtime.decode_recording or (lambda raw: decode_recording(self.vae.ae, raw))
+        with torch.no_grad(), torch_threads(self.network_threads):
+            x, stats = record(self._raw(z))
         kept = self.__dict__.setdefault("_norms", {})
         kept[_latent_key(z)] = stats
         while len(kept) > KEPT_LATENTS:
             kept.pop(next(iter(kept)))
         return x[0]
 
-    def _window(self, mask: torch.Tensor | None, edit: Edit | None) -> tuple[tuple[int, int], tuple[int, int]] | None:
-        """The latent cells a region decode of an edit covers, ``(rows, cols)``; ``None``: decode it whole (no mask,
-        no statistics kept for the previous latent, or a window that is most of the latent)."""
+    def _windows(self, mask: torch.Tensor | None, edit: Edit | None) -> list | None:
+        """The latent boxes ``(rows, cols)`` a region decode of an edit covers: one per connected piece of its mask,
+        merged where their halos meet; ``None``: decode it whole (no mask, no statistics kept for the previous
+        latent, or windows that cover most of the latent)."""
+        from scipy import ndimage
+
+        from diffgi.models.region_decode import grown, merge_boxes
+
         if mask is None or edit is None or _latent_key(edit.previous.latent) not in self.__dict__.get("_norms", {}):
             return None
         sel = mask[0, 0].numpy() > 0
         if not sel.any():
             return None
-        rows, cols = np.flatnonzero(sel.any(axis=1)), np.flatnonzero(sel.any(axis=0))
-        (a, b), (c, e) = (int(rows[0]), int(rows[-1]) + 1), (int(cols[0]), int(cols[-1]) + 1)
-        h, w = sel.shape
-        g = REGION_HALO
-        grown = (min(b + g, h) - max(a - g, 0)) * (min(e + g, w) - max(c - g, 0))
-        return ((a, b), (c, e)) if grown <= REGION_SHARE * h * w else None
+        pieces, _ = ndimage.label(sel)
+        boxes = [((s.start, s.stop), (t.start, t.stop)) for s, t in ndimage.find_objects(pieces)]
+        boxes = merge_boxes(boxes, REGION_HALO, sel.shape)
+        cells = sum((b - a) * (e - c) for (a, b), (c, e) in (grown(x, REGION_HALO, sel.shape) for x in boxes))
+        return boxes if cells <= REGION_SHARE * sel.size else None
 
-    def _region_positions(self, z: torch.Tensor, window, previous: GarmentResult) -> np.ndarray:
-        """``(3, R, R)`` positions (metres): the previous result's, with the window decoded from ``z``."""
+    def _region_positions(self, z: torch.Tensor, boxes, previous: GarmentResult) -> np.ndarray:
+        """``(3, R, R)`` positions (metres): the previous result's, with the boxes decoded from ``z``."""
         from diffgi.models.region_decode import decode_region
 
-        (a, b), (c, e) = window
         stats = self.__dict__["_norms"][_latent_key(previous.latent)]
         with torch_threads(self.network_threads):
-            x, (r0, c0) = decode_region(self.vae.ae, self._raw(z), (a, b), (c, e), stats, REGION_HALO)
+            parts = decode_region(self.vae.ae, self._raw(z), boxes, stats, REGION_HALO)
         pos = previous.gi.position.copy()
-        part = x[0, :3, (a - r0) * 8:(b - r0) * 8, (c - c0) * 8:(e - c0) * 8].numpy()
         center = np.asarray(self.config.frame_center, dtype=np.float32)[:, None, None]
-        pos[:, a * 8:b * 8, c * 8:e * 8] = part * np.float32(self.config.frame_scale) + center
+        for ((a, b), (c, e)), (x, (r0, c0)) in zip(boxes, parts, strict=True):
+            part = x[0, :3, (a - r0) * 8:(b - r0) * 8, (c - c0) * 8:(e - c0) * 8].numpy()
+            pos[:, a * 8:b * 8, c * 8:e * 8] = part * np.float32(self.config.frame_scale) + center
         return pos
 
     def _mesh_resolution(self, given: int | None, exact_boundary: bool) -> int:

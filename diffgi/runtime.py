@@ -122,12 +122,16 @@ class OnnxModule:
         return self._sessions[threads]
 
     def __call__(self, *args: torch.Tensor, **kwargs: torch.Tensor) -> torch.Tensor:
+        return self.outputs(*args, **kwargs)[0]
+
+    def outputs(self, *args: torch.Tensor, **kwargs: torch.Tensor) -> list[torch.Tensor]:
+        """Every output of the graph, in its order."""
         given = list(args) + [kwargs[k] for k in self.inputs[len(args):]]
         if len(given) != len(self.inputs):
             raise ValueError(f"{self.path.name} takes {', '.join(self.inputs)}; got {len(given)} inputs")
         feed = {name: (t.float() if t.is_floating_point() else t).detach().contiguous().numpy()
                 for name, t in zip(self.inputs, given, strict=True)}
-        return torch.from_numpy(self.session().run(None, feed)[0])
+        return [torch.from_numpy(a) for a in self.session().run(None, feed)]
 
 
 @dataclass(frozen=True)
@@ -175,14 +179,18 @@ def export_checked(net: Network, folder: Path) -> Path:
     if path.is_file() and record.is_file():
         return path
     folder.mkdir(parents=True, exist_ok=True)
-    batch = {name: {0: "batch"} for name in (*net.inputs, "out")}
     with atomic_path(path) as tmp, torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(net.module, net.probe, str(tmp), input_names=list(net.inputs), output_names=["out"],
+        want = net.module(*net.probe)
+        want = [want] if isinstance(want, torch.Tensor) else list(want)
+        names = ["out"] + [f"out{i}" for i in range(1, len(want))]
+        batch = {name: {0: "batch"} for name in (*net.inputs, *names)}
+        torch.onnx.export(net.module, net.probe, str(tmp), input_names=list(net.inputs), output_names=names,
                           dynamic_axes=batch, opset_version=OPSET, dynamo=False)
-        want = net.module(*net.probe).numpy()
-        got = OnnxModule(tmp, net.inputs)(*net.probe).numpy()
-        diff = float(np.abs(want - got).max())
+        got = OnnxModule(tmp, net.inputs).outputs(*net.probe)
+        # the first output to TOLERANCE; further ones (sums over many values) relative to their size
+        diff = max(float((np.abs(w.numpy() - g.numpy()) / (1.0 if k == 0 else np.maximum(1.0, np.abs(w.numpy()))))
+                         .max()) for k, (w, g) in enumerate(zip(want, got, strict=True)))
         if not diff <= TOLERANCE:
             raise ValueError(f"{net.name}: the ONNX export differs from torch by {diff:.2e} (> {TOLERANCE:g})")
     write_text_atomic(record, json.dumps({"max_abs_diff": diff, "tolerance": TOLERANCE, "torch": torch.__version__}))
@@ -197,6 +205,8 @@ class Runtime:
     velocity: Callable[..., torch.Tensor]
     decode: Callable[[torch.Tensor], torch.Tensor]
     reason: str = ""
+    # the decode and its GroupNorm statistics (diffgi.models.region_decode.decode_recording); None: torch's
+    decode_recording: Callable[[torch.Tensor], tuple] | None = None
 
 
 def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, torch.Tensor],
@@ -225,13 +235,19 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
     g = torch.Generator().manual_seed(0)
     z = torch.randn((2, *latent_shape), generator=g)
     keys = tuple(probe_cond)
+    from diffgi.models import region_decode
+
+    recording = region_decode.RecordingDecoder(vae.ae).eval()
     nets = [Network("decoder", _Decoder(vae).eval(), ("z",), (z[:1],)),
             Network("generator", _Generator(generator, keys).eval(), ("x", "t", *keys),
-                    (z, torch.tensor([0.25, 0.75]), *probe_cond.values()))]
+                    (z, torch.tensor([0.25, 0.75]), *probe_cond.values())),
+            Network("decoder_recording", recording, ("z",), (z[:1],))]
     try:
-        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator)])
-        dec, gen = (export_checked(n, folder) for n in nets)
+        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator, recording)])
+        dec, gen, rec = (export_checked(n, folder) for n in nets)
     except Exception as exc:  # noqa: BLE001 - any failure of the export leaves the pipeline on torch
         torch_rt.reason = f"the ONNX export failed ({type(exc).__name__}: {str(exc)[:200]})"
         return torch_rt
-    return Runtime("onnx", OnnxModule(gen, ("x", "t", *keys)), OnnxModule(dec, ("z",)))
+    rec_module = OnnxModule(rec, ("z",))
+    return Runtime("onnx", OnnxModule(gen, ("x", "t", *keys)), OnnxModule(dec, ("z",)),
+                   decode_recording=lambda raw: recording.stats_of(rec_module.outputs(raw)))

@@ -47,11 +47,11 @@ def test_a_region_decode_holds_the_rest_and_decodes_the_window(drape_pipe, tees,
                        region_decode=True)
     whole = drape_pipe(shorter, seed=5, edit=Edit(first, sleeves), ensemble=1, relax=0, collide=False)
     assert torch.equal(quick.latent, whole.latent)
-    (a, b), (c, e) = drape_pipe._window(drape_pipe.edit_mask([quick.gi.chart, first.gi.chart],
-                                                             [tee.panel_names.index(s) for s in sleeves]),
-                                        Edit(first, sleeves))
+    boxes = drape_pipe._windows(drape_pipe.edit_mask([quick.gi.chart, first.gi.chart],
+                                                     [tee.panel_names.index(s) for s in sleeves]), Edit(first, sleeves))
     inside = np.zeros(quick.gi.chart.shape, dtype=bool)
-    inside[8 * a:8 * b, 8 * c:8 * e] = True
+    for (a, b), (c, e) in boxes:
+        inside[8 * a:8 * b, 8 * c:8 * e] = True
     assert 0 < inside.mean() < 0.5
     assert np.array_equal(quick.gi.position[:, ~inside], first.gi.position[:, ~inside])  # held, bit for bit
     win = inside & (quick.gi.chart >= 0)

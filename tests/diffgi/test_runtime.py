@@ -62,13 +62,23 @@ def test_the_onnx_networks_match_torch_and_so_does_the_drape(folder, cache, skir
         assert torch.allclose(po.runtime.velocity(z, t, occupancy=occ), pt.generator(z, t, occupancy=occ),
                               atol=runtime.TOLERANCE)
         assert torch.allclose(po.runtime.decode(z[:1]), pt.vae.decode(z[:1]), atol=runtime.TOLERANCE)
+    # the recording decoder: the decode and its GroupNorm statistics, as torch's
+    from diffgi.models.region_decode import decode_recording
+
+    x_o, s_o = po.runtime.decode_recording(z[:1])
+    x_t, s_t = decode_recording(pt.vae.ae, z[:1])
+    assert torch.allclose(x_o, x_t, atol=runtime.TOLERANCE) and s_o.count == s_t.count
+    for name in s_t.sum:
+        for got, want in ((s_o.sum[name], s_t.sum[name]), (s_o.sq[name], s_t.sq[name])):
+            assert ((got - want).abs() / want.abs().clamp_min(1.0)).max() <= runtime.TOLERANCE, name
     a, b = pt(skirt, seed=2, collide=False), po(skirt, seed=2, collide=False)
     assert np.array_equal(a.mesh.faces_f3, b.mesh.faces_f3)
     assert (a.latent - b.latent).abs().max() <= runtime.TOLERANCE
     assert np.abs(a.gi.position - b.gi.position).max() <= 10 * runtime.TOLERANCE
     for digest in _exports(cache):
         assert sorted(p.name for p in (cache / digest).iterdir()) == [
-            "decoder.json", "decoder.onnx", "generator.json", "generator.onnx"]
+            "decoder.json", "decoder.onnx", "decoder_recording.json", "decoder_recording.onnx", "generator.json",
+            "generator.onnx"]
 
 
 def test_the_export_is_made_once_and_read_after(folder, cache, monkeypatch):
@@ -107,8 +117,8 @@ def test_a_changed_network_source_is_exported_afresh(folder, cache, monkeypatch,
 
 def test_an_export_that_differs_from_torch_is_not_used(folder, fresh_cache, monkeypatch):
     cache = fresh_cache
-    real = runtime.OnnxModule.__call__
-    monkeypatch.setattr(runtime.OnnxModule, "__call__", lambda self, *a, **k: real(self, *a, **k) + 1e-3)
+    real = runtime.OnnxModule.outputs
+    monkeypatch.setattr(runtime.OnnxModule, "outputs", lambda self, *a, **k: [t + 1e-3 for t in real(self, *a, **k)])
     pipe = DrapePipeline.from_pretrained(folder, runtime="onnx")
     assert pipe.runtime.name == "torch" and "the ONNX export differs from torch by 1.0" in pipe.runtime.reason
     assert not list(cache.rglob("*.onnx"))  # nothing unchecked is kept

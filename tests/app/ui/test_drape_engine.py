@@ -53,9 +53,9 @@ def _held(pipe, after, before, panels: tuple[str, ...], names: list[str]) -> tor
 def _window_pixels(pipe, after, before, panels: tuple[str, ...], names: list[str]) -> np.ndarray:
     """``(R, R)`` the pixels a region decode of a local edit of ``panels`` decodes."""
     mask = pipe.edit_mask([after.gi.chart, before.gi.chart], [names.index(p) for p in panels])
-    (a, b), (c, e) = pipe._window(mask, Edit(before, panels))
     out = np.zeros(after.gi.chart.shape, dtype=bool)
-    out[8 * a:8 * b, 8 * c:8 * e] = True
+    for (a, b), (c, e) in pipe._windows(mask, Edit(before, panels)):
+        out[8 * a:8 * b, 8 * c:8 * e] = True
     return out
 
 
