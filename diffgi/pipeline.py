@@ -243,8 +243,6 @@ class DrapePipeline(_Pipeline):
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
-        if relax == 0 and c.relax > 0 and ahead is not None:  # a preview: the full drape after it relaxes
-            self._plans.after(lambda: finish.relaxer)
         verts, moved_any = finish(mesh.verts_v3, smooth, relax, c.relax_rounds, self.collider if collide else None,
                                   self.clearance, timings, starts)
         mesh = replace(mesh, verts_v3=verts)

@@ -69,14 +69,6 @@ class PlanAhead(Generic[T]):
                     del self._jobs[key]
             raise
 
-    def after(self, work: Callable[[], object]) -> None:
-        """Run ``work`` on the background thread once the jobs started before it are done (e.g. warm a system a
-        later drape will use); its errors are dropped (whoever uses its result builds it again)."""
-        with self._lock:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="diffgi-plan")
-            self._pool.submit(work)
-
     def __len__(self) -> int:
         return len(self._jobs)
 

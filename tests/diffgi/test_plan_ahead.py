@@ -52,9 +52,7 @@ def test_a_key_is_made_once_and_a_failure_is_not_kept():
     assert retried is not bad and ahead.result("b", retried) == 3
     ahead.start("c", make("c"))  # a third key drops the oldest
     assert len(ahead) == 2 and ahead.result("d", ahead.start("a", make("a made anew"))) == 5
-    done = threading.Event()
-    ahead.after(done.set)
-    assert done.wait(5) and calls == ["a", "b", "b again", "c", "a made anew"]
+    assert calls == ["a", "b", "b again", "c", "a made anew"]
 
 
 def test_the_plan_made_ahead_is_the_plan_of_the_decoded_image(drape_pipe, tee):
