@@ -421,7 +421,8 @@ def test_export_and_refine_wait_for_the_full_drape_while_a_preview_is_shown(qtbo
     assert full is not None and w.preview_result is None and not w.dialogs
     written = read_obj(tmp_path / "skirt.obj")
     np.testing.assert_allclose(written.verts_v3, full.mesh.verts_v3, atol=1e-5)
-    assert not np.allclose(written.verts_v3, preview.mesh.verts_v3, atol=1e-3)  # not the preview
+    # not the preview, whose mesh is the coarser one (a quarter of the vertices)
+    assert len(preview.mesh.verts_v3) < 0.4 * len(written.verts_v3)
     # the same for "refine with physics": the job is given the full drape (a stand-in job records it)
     jobs = []
 
