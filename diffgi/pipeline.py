@@ -340,10 +340,9 @@ class DrapePipeline(_Pipeline):
         with torch_threads(self.network_threads):
             parts = decode_region(self.vae.ae, self._raw(z), boxes, stats, REGION_HALO)
         pos = previous.gi.position.copy()
-        center = np.asarray(self.config.frame_center, dtype=np.float32)[:, None, None]
         for ((a, b), (c, e)), (x, (r0, c0)) in zip(boxes, parts, strict=True):
-            part = x[0, :3, (a - r0) * 8:(b - r0) * 8, (c - c0) * 8:(e - c0) * 8].numpy()
-            pos[:, a * 8:b * 8, c * 8:e * 8] = part * np.float32(self.config.frame_scale) + center
+            pos[:, a * 8:b * 8, c * 8:e * 8] = self._positions(x[0, :, (a - r0) * 8:(b - r0) * 8,
+                                                                 (c - c0) * 8:(e - c0) * 8])
         return pos
 
     def _mesh_resolution(self, given: int | None, exact_boundary: bool) -> int:

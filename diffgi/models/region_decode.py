@@ -45,10 +45,9 @@ class _Window:
     cols: tuple[int, int]
 
 
-def _cell_sums(x: torch.Tensor, groups: int, cells: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor, int]:
+def _cell_sums(x: torch.Tensor, groups: int, cells: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
     """``x`` ``(1, C, H, W)`` over ``cells`` = ``(h, w)`` latent cells: per group and cell the sum and the sum of
-    squares ``(1, G, h, w)`` (summed in ``x``'s precision over a cell, float64 after), and the values per group and
-    cell."""
+    squares ``(1, G, h, w)`` (summed in ``x``'s precision over a cell, float64 after)."""
     b, c, hh, _ = x.shape
     h, w = cells
     f = hh // h
@@ -57,7 +56,7 @@ def _cell_sums(x: torch.Tensor, groups: int, cells: tuple[int, int]) -> tuple[to
     q = F.avg_pool2d(x * x, f) * per
     s = s.reshape(b, groups, c // groups, h, w).sum(dim=2)
     q = q.reshape(b, groups, c // groups, h, w).sum(dim=2)
-    return s.double(), q.double(), (c // groups) * f * f
+    return s.double(), q.double()
 
 
 def _norm(m: nn.GroupNorm, xs: list[torch.Tensor], name: str, stats: NormStats, windows: list[_Window] | None,
@@ -71,15 +70,15 @@ def _norm(m: nn.GroupNorm, xs: list[torch.Tensor], name: str, stats: NormStats, 
     """
     groups = m.num_groups
     if windows is None:
-        s, q, n = _cell_sums(xs[0], groups, latent)
-        stats.sum[name], stats.sq[name], stats.count[name] = s, q, n
+        s, q = _cell_sums(xs[0], groups, latent)
+        stats.sum[name], stats.sq[name] = s, q
         total, total_sq = s.sum(dim=(2, 3)), q.sum(dim=(2, 3))
     else:
         total, total_sq = stats.sum[name].sum(dim=(2, 3)), stats.sq[name].sum(dim=(2, 3))
         for x, win in zip(xs, windows, strict=True):
             per = x.shape[-2] // win.size[0]
             (a, e), (p, d) = win.rows, win.cols
-            s, q, _ = _cell_sums(x[:, :, a * per:e * per, p * per:d * per], groups, (e - a, d - p))
+            s, q = _cell_sums(x[:, :, a * per:e * per, p * per:d * per], groups, (e - a, d - p))
             r0, c0 = win.origin
             cut = (slice(None), slice(None), slice(r0 + a, r0 + e), slice(c0 + p, c0 + d))
             total = total - stats.sum[name][cut].sum(dim=(2, 3)) + s.sum(dim=(2, 3))
@@ -123,7 +122,7 @@ def _upsampling(ae: AutoencoderKL, xs: list[torch.Tensor], stats: NormStats, win
 def decode_recording(ae: AutoencoderKL, z_14hw: torch.Tensor) -> tuple[torch.Tensor, NormStats]:
     """The whole decode of ``(1, 4, h, w)`` ``z`` (raw, as :meth:`AutoencoderKL.decode` takes it) and its
     upsampling path's GroupNorm statistics per latent cell: ``((1, C, 8h, 8w), stats)``."""
-    stats = NormStats({}, {}, {})
+    stats = NormStats({}, {}, norm_counts(ae))
     latent = (z_14hw.shape[-2], z_14hw.shape[-1])
     return _upsampling(ae, [_middle(ae, z_14hw)], stats, None, latent)[0], stats
 
