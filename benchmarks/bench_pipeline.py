@@ -16,7 +16,8 @@ the p50s are compared with the last one's. Target: p50 <= 0.25 s.
 ``--preview``: the routes of the app's preview of a local edit (one sample, no relax; a sleeve edit of one full
 drape every run, so each pays for its mesh plan), run by run against the preview as it was before (the plan made
 after the decode, the mesh at full resolution, 4 steps): the plan made ahead on a background thread, the mesh at
-half the resolution, 2 sampler steps, and the decode of the edited cells' windows alone. With ``--error-data DIR``
+half the resolution, 2 sampler steps, and the decode of the edited cells' windows alone or (a pipeline with a
+preview decoder, :mod:`diffgi.models.preview_decoder`) the decode by the preview decoder. With ``--error-data DIR``
 (a drape dataset) each route's drape error on its test split is measured too
 (``training.drape_eval.evaluate_drape``; minutes), so no route buys speed with unseen quality loss.
 """
@@ -94,11 +95,12 @@ def main() -> None:
 # (name, plan ahead, mesh resolution divisor, sampler steps or None for the pipeline's, region decode); the first is
 # the reference
 PREVIEW_ROUTES = (
-    ("before: plan after the decode, full mesh", False, 1, None, False),
-    ("plan made ahead", True, 1, None, False),
-    ("plan ahead + mesh at half resolution", True, 2, None, False),
-    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2, False),
-    ("... + region decode (as the app runs)", True, 2, 2, True),
+    ("before: plan after the decode, full mesh", False, 1, None, ""),
+    ("plan made ahead", True, 1, None, ""),
+    ("plan ahead + mesh at half resolution", True, 2, None, ""),
+    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2, ""),
+    ("... + region decode (the app without a preview decoder)", True, 2, 2, "region"),
+    ("... + the preview decoder instead (as the app runs)", True, 2, 2, "preview"),
 )
 
 
@@ -109,22 +111,24 @@ def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
 
     base = templates.Design()
     r = pipe.config.resolution
+    routes = [r for r in PREVIEW_ROUTES if r[4] != "preview" or pipe.preview is not None]
     pipes = []
-    for _, ahead, *_ in PREVIEW_ROUTES:
+    for _, ahead, *_ in routes:
         p = _with(pipe)
         p.__dict__.pop("_plan_ahead", None)  # each route its own store of plans
         p.plan_ahead = ahead
         pipes.append(p)
     first = pipes[-1](pattern, seed=0, keep_for_edits=True)
     sleeves = tuple(n for n in pattern.panel_names if "sleeve" in n)
-    times: list[list[float]] = [[] for _ in PREVIEW_ROUTES]
-    stages: list[list[dict]] = [[] for _ in PREVIEW_ROUTES]
+    times: list[list[float]] = [[] for _ in routes]
+    stages: list[list[dict]] = [[] for _ in routes]
     for k in range(args.runs + 1):  # a new pattern every run; the first run warms every route up, untimed
         edited = templates.make(args.family,
                                 design=dataclasses.replace(base, sleeve_length=base.sleeve_length - 0.3 * (k + 1)))
-        for i, ((_, _, div, steps, region), p) in enumerate(zip(PREVIEW_ROUTES, pipes, strict=True)):
+        for i, ((_, _, div, steps, decode), p) in enumerate(zip(routes, pipes, strict=True)):
             got = p(edited, seed=0, edit=Edit(first, sleeves) if sleeves else None, ensemble=1, relax=0,
-                    mesh_resolution=r // div, steps=steps, region_decode=region)
+                    mesh_resolution=r // div, steps=steps, region_decode=decode == "region",
+                    preview_decode=decode == "preview")
             if k > 0:
                 times[i].append(got.timings["total"] * 1e3)
                 stages[i].append(got.timings)
@@ -132,8 +136,8 @@ def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
           f"{pipe.runtime.name}, torch threads {torch.get_num_threads()}, network threads {pipe.network_threads}; "
           f"{args.runs} runs")
     ref = float(np.median(times[0]))
-    errors = preview_errors(folder, args) if args.error_data else [None] * len(PREVIEW_ROUTES)
-    for (name, *_), t, st, err in zip(PREVIEW_ROUTES, times, stages, errors, strict=True):
+    errors = preview_errors(folder, args, routes) if args.error_data else [None] * len(routes)
+    for (name, *_), t, st, err in zip(routes, times, stages, errors, strict=True):
         p50, p95 = np.percentile(t, [50, 95])
         parts = ", ".join(f"{s} {np.median([x.get(s, 0.0) for x in st]) * 1e3:.0f}"
                           for s in ("condition", "sampling", "decode", "dms", "smooth", "collide"))
@@ -142,7 +146,7 @@ def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
     print("  target: an edit's first drape <= 250 ms")
 
 
-def preview_errors(folder, args) -> list[tuple[float, float, float]]:
+def preview_errors(folder, args, routes) -> list[tuple[float, float, float]]:
     """Each preview route's drape error on the test split: (mean, p95 vertex error in cm, share plausible)."""
     from training.drape_eval import evaluate_drape
 
@@ -150,14 +154,14 @@ def preview_errors(folder, args) -> list[tuple[float, float, float]]:
     out: dict[tuple, tuple[float, float, float]] = {}
     resolution = DrapePipeline.from_pretrained(folder).config.resolution
     rows = []
-    for _, _, div, steps, _ in PREVIEW_ROUTES:  # planning ahead changes no drape; the region decode is of edits only
-        if (div, steps) not in out:
+    for _, _, div, steps, decode in routes:  # planning ahead changes no drape; the region decode is of edits only
+        key = (div, steps, decode == "preview")
+        if key not in out:
             means, _ = evaluate_drape(folder, args.error_data, "test", args.error_limit, steps=steps, samples=20000,
                                       progress=False, ensemble=1, relax=0, mesh_resolution=resolution // div,
-                                      tags=tags)
-            out[div, steps] = (means["vertex error (cm)"], means["p95 vertex error (cm)"],
-                               means["plausible"])
-        rows.append(out[div, steps])
+                                      preview_decode=key[2], tags=tags)
+            out[key] = (means["vertex error (cm)"], means["p95 vertex error (cm)"], means["plausible"])
+        rows.append(out[key])
     return rows
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -66,7 +67,8 @@ class Finish:
 
     def __call__(self, verts_v3: np.ndarray, smooth: int, relax: int, rounds: int, collider=None,
                  clearance: float = 0.0, timings: dict[str, float] | None = None,
-                 starts_v3: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 starts_v3: np.ndarray | None = None,
+                 between_rounds: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Finish ``(V, 3)`` positions (metres) of the mesh.
 
         Args:
@@ -77,6 +79,7 @@ class Finish:
             timings: adds the seconds of ``smooth``, ``relax`` and ``collide`` to it.
             starts_v3: ``(V, 3)`` where each vertex started (metres): the push-out goes back toward it
                 (:meth:`~diffgi.garment.collision.BodyCollider.push_out_toward`); ``None``: to the nearest surface.
+            between_rounds: called before each round (a drape's cancellation check, which raises to stop it).
 
         Returns:
             The finished positions ``(V, 3)`` and which vertices were pushed out in any round ``(V,)`` bool.
@@ -95,6 +98,8 @@ class Finish:
             lap("smooth")
         moved_any = np.zeros(len(verts_v3), dtype=bool)
         for steps in rounds_of(relax, rounds):
+            if between_rounds is not None:
+                between_rounds()
             if steps > 0:
                 verts_v3 = self.relaxer(verts_v3, steps)
                 lap("relax")

@@ -16,6 +16,7 @@ The folder format and the sampler and decoder calls they share are :mod:`diffgi.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, replace
 
@@ -23,6 +24,7 @@ import numpy as np
 import torch
 
 from diffgi.charts import Layout
+from diffgi.finish_offset import carried, finish_offset
 from diffgi.free_pipelines import ImagePipeline, LabelPipeline
 from diffgi.geometry_image import GeometryImage
 from diffgi.mesh import UVMesh
@@ -33,8 +35,8 @@ from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
 from diffgi.plan_ahead import PlanAhead, Prepared, downsample, prepare
 from diffgi.runtime import torch_threads
 
-__all__ = ["CONFIG", "TASKS", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline", "LabelPipeline",
-           "PipelineConfig", "default_weights"]
+__all__ = ["CONFIG", "TASKS", "DrapeCancelled", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline",
+           "LabelPipeline", "PipelineConfig", "default_weights"]
 
 
 KEPT_LATENTS = 2  # results whose decoder statistics ``keep_for_edits`` keeps
@@ -47,6 +49,16 @@ def _latent_key(z: torch.Tensor) -> str:
     import hashlib
 
     return hashlib.sha1(z.detach().contiguous().numpy().tobytes()).hexdigest()
+
+
+class DrapeCancelled(Exception):
+    """A drape stopped at a stage boundary because its ``cancel`` callback said so (a newer request superseded it)."""
+
+
+def _go_on(cancel: Callable[[], bool] | None, stage: str) -> None:
+    """Raise :class:`DrapeCancelled` if ``cancel`` says so (checked after ``stage``)."""
+    if cancel is not None and cancel():
+        raise DrapeCancelled(f"the drape was cancelled after its {stage}")
 
 
 @dataclass(frozen=True)
@@ -121,7 +133,8 @@ class DrapePipeline(_Pipeline):
                  latent: tuple[torch.Tensor, Layout] | None = None, relax: int | None = None,
                  ensemble: int | None = None, smooth: int | None = None,
                  mesh_resolution: int | None = None, keep_for_edits: bool = False,
-                 region_decode: bool = False) -> GarmentResult:
+                 region_decode: bool = False, preview_decode: bool = False,
+                 carry_finish: bool = False, cancel: Callable[[], bool] | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -161,14 +174,27 @@ class DrapePipeline(_Pipeline):
                 (:func:`~diffgi.models.region_decode.decode_region`), and take every other pixel's position from
                 the previous result's geometry image: the held panels stay exactly where they were. A quick preview
                 of a local edit; otherwise (or when the window is most of the latent) the whole decode.
+            preview_decode: decode by the pipeline's preview decoder (:attr:`preview`, trained to give the full
+                decoder's positions averaged 2 x 2) and mesh at its resolution (``config.resolution / 2``; so
+                ``mesh_resolution`` must be that or unset): about a sixth of the decode's time, for the quick first
+                drape of an edit. The result's geometry image holds those positions repeated to
+                ``config.resolution``. Needs ``exact_boundary``; ``region_decode`` is then unused.
+            carry_finish: with an ``edit`` of a result made with ``keep_for_edits`` (in the same layout), add what
+                that drape's finish moved each pixel by (``GarmentResult.finish_offset``) to the positions before
+                they are meshed, so a preview without a relax shows the held panels where the full drape put them
+                and the edited ones finished as their old selves were.
+            cancel: called at each stage boundary (after the condition, the sampling, the decode, the mesh and
+                each round of the finish); when it returns ``True`` the drape stops with :class:`DrapeCancelled`.
 
         The pattern's half of the drape (the mesh plan and the finish's systems, :mod:`diffgi.plan_ahead`) is made
         on a background thread while the networks run, and kept for the last few patterns.
 
         Raises:
+            DrapeCancelled: ``cancel`` said so.
             ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, a
                 negative ``relax`` or ``smooth``, an ``ensemble`` below 1, or a ``mesh_resolution`` that is not
-                the resolution over a power of two (or without ``exact_boundary``).
+                the resolution over a power of two (or without ``exact_boundary``), or ``preview_decode`` without
+                a preview decoder, without ``exact_boundary`` or with another ``mesh_resolution``.
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
@@ -183,6 +209,8 @@ class DrapePipeline(_Pipeline):
         if smooth < 0:
             raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
         r_mesh = self._mesh_resolution(mesh_resolution, exact_boundary)
+        if preview_decode:
+            r_mesh = self._preview_resolution(mesh_resolution, exact_boundary)
         early = self.plan_ahead
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
@@ -210,6 +238,7 @@ class DrapePipeline(_Pipeline):
                                       [names.index(p) for p in edit.panels if p in names])
                 reference = edit.previous.latent
             t = _timed(timings, "condition", t0)
+            _go_on(cancel, "condition")
             z = self._sample(noise, {"occupancy": cond.expand(k, -1, -1, -1)}, None, steps,
                              None if mask is None else mask.expand(k, -1, -1, -1),
                              None if reference is None else reference.expand(k, -1, -1, -1))
@@ -218,8 +247,13 @@ class DrapePipeline(_Pipeline):
                 if mask is not None:  # held cells stay the previous latent bit for bit
                     z = torch.where(mask == 0, reference, z)
         t = _timed(timings, "sampling", t)
-        boxes = self._windows(mask, edit) if region_decode and exact_boundary else None
-        if boxes is not None:
+        _go_on(cancel, "sampling")
+        boxes = self._windows(mask, edit) if region_decode and exact_boundary and not preview_decode else None
+        if preview_decode:
+            x, small = None, self._positions(self._decode_preview(z))  # (3, r, r) metres
+            f = c.resolution // small.shape[-1]
+            pos = np.repeat(np.repeat(small, f, axis=1), f, axis=2)  # averaged back 2 x 2 by the mesh: the same
+        elif boxes is not None:
             x, pos = None, self._region_positions(z, boxes, edit.previous)
         else:
             x = self._decode(z, keep=keep_for_edits)
@@ -230,6 +264,7 @@ class DrapePipeline(_Pipeline):
             chart = nearest_chart(chart, tsdf)
         gi = GeometryImage(pos, tsdf.astype(np.float32), chart, self._meta(layout, seams_meta(pattern), pattern.name))
         t = _timed(timings, "decode", t)
+        _go_on(cancel, "decode")
         if exact_boundary and ahead is None:  # plan_ahead off: the pattern's half made now, after the decode
             ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh)
         if ahead is not None:
@@ -240,15 +275,20 @@ class DrapePipeline(_Pipeline):
         plan, finish, starts = prep.plan, prep.finish, prep.starts_v3 if collide else None
         t = _timed(timings, "dms", t)
         flat = downsample(gi.position, prep.resolution).reshape(3, -1).T.astype(np.float64)  # (r r, 3)
+        if carry_finish and mask is not None and edit.previous.finish_offset is not None:
+            flat = flat + carried(edit.previous.finish_offset, prep.resolution).reshape(3, -1).T
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
+        _go_on(cancel, "mesh")
         verts, moved_any = finish(mesh.verts_v3, smooth, relax, c.relax_rounds, self.collider if collide else None,
-                                  self.clearance, timings, starts)
+                                  self.clearance, timings, starts,
+                                  None if cancel is None else lambda: _go_on(cancel, "finish round"))
+        offset = finish_offset(plan.blend, mesh.verts_v3, verts, prep.resolution) if keep_for_edits else None
         mesh = replace(mesh, verts_v3=verts)
         pushed = int(moved_any.sum())
         timings["total"] = time.perf_counter() - t0
-        return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed)
+        return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed, offset)
 
     clearance: float = 0.003  # metres between the body and a pushed-out vertex
     # make the pattern's half of a drape on the background thread while the networks run (False: after the decode,
@@ -344,6 +384,18 @@ class DrapePipeline(_Pipeline):
             pos[:, a * 8:b * 8, c * 8:e * 8] = self._positions(x[0, :, (a - r0) * 8:(b - r0) * 8,
                                                                  (c - c0) * 8:(e - c0) * 8])
         return pos
+
+    def _preview_resolution(self, given: int | None, exact_boundary: bool) -> int:
+        """The resolution of a ``preview_decode`` drape's mesh: the preview decoder's (see :meth:`__call__`)."""
+        if self.preview is None:
+            raise ValueError("this pipeline folder has no preview decoder (pipeline.json's \"preview\"); drape "
+                             "without preview_decode, or add one (training/train_preview_decoder.py)")
+        if not exact_boundary:
+            raise ValueError("preview_decode needs exact_boundary (the preview decoder gives no TSDF)")
+        r = self.config.resolution // 8 * self.preview.upscale
+        if given is not None and int(given) != r:
+            raise ValueError(f"preview_decode meshes at the preview decoder's {r}^2; mesh_resolution={given} differs")
+        return self._mesh_resolution(r, exact_boundary)
 
     def _mesh_resolution(self, given: int | None, exact_boundary: bool) -> int:
         """The resolution a drape's mesh is extracted at (see ``mesh_resolution`` in :meth:`__call__`)."""

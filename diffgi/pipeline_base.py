@@ -21,6 +21,7 @@ from diffgi import flow
 from diffgi.atomic import write_text_atomic
 from diffgi.charts import Layout
 from diffgi.geometry_image import GeometryImage, GIMeta
+from diffgi.models.preview_decoder import PreviewDecoder
 from diffgi.models.vae import DiffGIVAE
 from diffgi.paths import default_weights
 from diffgi.pipeline_config import CONFIG, PipelineConfig, read_config
@@ -42,6 +43,8 @@ class _Pipeline:
         self.generator = generator.eval()
         self.runtime = Runtime("torch", self.generator, self.vae.decode)
         self.config = config
+        # a drape's quick decoder to half-resolution positions (diffgi.models.preview_decoder); None: none
+        self.preview: PreviewDecoder | None = None
 
     # -- folders ---------------------------------------------------------------------------------------------
     def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None) -> None:
@@ -58,6 +61,9 @@ class _Pipeline:
         self.vae.save_pretrained(vae_dir)
         self.config = replace(self.config, vae=Path(os.path.relpath(vae_dir, folder)).as_posix())
         self.generator.save_pretrained(folder / "generator")
+        if self.preview is not None:
+            self.preview.save_pretrained(folder / "preview")
+        self.config = replace(self.config, preview="preview" if self.preview is not None else "")
         self._save_extra(folder)
         write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
                                                       indent=1) + "\n")
@@ -82,11 +88,15 @@ class _Pipeline:
         vae = DiffGIVAE.from_pretrained(folder / config.vae)
         generator = cls._generator_class().from_pretrained(folder / "generator")
         pipe = cls._assemble(folder, vae, generator, config)
+        files = [folder / config.vae / "model.safetensors", folder / "generator" / "model.safetensors"]
+        if config.preview:
+            pipe.preview = PreviewDecoder.from_pretrained(folder / config.preview).eval()
+            pipe.preview.use_subpixel_upsampling()
+            files.append(folder / config.preview / "model.safetensors")
         probe = pipe._probe_condition()
         if probe is not None:
-            files = [folder / config.vae / "model.safetensors", folder / "generator" / "model.safetensors"]
             h = config.resolution // 8
-            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime)
+            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime, pipe.preview)
         return pipe
 
     def _probe_condition(self) -> dict[str, torch.Tensor] | None:
@@ -134,6 +144,19 @@ class _Pipeline:
     def _decode(self, z: torch.Tensor) -> torch.Tensor:
         with torch_threads(self.network_threads):
             return self.runtime.decode(self._raw(z))[0]
+
+    @torch.no_grad()
+    def _decode_preview(self, z: torch.Tensor) -> torch.Tensor:
+        """``(3, R / 2, R / 2)`` positions in the VAE's frame from the preview decoder (:attr:`preview`).
+
+        Raises:
+            ValueError: this pipeline has no preview decoder.
+        """
+        if self.preview is None:
+            raise ValueError("this pipeline folder has no preview decoder (pipeline.json's \"preview\"); drape "
+                             "without preview_decode, or add one (training/train_preview_decoder.py)")
+        with torch_threads(self.network_threads):
+            return (self.runtime.decode_preview or self.preview)(self._raw(z))[0]
 
     def _positions(self, x: torch.Tensor) -> np.ndarray:
         c = self.config

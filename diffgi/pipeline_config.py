@@ -42,6 +42,7 @@ class PipelineConfig:
     frame_center: tuple[float, float, float] = BODY_FRAME[0]
     frame_scale: float = BODY_FRAME[1]
     vae: str = "vae"  # the VAE folder, relative to the pipeline folder (pipelines may share one)
+    preview: str = ""  # drape: the preview decoder's folder (diffgi.models.preview_decoder), relative; "": none
     ensemble: int = 1  # drape: the latent is the mean of this many samples drawn from one seed (one batch)
     relax: int = 0  # drape: local-global steps of the isometric relax after welding (diffgi.relax; 0: none)
     relax_anchor: float = 1e-3  # drape: the relax's pull toward the decoded positions
@@ -153,9 +154,11 @@ def _checked(key: str, v):
         if not isinstance(v, list) or len(v) > 10_000 or not all(isinstance(x, str) for x in v):
             raise ValueError(f"labels must be a list of names, got {str(v)[:40]}")
         return tuple(v)
-    if key == "vae":
+    if key in ("vae", "preview"):
+        if key == "preview" and v == "":
+            return v
         if not isinstance(v, str) or not v or os.path.isabs(v) or os.path.normpath(v).startswith(("../..", "..\\..")):
-            raise ValueError(f"vae must be a folder inside the pipeline folder or beside it, got {str(v)[:60]!r}")
+            raise ValueError(f"{key} must be a folder inside the pipeline folder or beside it, got {str(v)[:60]!r}")
         return v
     if not isinstance(v, str):
         raise ValueError(f"{key} must be a string, got {str(v)[:40]}")
@@ -176,6 +179,9 @@ class GarmentResult:
             ``total``).
         seam_gap: per-seam maximum 3D gap in metres before welding (empty if none).
         pushed_out: vertices moved out of the mannequin (drapes with ``collide``).
+        finish_offset: ``(3, r, r)`` metres, what the finish (smoothing, relax, push-out) moved each pixel of the
+            mesh's position map by (:mod:`diffgi.finish_offset`; drapes made with ``keep_for_edits``, else
+            ``None``), which the ``carry_finish`` preview of an edit of this drape starts from.
     """
 
     mesh: UVMesh
@@ -185,3 +191,4 @@ class GarmentResult:
     timings: dict[str, float] = field(default_factory=dict)
     seam_gap: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pushed_out: int = 0
+    finish_offset: np.ndarray | None = None

@@ -207,10 +207,13 @@ class Runtime:
     reason: str = ""
     # the decode and its GroupNorm statistics (diffgi.models.region_decode.decode_recording); None: torch's
     decode_recording: Callable[[torch.Tensor], tuple] | None = None
+    # the preview decoder (diffgi.models.preview_decoder): raw latent -> half-resolution positions; None: none
+    decode_preview: Callable[[torch.Tensor], torch.Tensor] | None = None
 
 
 def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, torch.Tensor],
-                 latent_shape: tuple[int, int, int], want: str | None = None) -> Runtime:
+                 latent_shape: tuple[int, int, int], want: str | None = None,
+                 preview: torch.nn.Module | None = None) -> Runtime:
     """The runtime for a pipeline's networks (see the module docstring).
 
     Args:
@@ -220,8 +223,9 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
         probe_cond: a condition of batch 2 for the probe (e.g. ``{"occupancy": (2, C, R, R)}``).
         latent_shape: ``(C, h, w)`` of a latent.
         want: ``onnx`` or ``torch`` (default :func:`default_runtime`).
+        preview: the pipeline's preview decoder, if it has one (exported too; its weights among ``weights``).
     """
-    torch_rt = Runtime("torch", generator, vae.decode)
+    torch_rt = Runtime("torch", generator, vae.decode, decode_preview=preview)
     want = want or default_runtime()
     if want not in RUNTIMES:
         raise ValueError(f"runtime {want!r}: choose {' or '.join(RUNTIMES)}")
@@ -242,12 +246,16 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
             Network("generator", _Generator(generator, keys).eval(), ("x", "t", *keys),
                     (z, torch.tensor([0.25, 0.75]), *probe_cond.values())),
             Network("decoder_recording", recording, ("z",), (z[:1],))]
+    if preview is not None:
+        nets.append(Network("decoder_preview", preview, ("z",), (z[:1],)))
     try:
-        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator, recording)])
-        dec, gen, rec = (export_checked(n, folder) for n in nets)
+        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator, recording,
+                                                                 *([preview] if preview is not None else []))])
+        dec, gen, rec, *pre = (export_checked(n, folder) for n in nets)
     except Exception as exc:  # noqa: BLE001 - any failure of the export leaves the pipeline on torch
         torch_rt.reason = f"the ONNX export failed ({type(exc).__name__}: {str(exc)[:200]})"
         return torch_rt
     rec_module = OnnxModule(rec, ("z",))
     return Runtime("onnx", OnnxModule(gen, ("x", "t", *keys)), OnnxModule(dec, ("z",)),
-                   decode_recording=lambda raw: recording.stats_of(rec_module.outputs(raw)))
+                   decode_recording=lambda raw: recording.stats_of(rec_module.outputs(raw)),
+                   decode_preview=OnnxModule(pre[0], ("z",)) if pre else None)

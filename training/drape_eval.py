@@ -363,6 +363,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
                    ensemble: int | None = None,
                    relax: int | None = None,
                    mesh_resolution: int | None = None,
+                   preview_decode: bool = False,
                    tags: tuple[str, ...] = (),
                    families: list[str] | None = None,
                    own_body: bool = True) -> tuple[dict[str, float], list[dict[str, float]]]:
@@ -382,7 +383,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     error; needs the dataset's ``gi.exr``). ``ensemble`` overrides the pipeline's number of samples
     averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
     (``PipelineConfig.relax``), ``mesh_resolution`` the resolution its mesh is extracted at (a coarser one, as the
-    app's preview has; ``DrapePipeline``'s argument of that name).
+    app's preview has; ``DrapePipeline``'s argument of that name) and ``preview_decode`` decodes by the pipeline's
+    preview decoder (the same argument's).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -416,7 +418,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
         if encoded:
             result = encoded_drape(pipe, folder, pattern, seed + i)
         else:
-            result = pipe(pattern, seed=seed + i, steps=steps, mesh_resolution=mesh_resolution)
+            result = pipe(pattern, seed=seed + i, steps=steps, mesh_resolution=mesh_resolution,
+                          **({"preview_decode": True} if preview_decode else {}))
         report = plausibility(result.mesh, collider=pipe.collider)
         rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed),
                      "plausible": float(not report.problems), "empty": 0.0})

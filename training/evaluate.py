@@ -298,7 +298,7 @@ def _main_drape(args: argparse.Namespace) -> int:
         means, per_garment = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed,
                                                        args.steps, args.samples, ensemble=args.ensemble,
                                                        relax=args.relax, mesh_resolution=args.mesh_resolution,
-                                                       tags=tags, families=families,
+                                                       preview_decode=args.preview_decode, tags=tags, families=families,
                                                        own_body=not args.default_body)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
                                              args.samples, encoded=True, relax=args.relax, tags=tags,
@@ -314,6 +314,8 @@ def _main_drape(args: argparse.Namespace) -> int:
         steps += f", {args.relax} relax steps"
     if args.mesh_resolution:
         steps += f", mesh at {args.mesh_resolution} px"
+    if args.preview_decode:
+        steps += ", the preview decoder"
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
     if len(set(families)) > 1:
@@ -363,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     gen.add_argument("--relax", type=int, help="drape: steps of isometric relax (default the pipeline's; 0 none)")
     gen.add_argument("--mesh-resolution", type=int,
                      help="drape: extract the mesh at this coarser resolution, as the app's preview does (e.g. 128)")
+    gen.add_argument("--preview-decode", action="store_true",
+                     help="drape: decode by the pipeline's preview decoder, meshed at its resolution (as the preview)")
     gen.add_argument("--default-body", action="store_true",
                      help="drape: push out of and judge against the default mannequin, not each garment's own body")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")

@@ -139,6 +139,28 @@ def test_evaluate_task_drape_at_a_coarser_mesh(pipe_folder, data, capsys):
     assert "mesh_resolution must be" in capsys.readouterr().err
 
 
+def test_evaluate_task_drape_by_the_preview_decoder(pipe_folder, data, capsys, tmp_path):
+    """``--preview-decode``: decoded by the folder's preview decoder, meshed at its resolution; refused without one."""
+    from diffgi.models.preview_decoder import PreviewDecoder
+
+    assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--preview-decode"]) == 2
+    assert "no preview decoder" in capsys.readouterr().err
+    pipe = DrapePipeline.from_pretrained(pipe_folder, runtime="torch")
+    torch.manual_seed(0)
+    pipe.preview = PreviewDecoder([8, 8, 16], groups=4)
+    pipe.save_pretrained(tmp_path / "with_preview")
+    r = pipe.config.resolution
+    coarse, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False,
+                                          mesh_resolution=r // 2)
+    quick, _ = drape_eval.evaluate_drape(tmp_path / "with_preview", data, "test", samples=2000, progress=False,
+                                         preview_decode=True)
+    assert quick["garments"] == coarse["garments"] == 2
+    assert quick["vertex error (cm)"] != coarse["vertex error (cm)"]  # another decoder's positions, same mesh size
+    rc = evaluate.main(["--task", "drape", str(tmp_path / "with_preview"), "--data", str(data), "--preview-decode",
+                        "--samples", "2000"])
+    assert rc == 0 and "the preview decoder" in capsys.readouterr().out
+
+
 def test_encoded_drapes_score_the_vae_alone(pipe_folder, data, capsys):
     """``--encoded``: the physics drape's own geometry image goes through the VAE, no sampling."""
     pipe = DrapePipeline.from_pretrained(pipe_folder)
