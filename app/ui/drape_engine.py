@@ -53,18 +53,25 @@ def _takes(pipeline, name: str) -> bool:
 def preview_settings(pipeline) -> dict:
     """The keyword arguments that make ``pipeline``'s drape a preview: :data:`PREVIEW_ENSEMBLE` sample,
     :data:`PREVIEW_RELAX` relax steps, at most :data:`PREVIEW_STEPS` sampler steps and, where the pipeline says its
-    resolution, the mesh at that over :data:`PREVIEW_COARSEN`; where it can, a local edit's preview decodes only the
-    latent cells it re-sampled (``region_decode``: a tee sleeve's in about a third of the whole decode's time,
-    docs/results.md)."""
+    resolution, the mesh at that over :data:`PREVIEW_COARSEN`. A pipeline with a preview decoder decodes by it
+    (``preview_decode``: a sixth of the full decoder's time, straight to the coarse mesh's positions); otherwise,
+    where it can, a local edit's preview decodes only the latent cells it re-sampled (``region_decode``: a tee
+    sleeve's in about a third of the whole decode's time, docs/results.md). Where it can, an edit's preview starts
+    from what the last full drape's finish did (``carry_finish``), so its held panels stay where that drape put
+    them."""
     quick: dict = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX}
     config = getattr(pipeline, "config", None)
     if isinstance(getattr(config, "steps", None), int) and config.steps > PREVIEW_STEPS:
         quick["steps"] = PREVIEW_STEPS
     resolution = getattr(config, "resolution", None)
-    if isinstance(resolution, int) and resolution // PREVIEW_COARSEN >= 32:
+    if getattr(pipeline, "preview", None) is not None and _takes(pipeline, "preview_decode"):
+        quick["preview_decode"] = True  # meshed at the preview decoder's own resolution
+    elif isinstance(resolution, int) and resolution // PREVIEW_COARSEN >= 32:
         quick["mesh_resolution"] = resolution // PREVIEW_COARSEN
-    if _takes(pipeline, "region_decode"):
+    if _takes(pipeline, "region_decode") and "preview_decode" not in quick:
         quick["region_decode"] = True
+    if _takes(pipeline, "carry_finish"):  # the held panels where the last full drape's finish put them
+        quick["carry_finish"] = True
     return quick
 
 
@@ -230,16 +237,17 @@ class DrapeEngine:
         """The last full drape (the one local edits are held to); ``None`` before the first. Never a preview."""
         return self._last_result
 
-    def drape(self, request: DrapeRequest) -> tuple[DrapeRequest, object]:
+    def drape(self, request: DrapeRequest, cancel: Callable[[], bool] | None = None) -> tuple[DrapeRequest, object]:
         """Make ``request``'s garment; returns the request as it ran and the :class:`~diffgi.pipeline.GarmentResult`.
 
         In the returned request ``edit_panels`` is the panels that were re-draped (``None``: a full
         drape; ``()``: nothing the garment depends on changed, the last result is returned) and
         ``preview`` whether the garment is a preview (see :class:`DrapeRequest`). A preview is held to
         the last full drape like any local edit and does not replace it, so the full drape that follows
-        re-drapes the same panels.
+        re-drapes the same panels. ``cancel`` goes to a pipeline that takes it (checked at its stage boundaries).
 
         Raises:
+            DrapeCancelled: ``cancel`` said so (nothing is kept).
             ValueError: no panel of the pattern can be draped.
             RuntimeError: the pipeline cannot be loaded.
         """
@@ -264,6 +272,8 @@ class DrapeEngine:
             edit = Edit(self._last_result, tuple(panels))
         preview = request.preview and previews(pipeline)
         quick = preview_settings(pipeline) if preview else full_settings(pipeline)
+        if cancel is not None and _takes(pipeline, "cancel"):
+            quick["cancel"] = cancel
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:
             self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
@@ -282,18 +292,22 @@ class DrapeEngine:
         return tuple(p.name for p in pattern.panels if before[p.name] != p)
 
 
-def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
+def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) -> None:
     """The drape process: answer the GUI side's messages on ``conn`` until ``("stop",)`` or a closed pipe.
 
     Args:
         conn: this end of a :func:`multiprocessing.Pipe`.
         factory: a picklable pipeline factory (a module-level function or a :func:`functools.partial`).
         torch_threads: torch's intra-op threads in this process.
+        cancel: a :class:`multiprocessing.Event` the GUI side sets to stop the drape in progress at its next stage
+            boundary (answered ``("cancelled", request)``); ``None``: drapes run to their end.
     """
     import faulthandler
     import signal
 
     import torch
+
+    from diffgi.pipeline import DrapeCancelled
 
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints where the drape process is (for a drape that hangs)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -320,7 +334,9 @@ def serve(conn, factory: Callable[[], object], torch_threads: int) -> None:
                 send(conn, ("loaded", describe(pipeline), made))
         if kind == "drape":
             try:
-                request, result = engine.drape(msg[1])
+                request, result = engine.drape(msg[1], None if cancel is None else cancel.is_set)
+            except DrapeCancelled:
+                send(conn, ("cancelled", msg[1]))
             except Exception as exc:  # noqa: BLE001 (any failure is reported; the process lives on)
                 send(conn, ("failed", msg[1], message(exc)))
             else:

@@ -4,7 +4,9 @@
 a :class:`threading.Condition` for the single pending request. :meth:`DrapeService.submit`
 only swaps that slot and notifies, so it never blocks the GUI: a request that was
 still pending is dropped (*superseded*) and counted, a request in progress runs
-to its end. The worker drapes ``pattern.without_problems()[0]`` (panels that cannot
+to its end, except the full drape of a request whose preview is shown: a newer request stops it at its next
+stage boundary (:attr:`~DrapeService.cancelled`, counted superseded), so the newer edit's preview does not wait
+for a full drape nobody will see. The worker drapes ``pattern.without_problems()[0]`` (panels that cannot
 be cut are left out) and keeps its last successful result to serve local edits
 (``edit_panels``, :class:`diffgi.pipeline.Edit`); :mod:`app.ui.drape_engine` holds that logic.
 
@@ -19,8 +21,9 @@ Where the drape runs (``isolate``):
 Progressive drapes (``preview``, on by default): when the pipeline averages several samples
 (``config.ensemble > 1``) the worker first drapes a request as a quick *preview* (one sample, see
 :data:`~app.ui.drape_engine.PREVIEW_ENSEMBLE`) and emits it by :attr:`~DrapeService.previewed`; then,
-unless a newer request is pending by then (it supersedes the full drape, which is not made), the
-full-quality drape of the same request follows by :attr:`~DrapeService.finished`. A preview is never the
+unless a newer request is pending by then (it supersedes the full drape, which is not made) or arrives
+while it runs (it stops it), the full-quality drape of the same request follows by
+:attr:`~DrapeService.finished`. A preview is never the
 last result that local edits are held to. A pipeline of one sample is draped once, without a preview.
 
 Results reach the GUI thread by queued signals only: the worker emits private
@@ -67,6 +70,10 @@ WORKER_TORCH_THREADS = 1  # torch threads when the drape runs on the worker thre
 _LINGERING: list[QThread] = []  # threads that outlived shutdown's timeout: kept referenced until they end
 
 
+class Superseded(Exception):
+    """The drape in progress was cancelled because a newer request replaced it."""
+
+
 class _ThreadEngine:
     """Drapes on the calling (worker) thread."""
 
@@ -74,6 +81,7 @@ class _ThreadEngine:
 
     def __init__(self, factory: Callable[[], object]) -> None:
         self.engine = DrapeEngine(factory)
+        self.stop = threading.Event()  # set: the drape in progress stops at its next stage boundary
 
     def load(self, on_loaded: Callable[[str], None]) -> None:
         pipeline, made = self.engine.load()
@@ -81,8 +89,13 @@ class _ThreadEngine:
             on_loaded(describe(pipeline))
 
     def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
+        from diffgi.pipeline import DrapeCancelled
+
         self.load(on_loaded)
-        return self.engine.drape(request)
+        try:
+            return self.engine.drape(request, self.stop.is_set)
+        except DrapeCancelled as exc:
+            raise Superseded(str(exc)) from exc
 
     def close(self) -> None:
         pass
@@ -101,6 +114,8 @@ class ProcessEngine:
         self._proc = None
         self._conn = None
         self._lock = threading.Lock()  # guards _proc and _conn: pid is read from the GUI thread
+        # set: the drape in progress stops at its next stage boundary (shared with the drape process)
+        self.stop = multiprocessing.get_context("spawn").Event()
 
     @property
     def pid(self) -> int | None:
@@ -115,8 +130,8 @@ class ProcessEngine:
                 self._conn.close()
             ctx = multiprocessing.get_context("spawn")
             mine, theirs = ctx.Pipe()
-            proc = ctx.Process(target=serve, args=(theirs, self._factory, worker_threads()), name="diffgi-drape",
-                               daemon=True)
+            proc = ctx.Process(target=serve, args=(theirs, self._factory, worker_threads(), self.stop),
+                               name="diffgi-drape", daemon=True)
             proc.start()
             theirs.close()
             self._proc, self._conn = proc, mine
@@ -157,6 +172,8 @@ class ProcessEngine:
         reply = self._exchange(("drape", request), on_loaded)
         if reply[0] == "failed":
             raise RuntimeError(reply[2])  # already a message
+        if reply[0] == "cancelled":
+            raise Superseded("the drape was cancelled for a newer request")
         return reply[1], reply[2]
 
     def close(self) -> None:
@@ -247,10 +264,12 @@ class DrapeService(QObject):
         # guarded by _cond
         self._pending: DrapeRequest | None = None
         self._running: DrapeRequest | None = None
+        self._finishing = False  # the running drape is the full drape of a previewed request (cancellable)
         self._warm = False
         self._stopping = False
         self._next_id = 1
         self._submitted = self._completed = self._superseded = self._failed = self._previews = 0
+        self._cancelled = 0
         self._thread: _DrapeThread | None = None
         app = QCoreApplication.instance()
         if app is not None:
@@ -263,7 +282,8 @@ class DrapeService(QObject):
 
         A pending request that the worker has not started yet is dropped (counted in
         :attr:`superseded`); a request in progress is not interrupted, but a request whose preview is
-        in progress or shown gets no full drape (it is counted in :attr:`superseded` instead).
+        in progress or shown gets no full drape, and one whose full drape is running has it stopped at its next
+        stage boundary (it is counted in :attr:`superseded` instead; :attr:`cancelled` counts the stopped ones).
 
         ``body`` (a :class:`~diffgi.garment.templates.Body`) is the mannequin the drape is kept outside of.
 
@@ -281,6 +301,8 @@ class DrapeService(QObject):
             if self._pending is not None:
                 self._superseded += 1
             self._pending = request
+            if self._finishing:  # the full drape of a request already previewed: the newer one's preview first
+                self._engine.stop.set()
             self._cond.notify()
         self._ensure_thread()
         return request.id
@@ -334,6 +356,13 @@ class DrapeService(QObject):
         """Requests draped successfully."""
         with self._cond:
             return self._completed
+
+    @property
+    def cancelled(self) -> int:
+        """Full drapes stopped part way because a newer request arrived after their preview (each is also counted
+        in :attr:`superseded`)."""
+        with self._cond:
+            return self._cancelled
 
     @property
     def superseded(self) -> int:
@@ -408,8 +437,13 @@ class DrapeService(QObject):
                     if not go_on:  # a newer request (or shutdown) supersedes the full drape
                         self._superseded += 1
                         self._running = None
+                    else:  # a newer request arriving during the full drape cancels it (cancelled)
+                        self._engine.stop.clear()
+                        self._finishing = True
                 self._previewed.emit(*made)
                 made = self._drape(replace(request, preview=False)) if go_on else None
+                with self._cond:
+                    self._finishing = False
             if made is not None:
                 with self._cond:
                     self._completed += 1
@@ -420,6 +454,12 @@ class DrapeService(QObject):
         """``(request as it ran, result)``; ``None`` after a failure (counted and reported: it ends the request)."""
         try:
             return self._engine.drape(request, self._loaded.emit)
+        except Superseded:  # a newer request stopped its full drape: counted as superseded, nothing reported
+            with self._cond:
+                self._superseded += 1
+                self._cancelled += 1
+                self._running = None
+            return None
         except Exception as exc:  # noqa: BLE001 (any failure is reported; the thread lives on)
             with self._cond:
                 self._failed += 1

@@ -2,7 +2,8 @@
 
 Every edit goes through :meth:`StudioWindow.commit`, which pushes a
 :class:`~app.ui.commands.ProjectCommand`; applying a project (on redo or
-undo) redraws the canvas and docks and schedules a drape (debounced). Drapes
+undo) redraws the canvas and docks and schedules a drape: at once when nothing is draping, else (a drag, edits
+during a drape) once the edits pause for ``DRAPE_DEBOUNCE_MS``. Drapes
 run on the :class:`~app.ui.drape_worker.DrapeService` thread; the result comes
 back by signal and only this (GUI) thread touches the 3D view.
 
@@ -117,7 +118,11 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
         self.drapes.finished.connect(self._on_drape)
         self.drapes.failed.connect(self._on_drape_failed)
         self.drapes.pipeline_ready.connect(lambda text: self.statusBar().showMessage(f"Drape model: {text}", 5000))
-        self._drape_timer = QTimer(self, singleShot=True, interval=DRAPE_DEBOUNCE_MS, timeout=self.request_drape)
+        # an edit drapes at once when nothing is draping (the leading edge); edits that follow within the debounce
+        # (a drag) wait for a pause of DRAPE_DEBOUNCE_MS, then drape the last of them (the trailing edge)
+        self._drape_timer = QTimer(self, singleShot=True, interval=DRAPE_DEBOUNCE_MS, timeout=self._trailing_drape)
+        self.auto_drape = True  # False: edits schedule no drape (tests about files)
+        self._undraped = False  # the pattern changed since the last drape request
         self._autosave_timer = QTimer(self, interval=autosave_ms, timeout=self.autosave)
         self._autosave_timer.start()
         self._dirty_since_autosave = False
@@ -273,7 +278,21 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
         self._dirty_since_autosave = True
         self._title()
         self.project_applied.emit()
+        self._schedule_drape()
+
+    def _schedule_drape(self) -> None:
+        """Drape the changed pattern now if nothing is draping or waiting, else once the edits pause."""
+        if not self.auto_drape:
+            return
+        if self._drape_timer.isActive() or self.drapes.busy:
+            self._undraped = True
+        else:
+            self.request_drape()
         self._drape_timer.start()
+
+    def _trailing_drape(self) -> None:
+        if self._undraped:
+            self.request_drape()
 
     def _select(self, name: str) -> None:
         self.panels.show_project(self.project, name or None)
@@ -300,6 +319,7 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
     # -- drapes ------------------------------------------------------------------------------------------------
     def request_drape(self) -> int | None:
         """Send the current pattern to the drape worker (at once); returns the request id, or None if empty."""
+        self._undraped = False
         pattern, skipped = self.project.pattern.without_problems()
         if not pattern.panels:
             if self.project.pattern.panels:
@@ -335,7 +355,7 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
                              f"{(t1 - t0) * 1e3:.0f} ms), {len(result.mesh.verts_v3)} vertices{tail}")
 
     def _drape_on_its_way(self) -> bool:
-        return self.drapes.busy or self._drape_timer.isActive()
+        return self.drapes.busy or (self._drape_timer.isActive() and self._undraped)
 
     def full_drape(self) -> GarmentResult | None:
         """The full-quality drape of the garment shown, for export and refinement: never a preview.

@@ -25,7 +25,7 @@ CHILD = textwrap.dedent("""
 
     app = QApplication([])
     w = StudioWindow(lambda: None, isolate=False)
-    w._drape_timer.timeout.disconnect()  # no drapes in this process
+    w.auto_drape = False  # no drapes in this process
     w.open_path(sys.argv[1])
     w.commit(edits.move_panel(w.project, "back", 12.0, 0.0), "Move back")
     print("autosave", w.autosave(), flush=True)

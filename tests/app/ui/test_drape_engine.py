@@ -17,6 +17,7 @@ from app.ui.drape_engine import (
     DrapeEngine,
     DrapeRequest,
     network_threads,
+    preview_settings,
     previews,
     worker_threads,
 )
@@ -88,6 +89,33 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     # nothing changed since the full drape: a preview asked for gives that drape, as the full one
     ran, same = engine.drape(DrapeRequest(3, shorter, 5, collide=False, local=True, preview=True))
     assert same is full and ran.edit_panels == () and not ran.preview
+
+
+def test_a_pipeline_with_a_preview_decoder_previews_by_it(three, tees):
+    """The preview decodes by the pipeline's preview decoder, at its resolution; the full drape by the VAE."""
+    import copy
+
+    from diffgi.models.preview_decoder import PreviewDecoder
+
+    tee, shorter, sleeves = tees
+    pipe = copy.copy(three)
+    torch.manual_seed(3)
+    pipe.preview = PreviewDecoder([8, 8, 16], groups=4).eval()
+    assert preview_settings(pipe)["preview_decode"] and "region_decode" not in preview_settings(pipe)
+    assert "mesh_resolution" not in preview_settings(pipe) and preview_settings(three)["region_decode"]
+    engine = DrapeEngine(lambda: pipe)
+    _, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
+    ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
+    assert ran.preview and ran.edit_panels == sleeves
+    reference = pipe(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
+                     relax=PREVIEW_RELAX, preview_decode=True, steps=min(three.config.steps, PREVIEW_STEPS))
+    assert np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)
+    with torch.no_grad():
+        small = pipe.preview(pipe._raw(quick.latent))[0, :, 5, 7].numpy() + np.array(pipe.config.frame_center)
+    np.testing.assert_allclose(quick.gi.position[:, 10:12, 14:16], np.broadcast_to(small[:, None, None], (3, 2, 2)),
+                               atol=1e-6)  # the preview decoder's positions, not the VAE's
+    _, full = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True))
+    assert len(full.mesh.verts_v3) > 2.5 * len(quick.mesh.verts_v3)
 
 
 def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):

@@ -209,3 +209,56 @@ def test_no_preview_for_a_one_sample_pipeline_or_when_turned_off(qtbot, make_ser
     assert [(kind, r.preview) for kind, r, _ in got] == [("full", False)] * 2
     assert [c["kind"] for c in stand_in.calls] == ["full"] * 2 and all("ensemble" not in c for c in stand_in.calls)
     assert _counts(service) == (2, 2, 0, 0, 0)
+
+
+class Stoppable:
+    """A pipeline stand-in (picklable by reference) that takes ``cancel``: its full drape of a pattern named ``hold``
+    waits until ``cancel()`` says stop (at most 30 s) and stops as a pipeline does; every other call answers
+    ``(kind, pattern name, process id)`` at once."""
+
+    config = SimpleNamespace(ensemble=3)
+
+    def __call__(self, pattern: Pattern, cancel=None, **kwargs):
+        from diffgi.pipeline import DrapeCancelled
+
+        kind = "preview" if kwargs.get("ensemble") == 1 else "full"
+        if pattern.name == "hold" and kind == "full":
+            end = time.monotonic() + 30
+            while time.monotonic() < end:
+                if cancel is not None and cancel():
+                    raise DrapeCancelled("stopped")
+                time.sleep(0.01)
+        return kind, pattern.name, os.getpid()
+
+
+@pytest.mark.parametrize("isolate", [False, True], ids=["thread", "process"])
+def test_a_new_request_stops_the_full_drape_in_progress_of_a_previewed_one(qtbot, make_service, skirt, isolate):
+    """The full drape of a request whose preview is shown stops at its next stage boundary when a newer request
+    arrives: the newer one's preview does not wait for it."""
+    service = make_service(Stoppable, isolate=isolate)
+    got = _events(service)
+    with qtbot.waitSignal(service.previewed, timeout=TIMEOUT):
+        service.submit(Pattern("hold", skirt.panels, skirt.seams))
+    qtbot.waitUntil(lambda: service._finishing, timeout=TIMEOUT)  # the full drape of "hold" runs
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+        service.submit(skirt, seed=1)
+    assert [(kind, r.id, res[1]) for kind, r, res in got] == [("preview", 1, "hold"), ("preview", 2, "skirt"),
+                                                              ("full", 2, "skirt")]
+    assert _counts(service) == (2, 1, 1, 0, 2) and service.cancelled == 1
+
+
+def test_a_drape_stops_at_the_stage_its_cancel_says(tiny, skirt):
+    from diffgi.pipeline import DrapeCancelled
+
+    calls = []
+
+    def after(n: int):
+        return lambda: calls.append(1) or len(calls) >= n
+
+    for n, stage in ((1, "condition"), (2, "sampling"), (3, "decode"), (4, "mesh"), (5, "finish round")):
+        calls.clear()
+        with pytest.raises(DrapeCancelled, match=f"after its {stage}"):
+            tiny(skirt, seed=0, collide=False, relax=2, cancel=after(n))
+    calls.clear()
+    tiny(skirt, seed=0, collide=False, relax=2, cancel=after(99))
+    assert len(calls) == 5  # every boundary asked once (one finish round)

@@ -66,7 +66,7 @@ def dialogs(tmp_path, monkeypatch):
 @pytest.fixture
 def window(qtbot, dialogs):
     w = StudioWindow(lambda: None, isolate=False)
-    w._drape_timer.timeout.disconnect()  # no drapes: these tests are about files
+    w.auto_drape = False  # no drapes: these tests are about files
     qtbot.addWidget(w)
     w.show()
     qtbot.waitExposed(w)
