@@ -182,6 +182,8 @@ class GarmentResult:
         finish_offset: ``(3, r, r)`` metres, what the finish (smoothing, relax, push-out) moved each pixel of the
             mesh's position map by (:mod:`diffgi.finish_offset`; drapes made with ``keep_for_edits``, else
             ``None``), which the ``carry_finish`` preview of an edit of this drape starts from.
+        report: the drape's :class:`~diffgi.garment.quality.Plausibility` report where whoever made the drape checked
+            it (the app's drape process does, off the GUI thread), else ``None``.
     """
 
     mesh: UVMesh
@@ -192,3 +194,4 @@ class GarmentResult:
     seam_gap: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pushed_out: int = 0
     finish_offset: np.ndarray | None = None
+    report: object | None = None

@@ -276,6 +276,7 @@ class DrapeEngine:
             quick["cancel"] = cancel
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:
+            _check(pipeline, result)
             self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
         return replace(request, edit_panels=None if edit is None else tuple(panels), preview=preview), result
 
@@ -290,6 +291,20 @@ class DrapeEngine:
             return ()
         before = {p.name: p for p in last.panels}
         return tuple(p.name for p in pattern.panels if before[p.name] != p)
+
+
+def _check(pipeline, result) -> None:
+    """Set a full drape's plausibility report (``result.report``) here, where the drape was made, so that the GUI
+    thread only shows it (it takes a few hundred milliseconds for a 46k-vertex drape); results and pipelines that
+    cannot have one (stand-ins, drapes without pattern UVs) are left as they are."""
+    if not hasattr(result, "report") or not hasattr(pipeline, "collider"):
+        return
+    from diffgi.garment.quality import plausibility
+
+    try:
+        result.report = plausibility(result.mesh, collider=pipeline.collider)
+    except ValueError:  # no pattern UVs: nothing to measure it against
+        result.report = None
 
 
 def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) -> None:

@@ -114,10 +114,12 @@ def _layered_share(mesh: UVMesh) -> float:
     v, f, g = mesh.verts_v3, mesh.faces_f3, mesh.face_groups_f
     owner = np.full(len(v), -1, dtype=np.int64)
     owner[f.ravel()] = np.repeat(g, 3)
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    key = np.concatenate([edges, np.tile(g, 3)[:, None]], axis=1)  # an edge within one panel
-    uniq, count = np.unique(key, axis=0, return_counts=True)
-    boundary = np.unique(uniq[count == 1][:, :2])
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1).astype(np.int64)
+    groups = int(g.max()) + 1 if len(g) else 1
+    key = (edges[:, 0] * len(v) + edges[:, 1]) * groups + np.tile(g, 3)  # an edge within one panel, as one number
+    uniq, count = np.unique(key, return_counts=True)
+    once = uniq[count == 1] // groups  # the panel's boundary edges
+    boundary = np.unique(np.concatenate([once // len(v), once % len(v)]))
     used = np.unique(f)
     if len(boundary) == 0 or len(np.unique(g)) < 2:
         return 0.0
@@ -125,11 +127,14 @@ def _layered_share(mesh: UVMesh) -> float:
     inner = used[~near_edge]
     if not len(inner):
         return 0.0
-    tree = cKDTree(v[used])
-    hits = tree.query_ball_point(v[inner], r=LAYER_MM / 1000)
-    own = owner[used]
-    layered = [bool(np.any(own[h] != owner[i])) for i, h in zip(inner, hits, strict=True)]
-    return float(np.mean(layered)) * len(inner) / len(used)
+    # the pairs of vertices within LAYER_MM of each other that belong to different panels (one tree query)
+    pairs = cKDTree(v[used]).query_pairs(r=LAYER_MM / 1000, output_type="ndarray")
+    other = np.zeros(len(v), dtype=bool)
+    if len(pairs):
+        a, b = used[pairs[:, 0]], used[pairs[:, 1]]
+        apart = owner[a] != owner[b]
+        other[a[apart]] = other[b[apart]] = True
+    return float(other[inner].mean()) * len(inner) / len(used)
 
 
 def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarray | None = None,

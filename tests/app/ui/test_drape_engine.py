@@ -67,12 +67,13 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     assert ran.preview and ran.edit_panels is None and engine.last_result is None  # the first drape's preview
     ran, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
     assert not ran.preview and ran.edit_panels is None and engine.last_result is first
+    assert first.report is not None and first.report.area_ratio  # checked where it was made, not on the GUI thread
     # the sleeve edit: its preview re-drapes the sleeves alone, one sample, held to the full drape, and is not kept
     ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
-    assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first
+    assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first and quick.report is None
     reference = three(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
                       relax=PREVIEW_RELAX, mesh_resolution=three.config.resolution // PREVIEW_COARSEN,
-                      region_decode=True, steps=min(three.config.steps, PREVIEW_STEPS))
+                      region_decode=True, carry_finish=True, steps=min(three.config.steps, PREVIEW_STEPS))
     assert torch.equal(quick.latent, reference.latent) and "relax" not in quick.timings
     assert np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)
     assert len(quick.mesh.verts_v3) < 0.4 * len(engine.last_result.mesh.verts_v3)  # the preview's coarser mesh
@@ -108,12 +109,14 @@ def test_a_pipeline_with_a_preview_decoder_previews_by_it(three, tees):
     ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
     assert ran.preview and ran.edit_panels == sleeves
     reference = pipe(shorter, seed=5, collide=False, edit=Edit(first, sleeves), ensemble=PREVIEW_ENSEMBLE,
-                     relax=PREVIEW_RELAX, preview_decode=True, steps=min(three.config.steps, PREVIEW_STEPS))
+                     relax=PREVIEW_RELAX, preview_decode=True, carry_finish=True,
+                     steps=min(three.config.steps, PREVIEW_STEPS))
     assert np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)
     with torch.no_grad():
         small = pipe.preview(pipe._raw(quick.latent))[0, :, 5, 7].numpy() + np.array(pipe.config.frame_center)
     np.testing.assert_allclose(quick.gi.position[:, 10:12, 14:16], np.broadcast_to(small[:, None, None], (3, 2, 2)),
                                atol=1e-6)  # the preview decoder's positions, not the VAE's
+    assert preview_settings(pipe)["carry_finish"] and first.finish_offset is not None  # kept by the full drape
     _, full = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True))
     assert len(full.mesh.verts_v3) > 2.5 * len(quick.mesh.verts_v3)
 
