@@ -62,6 +62,32 @@ def test_two_panels_draped_onto_each_other_are_layered():
     assert q.layered > 0.5 and any("lies on another panel" in p for p in q.problems)
 
 
+def test_the_layered_share_is_the_share_of_inner_vertices_with_another_panels_vertex_near():
+    """Against its definition, vertex by vertex: a sheet half over another, 1.5 to 9 mm apart."""
+    from scipy.spatial import cKDTree
+
+    from diffgi.garment.quality import EDGE_BAND_CM, LAYER_MM, _layered_share
+
+    lower = _sheet(n=41)
+    v, f, uv = _sheet(n=41, offset=(0.2, 0.0, 0.0))
+    v[:, 2] = 0.0015 + 0.0075 * (v[:, 1] / 0.4)  # a slope through the layer distance
+    mesh = _garment(lower, (v, f, uv))
+    got = _layered_share(mesh)
+    owner = np.repeat([0, 1], len(lower[0]))
+    tree = cKDTree(mesh.verts_v3)
+    ring = np.r_[_ring(41), 41 * 41 + _ring(41)]
+    near_edge = cKDTree(mesh.verts_v3[ring]).query(mesh.verts_v3, distance_upper_bound=EDGE_BAND_CM / 100)[0] < 1
+    inner = np.flatnonzero(~near_edge)
+    hit = [np.any(owner[tree.query_ball_point(mesh.verts_v3[i], LAYER_MM / 1000)] != owner[i]) for i in inner]
+    assert 0.05 < got < 0.5 and got == pytest.approx(np.sum(hit) / len(mesh.verts_v3), abs=1e-12)
+
+
+def _ring(n: int) -> np.ndarray:
+    """The boundary vertices of an ``n x n`` sheet."""
+    k = np.arange(n * n).reshape(n, n)
+    return np.unique(np.r_[k[0], k[-1], k[:, 0], k[:, -1]])
+
+
 def test_cloth_inside_the_body_is_counted():
     ball = trimesh.creation.icosphere(4, radius=0.15)
     body = UVMesh(ball.vertices, ball.faces)
