@@ -20,7 +20,6 @@ on the last step ``preview/`` (``config.json`` + ``model.safetensors``, the EMA 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -36,6 +35,7 @@ from training.common.checkpoint import latest_checkpoint, load_checkpoint, save_
 from training.common.cli import run_training, training_parser
 from training.common.config import load_config
 from training.common.ema import EMA
+from training.common.schedule import warmup_cosine
 
 DEFAULTS: dict = {
     "run": {"out": "runs/preview_decoder", "seed": 0, "threads": 2},
@@ -103,10 +103,7 @@ def preview_loss(pred: torch.Tensor, x: torch.Tensor, mask: torch.Tensor, outsid
 def learning_rate(cfg: dict, step: int) -> float:
     """Linear warm-up to ``train.lr``, then cosine decay to a hundredth of it at ``train.steps``."""
     t = cfg["train"]
-    if step < t["warmup"]:
-        return t["lr"] * (step + 1) / t["warmup"]
-    frac = (step - t["warmup"]) / max(1, t["steps"] - t["warmup"])
-    return t["lr"] * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
+    return warmup_cosine(t["lr"], t["warmup"], t["steps"], step, 0.01)
 
 
 @torch.no_grad()

@@ -34,7 +34,6 @@ the resolved config). A resumed run continues bit for bit where it stopped.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -53,6 +52,7 @@ from training.common.checkpoint import latest_checkpoint, load_checkpoint, model
 from training.common.cli import run_training, training_parser
 from training.common.config import load_config
 from training.common.ema import EMA
+from training.common.schedule import warmup_cosine
 from training.data import GIDataset
 
 DEFAULTS: dict = {
@@ -143,10 +143,7 @@ class TargetNormals:
 def learning_rate(cfg: dict, step: int) -> float:
     """Linear warm-up to ``train.lr``, then cosine decay to a tenth of it at ``train.steps``."""
     t = cfg["train"]
-    if step < t["warmup"]:
-        return t["lr"] * (step + 1) / t["warmup"]
-    frac = (step - t["warmup"]) / max(1, t["steps"] - t["warmup"])
-    return t["lr"] * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
+    return warmup_cosine(t["lr"], t["warmup"], t["steps"], step, 0.1)
 
 
 def _pictures(board: Board, x: torch.Tensor, ref: torch.Tensor, pred: torch.Tensor, boundary: str, step: int,
