@@ -29,7 +29,8 @@ time (a shoulder point moves 0.5 mm, the next edit once the full drape is shown)
 edit to the first drape shown (the one-sample preview) and to the full-quality drape shown, p50
 over ``--progressive-edits`` edits, with the preview on and, as the reference in the same run, off
 (each edit is then draped once, in full): two windows, edited in turn, so that a change in the
-machine's load hits both alike. Both spans include the 120 ms debounce. Target for the
+machine's load hits both alike. An edit made while nothing drapes is sent at once (the 120 ms debounce holds back
+only edits that follow one another within it); both spans include whatever wait the app adds. Target for the
 first drape shown: <= 250 ms of drape (the drape's own time is printed beside it).
 """
 
@@ -257,7 +258,7 @@ STAGES = ("condition", "sampling", "decode", "dms", "relax", "collide")
 def report_progressive(steps: dict[bool, dict], n_edits: int) -> None:
     """Print the progressive drapes' spans, preview on against off (the reference, same run)."""
     on, off = steps[True], steps[False]
-    print(f"DiffGI Studio, tee, {n_edits} edits one at a time, drape process (p50; the 120 ms debounce included):")
+    print(f"DiffGI Studio, tee, {n_edits} edits one at a time, drape process (p50, from the edit):")
     print(f"  preview on:  edit -> first drape shown {on['first']:.0f} ms (the preview's own time "
           f"{on['preview']:.0f} ms), -> full drape shown {on['full']:.0f} ms (its own time "
           f"{on['own']:.0f} ms); "

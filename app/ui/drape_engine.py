@@ -272,7 +272,7 @@ class DrapeEngine:
             edit = Edit(self._last_result, tuple(panels))
         preview = request.preview and previews(pipeline)
         quick = preview_settings(pipeline) if preview else full_settings(pipeline)
-        if cancel is not None and _takes(pipeline, "cancel"):
+        if cancel is not None and not preview and _takes(pipeline, "cancel"):  # a preview is over too soon to stop
             quick["cancel"] = cancel
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:

@@ -23,7 +23,8 @@ def _uv_boundary(mesh, group: int) -> np.ndarray:
 
 
 def test_the_shipped_models_are_model_folders_within_60_mb():
-    folders = [WEIGHTS / "vae", WEIGHTS / "drape" / "generator", WEIGHTS / "label" / "generator"]
+    folders = [WEIGHTS / "vae", WEIGHTS / "drape" / "generator", WEIGHTS / "drape" / "preview",
+               WEIGHTS / "label" / "generator"]
     for folder in folders:
         assert (folder / "config.json").is_file() and (folder / "model.safetensors").is_file(), folder
     total = sum(f.stat().st_size for f in WEIGHTS.rglob("*") if f.is_file())
@@ -70,6 +71,30 @@ def test_a_shipped_drape_stays_outside_the_mannequin_and_keeps_the_drawn_panels(
         outline_pts = shapely.get_coordinates(shapely.segmentize(ring, 0.5))
         to_boundary = shapely.distance(shapely.MultiPoint(uv), shapely.points(outline_pts))
         assert to_outline.max() < 0.3 and to_boundary.max() < 0.6, (panel.name, to_outline.max(), to_boundary.max())
+
+
+def test_the_shipped_preview_decoder_gives_the_decoders_positions_averaged(drape):
+    """``drape/preview/`` against the VAE decoder's positions averaged 2 x 2, on the tee's one-sample latent: within
+    3 cm on average over the garment's coarse pixels (1.6-1.7 cm on the held-out garments when trained), and its
+    preview drape one welded piece at half the resolution."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from diffgi.plan_ahead import downsample
+
+    assert drape.preview is not None and drape.config.preview == "preview"
+    pattern = load_pattern(REPO / "resources" / "examples" / "patterns" / "tee.json")
+    full = drape(pattern, seed=0, ensemble=1, relax=0, collide=False)
+    want = downsample(full.gi.position, 128)
+    got = drape._positions(drape._decode_preview(full.latent))
+    inside = (full.gi.tsdf > 0).reshape(128, 2, 128, 2).any(axis=(1, 3))
+    err = np.linalg.norm(got - want, axis=0)[inside]
+    assert err.mean() < 0.03, f"{err.mean() * 100:.2f} cm"
+    quick = drape(pattern, seed=0, ensemble=1, relax=0, collide=False, preview_decode=True, steps=2)
+    f, n = quick.mesh.faces_f3, len(quick.mesh.verts_v3)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    pieces, _ = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    assert pieces == 1 and n < 0.4 * len(full.mesh.verts_v3)
 
 
 def test_the_shipped_drape_relaxes_its_edges_to_the_pattern_lengths(drape):

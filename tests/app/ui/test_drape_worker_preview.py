@@ -222,6 +222,8 @@ class Stoppable:
         from diffgi.pipeline import DrapeCancelled
 
         kind = "preview" if kwargs.get("ensemble") == 1 else "full"
+        if cancel is not None and cancel():  # as the pipeline: a stop still set at the start stops the drape
+            raise DrapeCancelled("stopped at once")
         if pattern.name == "hold" and kind == "full":
             end = time.monotonic() + 30
             while time.monotonic() < end:
