@@ -5,17 +5,19 @@
 
 With ``--json`` the last line printed is one JSON object: ``first_drape_ms_p50``, ``first_drape_ms_p95``,
 ``full_drape_ms_p50``, ``full_drape_ms_p95`` (progressive, preview on), ``stall_ms_max`` (the burst, as the app
-runs), ``device``, ``cpu``, ``threads`` (the drape process's torch threads), ``network_threads`` (its networks'),
-``cores`` and ``load1`` (the 1-minute load
-average at the start) and ``busy_core`` (``--busy``: a busy loop spun one core throughout); a part not run gives
-``null``.
+runs; ``stall_ms_max_with_stolen`` with the gaps the machine lost time in, ``gui_cpu_ms_max`` the GUI thread's
+CPU in its busiest gap), ``device``, ``cpu``, ``threads`` (the drape process's torch threads),
+``network_threads`` (its networks'), ``cores`` and ``load1`` (the 1-minute load average at the start) and
+``busy_core`` (``--busy``: a busy loop spun one core throughout); a part not run gives ``null``.
 
 Opens the window on the tee (the shipped weights unless ``--weights``), waits
 for its first drape, then makes one edit (a shoulder point moves 0.1 mm) per
 5 ms timer tick, in bursts of 40 edits with 150 ms pauses so that drapes run
 while the next burst is edited. The longest gap between ticks is the longest
 time the event loop stalled. Gaps that span showing a drape in the 3D view are
-counted apart: that frame is the OpenGL driver's (software Mesa under Xvfb).
+counted apart: that frame is the OpenGL driver's (software Mesa under Xvfb); so are
+gaps during which the machine lost time to its hypervisor (``/proc/stat``'s steal,
+:mod:`app.ui.stall_meter`), and the GUI thread's own CPU in its busiest gap is printed.
 It prints the edits, the drapes the worker ran for them (coalesced, latest
 wins), the longest stalls, what one edit costs the GUI thread (the edit and the
 repaint it causes, median of 40) and the drape latency: first as the app runs
@@ -100,8 +102,8 @@ def main() -> None:
     for mode, r in results.items():
         print(f"DiffGI Studio, tee, {args.edits} edits at 5 ms in bursts, {mode}: {r['drapes']} drapes run "
               f"({r['superseded']} superseded requests in all)")
-        print(f"  longest event-loop stall while editing and draping: {r['stall']:.1f} ms "
-              f"(p99 {r['p99']:.1f} ms); target <= 50 ms: {'met' if r['stall'] <= 50 else 'missed'}")
+        print(f"  while editing and draping: {r['stalls'].describe()}; target <= 50 ms: "
+              f"{'met' if r['stall'] <= 50 else 'missed'}")
         print(f"  an edit costs the GUI thread {r['edit']:.1f} ms (median of 40, the repaint included)")
         print(f"  showing a drape in the 3D view: {', '.join(f'{x:.0f}' for x in r['shows'])} ms")
         print(f"  drape latency in the app: first {r['first']:.0f} ms, after the burst {r['last']:.0f} ms "
@@ -129,6 +131,8 @@ def summary(steps: dict[bool, dict] | None, app_run: dict | None, load1: float) 
             "full_drape_ms_p50": ms("full"), "full_drape_ms_p95": ms("full_p95"),
             "preview_own_ms_p50": ms("preview"), "full_own_ms_p50": ms("own"),
             "stall_ms_max": round(float(app_run["stall"]), 1) if app_run is not None else None,
+            "stall_ms_max_with_stolen": round(app_run["stalls"].stall_any, 1) if app_run is not None else None,
+            "gui_cpu_ms_max": round(app_run["stalls"].gui_cpu, 1) if app_run is not None else None,
             "device": "cpu", "cpu": _cpu_name(), "threads": worker_threads(), "network_threads": network_threads(),
             "cores": os.cpu_count(), "load1": round(load1, 2), "busy_core": "--busy" in sys.argv}
 
@@ -169,11 +173,13 @@ def burst(qapp, w, n_edits: int) -> dict:
     wait(lambda: w.last_result is not None and not w.drapes.busy)
     first_ms = w.last_result.timings["total"] * 1e3
     i = w.project.pattern.panel("front").vertices.index((20.0, 62.0))
-    done0, shown0, beats, left = w.drapes.completed, len(w.display_log), [], [n_edits]
+    from app.ui.stall_meter import TickLog
+
+    done0, shown0, ticks, left = w.drapes.completed, len(w.display_log), TickLog(), [n_edits]
 
     def tick() -> None:
-        beats.append(time.perf_counter())
-        if left[0] > 0 and len(beats) % 70 < 40:  # 40 edits, then 150 ms without (the debounce sends a drape)
+        ticks.beat()
+        if left[0] > 0 and len(ticks) % 70 < 40:  # 40 edits, then 150 ms without (the debounce sends a drape)
             k = n_edits - left[0]
             w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.01 * (k + 1), 62.0)), f"edit {k}")
             left[0] -= 1
@@ -184,12 +190,10 @@ def burst(qapp, w, n_edits: int) -> dict:
     wait(lambda: w.drapes.completed > done0 and len(w.display_log) > shown0 and not w.drapes.busy
          and not w._drape_timer.isActive())
     timer.stop()
-    b = np.asarray(beats)
-    gaps = np.diff(b) * 1e3
-    shows = [(s, e) for s, e in w.display_log if s >= b[0]]
-    spans = np.array([any(s < t1 and e > t0 for s, e in shows) for t0, t1 in zip(b[:-1], b[1:], strict=True)])
-    out = {"drapes": w.drapes.completed - done0, "superseded": w.drapes.superseded, "stall": gaps[~spans].max(),
-           "p99": np.percentile(gaps[~spans], 99), "shows": [(e - s) * 1e3 for s, e in shows], "first": first_ms,
+    shows = [(s, e) for s, e in w.display_log if s >= ticks.first]
+    stalls = ticks.stalls(shows)
+    out = {"drapes": w.drapes.completed - done0, "superseded": w.drapes.superseded, "stall": stalls.stall,
+           "stalls": stalls, "shows": [(e - s) * 1e3 for s, e in shows], "first": first_ms,
            "last": w.last_result.timings["total"] * 1e3, "pattern": w.project.pattern}
     cost = []  # one edit and the repaint it causes, on the GUI thread (the drape it asks for comes after the loop)
     for k in range(45):

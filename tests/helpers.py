@@ -63,8 +63,11 @@ def perturbed(model, seed: int = 0, std: float = 0.1):
     return model
 
 
-def tiny_drape_pipeline(steps: int = 2):
-    """A small random-weight DrapePipeline (tiny VAE, UNet-Test at 256 px) whose drapes vary with the pattern."""
+def tiny_drape_pipeline(steps: int = 2, frame_scale: float | None = None):
+    """A small random-weight DrapePipeline (tiny VAE, UNet-Test at 256 px) whose drapes vary with the pattern.
+
+    Its drapes are tangles about 9 m across at the default ``frame_scale`` (1 m); ``frame_scale=0.1`` makes them
+    garment-sized, which matters where a test's timing includes software OpenGL filling the 3D view with one."""
     import torch
 
     from diffgi.models.unet import unet_from_preset
@@ -73,7 +76,8 @@ def tiny_drape_pipeline(steps: int = 2):
 
     torch.manual_seed(0)
     return DrapePipeline(DiffGIVAE("tiny"), perturbed(unet_from_preset("UNet-Test"), std=0.05),
-                         PipelineConfig(task="occupancy", steps=steps))
+                         PipelineConfig(task="occupancy", steps=steps,
+                                        **({} if frame_scale is None else {"frame_scale": frame_scale})))
 
 
 class PidPipeline:

@@ -33,7 +33,9 @@ from app.ui.canvas_items import (
     edge_point,
     hit_test,
     polyline_path,
+    same_points,
     seam_items,
+    sewn_edges,
     snap_point,
 )
 from app.ui.canvas_tools import DRAG_PX, DrawTool, SewTool
@@ -95,7 +97,7 @@ class PatternCanvas(QWidget):
         self.project: Project | None = None
         self._tool = "select"
         self._items: dict[str, tuple[tuple, PanelItem]] = {}
-        self._seam_items: dict[tuple, tuple[tuple, list]] = {}  # (k, seam) -> (its panels' items, its items)
+        self._seam_items: dict[tuple, tuple[tuple, list]] = {}  # (k, seam) -> (its sewn edges' points, items)
         self._selected: str | None = None
         self._vertex: int | None = None  # selected vertex of the selected panel
         self._pending: tuple[str, int | None] | None = None  # select this (panel, vertex) once it exists
@@ -148,13 +150,13 @@ class PatternCanvas(QWidget):
                 self._fit_pending = True
 
     def _show_seams(self, project: Project) -> None:
-        """Seam lines and badges, rebuilt only for seams that changed or whose panels were redrawn."""
+        """Seam lines and badges, rebuilt only for seams that changed or whose sewn edges moved."""
         by_name = self._items_by_name()
         kept = {}
         for k, seam in enumerate(project.pattern.seams):
-            ends = (by_name.get(seam.panel_a), by_name.get(seam.panel_b))
+            sides = sewn_edges(seam, by_name)
             old = self._seam_items.pop((k, seam), None)
-            if old is not None and all(a is b for a, b in zip(old[0], ends, strict=True)):
+            if old is not None and all(same_points(a, b) for a, b in zip(old[0], sides, strict=True)):
                 kept[(k, seam)] = old
                 continue
             if old is not None:
@@ -163,7 +165,7 @@ class PatternCanvas(QWidget):
             made = seam_items(k, seam, by_name, seam_rgb(k))
             for item in made:
                 self.scene.addItem(item)
-            kept[(k, seam)] = (ends, made)
+            kept[(k, seam)] = (sides, made)
         for _, made in self._seam_items.values():
             for item in made:
                 self.scene.removeItem(item)

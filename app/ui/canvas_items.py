@@ -276,15 +276,28 @@ class PanelItem(QGraphicsPathItem):
         return self.path().contains(QPointF(x - self.offset[0], -(y - self.offset[1])))
 
 
+def sewn_edges(seam: Seam, items: dict[str, PanelItem]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The canvas cm points ``(m, 2)`` along both sewn edges of ``seam`` as ``items`` draw them (``None`` for a side
+    naming a panel or edge that is not there)."""
+    return tuple(items[name].edges_cm[e] if name in items and 0 <= e < len(items[name].edges_cm) else None
+                 for name, e in ((seam.panel_a, seam.edge_a), (seam.panel_b, seam.edge_b)))
+
+
+def same_points(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Whether two point arrays (or ``None``) are the same points."""
+    if a is None or b is None:
+        return a is b
+    return a is b or (a.shape == b.shape and bool(np.array_equal(a, b)))
+
+
 def seam_items(k: int, seam: Seam, items: dict[str, PanelItem], rgb) -> list[QGraphicsItem]:
     """Both sewn edges of seam ``k`` (on the panels drawn by ``items``) as thick lines in ``rgb``, each with a
     badge ``k + 1`` at its middle; nothing for a side naming a panel or edge that is not there."""
     out: list[QGraphicsItem] = []
     tip = f"Seam {k + 1}: {seam.panel_a}:{seam.edge_a} - {seam.panel_b}:{seam.edge_b}"
-    for name, e, (r0, r1) in ((seam.panel_a, seam.edge_a, seam.range_a), (seam.panel_b, seam.edge_b, seam.range_b)):
-        if name not in items or not 0 <= e < len(items[name].edges_cm):
+    for pts, (r0, r1) in zip(sewn_edges(seam, items), (seam.range_a, seam.range_b), strict=True):
+        if pts is None:
             continue
-        pts = items[name].edges_cm[e]
         if (r0, r1) != (0.0, 1.0):
             pts = curves.resample(pts, np.linspace(r0, r1, max(2, int(len(pts) * max(r1 - r0, 0.0)) + 2)))
         line = QGraphicsPathItem(polyline_path(pts))

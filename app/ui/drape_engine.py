@@ -17,6 +17,8 @@ process to GUI side: ``("loaded", description, made now)``, ``("load_failed", me
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import multiprocessing
 import os
 import pickle
 from collections.abc import Callable
@@ -113,6 +115,29 @@ def lower_priority() -> str:
                 os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + DRAPE_NICE))
         return f"nice {DRAPE_NICE}"
     return "unchanged"
+
+
+class StopFlag:
+    """A stop shared with the drape process through one byte of shared memory, with no lock.
+
+    A :class:`multiprocessing.Event` takes a semaphore on every set, clear and look, and the drape
+    process, which runs below everything else (:func:`lower_priority`), can be preempted holding it:
+    the GUI side would then wait until that process next gets a CPU. A byte needs no lock: a stop
+    seen one stage late only stops the drape at the next stage boundary. Hand it to the drape
+    process as an argument of its :class:`multiprocessing.Process` (shared memory crosses at spawn).
+    """
+
+    def __init__(self) -> None:
+        self._flag = multiprocessing.get_context("spawn").RawValue(ctypes.c_bool, False)
+
+    def set(self) -> None:
+        self._flag.value = True
+
+    def clear(self) -> None:
+        self._flag.value = False
+
+    def is_set(self) -> bool:
+        return bool(self._flag.value)
 
 
 def send(conn, msg: tuple) -> None:
@@ -314,7 +339,7 @@ def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) 
         conn: this end of a :func:`multiprocessing.Pipe`.
         factory: a picklable pipeline factory (a module-level function or a :func:`functools.partial`).
         torch_threads: torch's intra-op threads in this process.
-        cancel: a :class:`multiprocessing.Event` the GUI side sets to stop the drape in progress at its next stage
+        cancel: a :class:`StopFlag` the GUI side sets to stop the drape in progress at its next stage
             boundary (answered ``("cancelled", request)``); ``None``: drapes run to their end.
     """
     import faulthandler

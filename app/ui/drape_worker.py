@@ -52,6 +52,7 @@ from PySide6.QtCore import QCoreApplication, QObject, Qt, QThread, Signal
 from app.ui.drape_engine import (
     DrapeEngine,
     DrapeRequest,
+    StopFlag,
     default_factory,
     describe,
     message,
@@ -115,7 +116,7 @@ class ProcessEngine:
         self._conn = None
         self._lock = threading.Lock()  # guards _proc and _conn: pid is read from the GUI thread
         # set: the drape in progress stops at its next stage boundary (shared with the drape process)
-        self.stop = multiprocessing.get_context("spawn").Event()
+        self.stop = StopFlag()
 
     @property
     def pid(self) -> int | None:

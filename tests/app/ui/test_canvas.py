@@ -332,3 +332,24 @@ def test_screenshot_shows_a_pattern(qtbot, canvas, tee, tmp_path):
     for k in range(3):  # every seam colour shows up (thick lines of their own colour)
         assert (np.abs(a - seam_rgb(k)).max(axis=2) < 12).sum() > 30
     assert (a.min(axis=2) > 250).mean() > 0.3  # white paper around the panels
+
+
+def test_moving_a_point_redraws_only_the_seams_on_its_two_edges(canvas, tee):
+    canvas.set_project(tee)
+    before = {key: made for key, (_, made) in canvas._seam_items.items()}
+    front = tee.pattern.panel("front")
+    i = front.vertices.index((20.0, 62.0))
+    moved = edits.move_vertex(tee, "front", i, (21.0, 62.5))
+    canvas.set_project(moved)
+    touched = {(i - 1) % len(front.vertices), i}  # the edges ending and starting at the point
+    on_them = {k for k, s in enumerate(tee.pattern.seams)
+               if (s.panel_a == "front" and s.edge_a in touched) or (s.panel_b == "front" and s.edge_b in touched)}
+    assert on_them and len(on_them) < len(tee.pattern.seams)
+    for (k, seam), (sides, made) in canvas._seam_items.items():
+        if k in on_them:
+            assert all(a is not b for a, b in zip(made, before[(k, seam)], strict=True))  # redrawn
+            side = sides[0] if seam.panel_a == "front" else sides[1]
+            offset = np.asarray(moved.offsets.get("front", (0.0, 0.0)))
+            assert np.isclose(np.linalg.norm(side - (np.array([21.0, 62.5]) + offset), axis=1).min(), 0.0)
+        else:
+            assert made == before[(k, seam)]  # the very same items

@@ -7,7 +7,6 @@ import functools
 import logging
 import os
 import threading
-import time
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -24,6 +23,7 @@ from PySide6.QtCore import QObject, Qt, QTimer, Signal  # noqa: E402
 from app.model import edits  # noqa: E402
 from app.model.project import load_project  # noqa: E402
 from app.ui.main_window import StudioWindow  # noqa: E402
+from app.ui.stall_meter import TickLog  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -37,9 +37,11 @@ def pipe():
 
 
 @pytest.fixture(scope="module")
-def pipe_folder(tmp_path_factory, pipe):
+def pipe_folder(tmp_path_factory):
+    """Weights of a tiny pipeline whose tangles are garment-sized: at 9 m across (``pipe``'s), each frame of one
+    costs software OpenGL about 0.9 s of filling the 3D view (X server included), which no garment does."""
     folder = tmp_path_factory.mktemp("tiny-weights")
-    pipe.save_pretrained(folder)
+    tiny_drape_pipeline(frame_scale=0.1).save_pretrained(folder)
     return folder
 
 
@@ -199,17 +201,18 @@ def test_sleeve_tool_re_drapes_only_the_sleeves(qtbot, studio):
 
 def _burst(qtbot, w, first: int, n: int = 200) -> dict:
     """Edits ``first .. first + n - 1`` of the tee's shoulder point, one per tick of a 5 ms timer, in bursts; the
-    ticks' gaps until the last drape is shown. A gap that spans the display of a drape is the 3D view's frame
-    (software OpenGL here): it is counted apart."""
+    ticks' gaps until the last drape is shown (:class:`~app.ui.stall_meter.TickLog`: a gap that spans the display of
+    a drape is the 3D view's frame, software OpenGL here, and one during which the machine lost time to its
+    hypervisor is no code's; both are counted apart)."""
     submitted0, completed0, shown0 = w.drapes.submitted, w.drapes.completed, len(w.display_log)
     i = w.project.pattern.panel("front").vertices.index((20.0 + 0.01 * first, 62.0))
-    beats: list[float] = []
+    ticks = TickLog()
     left = [n]
 
     def tick() -> None:
-        beats.append(time.perf_counter())
+        ticks.beat()
         # bursts of 40 edits, then 150 ms without: the debounce (120 ms) sends a drape that runs during the next burst
-        if left[0] > 0 and len(beats) % 70 < 40:
+        if left[0] > 0 and len(ticks) % 70 < 40:
             k = first + n - left[0]
             w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.01 * (k + 1), 62.0)), f"edit {k}")
             left[0] -= 1
@@ -220,14 +223,10 @@ def _burst(qtbot, w, first: int, n: int = 200) -> dict:
     final = w.project
     _draped(qtbot, w, lambda r: w.drapes.completed > completed0 and len(w.display_log) > shown0)
     timer.stop()
-    beats_s = np.asarray(beats)
-    gaps_ms = np.diff(beats_s) * 1e3
-    shows = [(a, b) for a, b in w.display_log if a >= beats_s[0]]
-    spans = np.array([any(a < t1 and b > t0 for a, b in shows) for t0, t1 in zip(beats_s[:-1], beats_s[1:],
-                                                                                   strict=True)])
+    shows = [(a, b) for a, b in w.display_log if a >= ticks.first]
     return {"final": final, "requests": w.drapes.submitted - submitted0, "drapes": w.drapes.completed - completed0,
-            "stall": float(gaps_ms[~spans].max()), "p99": float(np.percentile(gaps_ms[~spans], 99)),
-            "shows": [(b - a) * 1e3 for a, b in shows], "latency": w.last_result.timings["total"] * 1e3}
+            "stalls": ticks.stalls(shows), "shows": [(b - a) * 1e3 for a, b in shows],
+            "latency": w.last_result.timings["total"] * 1e3}
 
 
 @pytest.mark.exclusive
@@ -239,22 +238,24 @@ def test_200_rapid_edits_coalesce_and_the_gui_never_stalls(qtbot, isolated_studi
     w.new_from_template("tee")
     _draped(qtbot, w, lambda r: len(r.mesh.group_names) == 6)
     runs = [_burst(qtbot, w, 0)]
-    # An edit costs this thread 7-9 ms (the 3D view is a native child window; 20 ms before) and quiet 2-core runs
-    # measure longest stalls of 13-34 ms, but about one run in thirty on this shared machine still gets one gap of
-    # 50-140 ms that the GUI thread did not cause (docs/results.md), and in this machine's slow phases one run in
-    # three or more does, with the code of earlier sessions as with this one. So a burst over the target is followed
-    # by another, up to three in all, and the last must meet it: an app that stalls by itself fails every one.
-    while runs[-1]["stall"] >= 50.0 and len(runs) < 3:
+    # This machine is a virtual one: while both its cores are busy its hypervisor takes 50-100 ms from it now and
+    # then, and gaps of 60-150 ms are those (measured with /proc/stat's steal; the GUI thread ran 20-40 ms in them).
+    # They are left out of "stalls" (and counted), and the GUI thread's own CPU per gap is held to the target in
+    # every gap. Gaps of 50-140 ms that neither explains still came one run in thirty in earlier sessions, so a burst
+    # over the target is followed by another, up to three in all, and the last must meet it.
+    while runs[-1]["stalls"].stall >= 50.0 and len(runs) < 3:
         runs.append(_burst(qtbot, w, 200 * len(runs)))
     for n, r in enumerate(runs):  # shown with a failure, or live with `-o log_cli=true --log-cli-level=INFO`
-        log.info("burst %d: 200 edits -> %d drape requests, %d drapes run; longest event-loop stall while editing and "
-                 "draping %.1f ms (p99 %.1f ms); showing a drape %s ms; last drape %.0f ms", n + 1, r["requests"],
-                 r["drapes"], r["stall"], r["p99"], ", ".join(f"{x:.0f}" for x in r["shows"]), r["latency"])
+        log.info("burst %d: 200 edits -> %d drape requests, %d drapes run; %s; showing a drape %s ms; last drape "
+                 "%.0f ms", n + 1, r["requests"], r["drapes"], r["stalls"].describe(),
+                 ", ".join(f"{x:.0f}" for x in r["shows"]), r["latency"])
     last = runs[-1]
     assert w.project == last["final"] and w.undo.count() == 1 + 200 * len(runs)
     assert all(r["drapes"] <= 20 for r in runs)  # coalesced: far fewer drapes than edits
     assert w.drapes.worker_pid not in (None, os.getpid())  # the drapes ran in the drape process
-    assert last["stall"] < 50.0
+    assert all(r["stalls"].gui_cpu < 50.0 for r in runs)  # the GUI thread never computes for 50 ms at a stretch
+    assert last["stalls"].stolen < last["stalls"].gaps // 4  # most gaps measured
+    assert last["stalls"].stall < 50.0
 
 
 def test_the_3d_view_is_a_native_child_window_and_paints_without_warnings(qtbot, studio, qtlog):
