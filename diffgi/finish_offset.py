@@ -51,14 +51,11 @@ def carried(offset_3rr: np.ndarray, resolution: int) -> np.ndarray:
     Raises:
         ValueError: resolutions whose ratio is not a whole number.
     """
+    from diffgi.plan_ahead import downsample
+
     have = offset_3rr.shape[-1]
-    if have == resolution:
-        return offset_3rr
-    if have > resolution:
-        f = have // resolution
-        if f * resolution != have:
-            raise ValueError(f"a {have}^2 offset map does not divide into {resolution}^2 pixels")
-        return offset_3rr.reshape(3, resolution, f, resolution, f).mean(axis=(2, 4)).astype(np.float32)
+    if have >= resolution:
+        return downsample(offset_3rr, resolution)
     f = resolution // have
     if f * have != resolution:
         raise ValueError(f"a {have}^2 offset map does not repeat into {resolution}^2 pixels")

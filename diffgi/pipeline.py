@@ -30,7 +30,7 @@ from diffgi.geometry_image import GeometryImage
 from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import nearest_chart
 from diffgi.paths import default_weights
-from diffgi.pipeline_base import _Pipeline, _timed, _with  # noqa: F401 (_with: named here for the tests)
+from diffgi.pipeline_base import NO_PREVIEW, _Pipeline, _timed, _with  # noqa: F401 (_with: named here for tests)
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
 from diffgi.plan_ahead import PlanAhead, Prepared, downsample, prepare
 from diffgi.runtime import torch_threads
@@ -249,10 +249,10 @@ class DrapePipeline(_Pipeline):
         t = _timed(timings, "sampling", t)
         _go_on(cancel, "sampling")
         boxes = self._windows(mask, edit) if region_decode and exact_boundary and not preview_decode else None
+        coarse = None  # (3, r, r) metres at the mesh's resolution, when the decode gives them there
         if preview_decode:
-            x, small = None, self._positions(self._decode_preview(z))  # (3, r, r) metres
-            f = c.resolution // small.shape[-1]
-            pos = np.repeat(np.repeat(small, f, axis=1), f, axis=2)  # averaged back 2 x 2 by the mesh: the same
+            x, coarse = None, self._positions(self._decode_preview(z))
+            pos = carried(coarse, c.resolution)  # repeated to the geometry image's resolution
         elif boxes is not None:
             x, pos = None, self._region_positions(z, boxes, edit.previous)
         else:
@@ -274,7 +274,8 @@ class DrapePipeline(_Pipeline):
                            collide and c.push_out == "start")
         plan, finish, starts = prep.plan, prep.finish, prep.starts_v3 if collide else None
         t = _timed(timings, "dms", t)
-        flat = downsample(gi.position, prep.resolution).reshape(3, -1).T.astype(np.float64)  # (r r, 3)
+        coarse = downsample(gi.position, prep.resolution) if coarse is None else coarse
+        flat = coarse.reshape(3, -1).T.astype(np.float64)  # (r r, 3)
         if carry_finish and mask is not None and edit.previous.finish_offset is not None:
             flat = flat + carried(edit.previous.finish_offset, prep.resolution).reshape(3, -1).T
         mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
@@ -388,8 +389,7 @@ class DrapePipeline(_Pipeline):
     def _preview_resolution(self, given: int | None, exact_boundary: bool) -> int:
         """The resolution of a ``preview_decode`` drape's mesh: the preview decoder's (see :meth:`__call__`)."""
         if self.preview is None:
-            raise ValueError("this pipeline folder has no preview decoder (pipeline.json's \"preview\"); drape "
-                             "without preview_decode, or add one (training/train_preview_decoder.py)")
+            raise ValueError(NO_PREVIEW)
         if not exact_boundary:
             raise ValueError("preview_decode needs exact_boundary (the preview decoder gives no TSDF)")
         r = self.config.resolution // 8 * self.preview.upscale

@@ -27,6 +27,9 @@ from diffgi.paths import default_weights
 from diffgi.pipeline_config import CONFIG, PipelineConfig, read_config
 from diffgi.runtime import Runtime, make_runtime, torch_threads
 
+NO_PREVIEW = ("this pipeline folder has no preview decoder (pipeline.json's \"preview\"); drape without "
+              "preview_decode, or add one (training/train_preview_decoder.py)")
+
 
 class _Pipeline:
     """Shared: the folder format, the sampler call and the decoding of a latent."""
@@ -153,8 +156,7 @@ class _Pipeline:
             ValueError: this pipeline has no preview decoder.
         """
         if self.preview is None:
-            raise ValueError("this pipeline folder has no preview decoder (pipeline.json's \"preview\"); drape "
-                             "without preview_decode, or add one (training/train_preview_decoder.py)")
+            raise ValueError(NO_PREVIEW)
         with torch_threads(self.network_threads):
             return (self.runtime.decode_preview or self.preview)(self._raw(z))[0]
 

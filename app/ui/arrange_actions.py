@@ -26,7 +26,6 @@ class ArrangeActions:
         self._arranged_at: dict[str, str] = {}
         self._points_body = None
         self._show_arrangement = False
-        self._collider = None
         self._viewport_body = Body()  # the measurements of the mannequin in the 3D view
         self.plausibility_label = QLabel("")
         self.statusBar().addWidget(self.plausibility_label)
@@ -133,12 +132,10 @@ class ArrangeActions:
         self.arrangement_shown.emit(mesh)
 
     def _check_plausibility(self, result) -> None:
-        """Report an implausible drape in the status bar and offer physics. The drape engine checked it where the
-        drape was made (``result.report``); a result without a report is checked here."""
+        """Report an implausible drape in the status bar and offer physics (the drape engine checked it where the
+        drape was made: ``result.report``, ``None`` for a garment without pattern UVs, which is not measured)."""
         report = getattr(result, "report", None)
         if report is None:
-            report = self._plausibility_here(result)
-        if report is None:  # a generated garment without pattern UVs: nothing to measure it against
             return
         if report.plausible:
             self.plausibility_label.setText("")
@@ -148,15 +145,3 @@ class ArrangeActions:
         self.plausibility_checked.emit(report)
         if self._show_arrangement:
             self._draw_arrangement()
-
-    def _plausibility_here(self, result):
-        """The plausibility report of a result that came without one, against the mannequin shown (or ``None``)."""
-        from diffgi.garment.collision import BodyCollider
-        from diffgi.garment.quality import plausibility
-
-        if self._collider is None or self._collider[0] is not self.viewport.body:
-            self._collider = (self.viewport.body, BodyCollider(self.viewport.body, samples=100_000, seed=1))
-        try:
-            return plausibility(result.mesh, collider=self._collider[1])
-        except ValueError:
-            return None

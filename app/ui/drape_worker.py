@@ -430,7 +430,6 @@ class DrapeService(QObject):
                     self._running = None
                 continue
             self._began.emit(request)
-            self._engine.stop.clear()  # a stop meant for the full drape before does not reach this request
             made = self._drape(request)
             if made is not None and made[0].preview:
                 with self._cond:

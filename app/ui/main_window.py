@@ -21,7 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from PySide6.QtCore import QEventLoop, Qt, QTimer, Signal
+from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (
     QDockWidget,
@@ -36,17 +36,16 @@ from app.model.project import Project
 from app.ui.arrange_actions import ArrangeActions
 from app.ui.commands import ProjectCommand
 from app.ui.docks import PanelList, PanelProperties, SeamList, grain_line
+from app.ui.drape_actions import DRAPE_DEBOUNCE_MS, DrapeActions
 from app.ui.file_actions import FileActions, empty_project
 
 if TYPE_CHECKING:
-    from diffgi.pipeline_config import GarmentResult
+    pass
 
-DRAPE_DEBOUNCE_MS = 120
 AUTOSAVE_MS = 30_000
-FULL_WAIT_DIALOG_MS = 400  # a wait for the full drape (export while a preview is shown) shows a dialog after this
 
 
-class StudioWindow(FileActions, ArrangeActions, QMainWindow):
+class StudioWindow(FileActions, ArrangeActions, DrapeActions, QMainWindow):
     """The main window; ``pipeline_factory`` builds the drape pipeline (default: shipped weights).
 
     With ``isolate`` (the default) the drape runs in a process of its own and ``pipeline_factory``
@@ -280,20 +279,6 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
         self.project_applied.emit()
         self._schedule_drape()
 
-    def _schedule_drape(self) -> None:
-        """Drape the changed pattern now if nothing is draping or waiting, else once the edits pause."""
-        if not self.auto_drape:
-            return
-        if self._drape_timer.isActive() or self.drapes.busy:
-            self._undraped = True
-        else:
-            self.request_drape()
-        self._drape_timer.start()
-
-    def _trailing_drape(self) -> None:
-        if self._undraped:
-            self.request_drape()
-
     def _select(self, name: str) -> None:
         self.panels.show_project(self.project, name or None)
         self.properties.show_panel(self.project, name or None)
@@ -315,114 +300,6 @@ class StudioWindow(FileActions, ArrangeActions, QMainWindow):
         except RuntimeError:  # the stack goes first while the window is being destroyed
             return
         self.setWindowTitle(f"{name}{'' if clean else ' *'} - DiffGI Studio")
-
-    # -- drapes ------------------------------------------------------------------------------------------------
-    def request_drape(self) -> int | None:
-        """Send the current pattern to the drape worker (at once); returns the request id, or None if empty."""
-        self._undraped = False
-        pattern, skipped = self.project.pattern.without_problems()
-        if not pattern.panels:
-            if self.project.pattern.panels:
-                self._on_drape_failed(None, "nothing to drape: " + "; ".join(f"panel '{n}' {q}"
-                                                                              for n, q in skipped.items()))
-            return None
-        return self.drapes.submit(self.project.pattern, seed=self.project.seed, local=True,
-                                  body=self.project.body_measurements)
-
-    def _on_preview(self, request, result) -> None:
-        self.preview_result = result
-        self._show(request, result, "preview, 1 sample", "; the full drape follows")
-        self.preview_shown.emit(result)
-
-    def _on_drape(self, request, result) -> None:
-        after_preview = self.preview_result is not None
-        self.last_result, self.preview_result = result, None
-        self._show(request, result, "full quality" if after_preview else "", "")
-        self.drape_done.emit(result)
-
-    def _show(self, request, result, quality: str, tail: str) -> None:
-        """Put a drape in the 3D view and say in the latency label what it was and what it cost."""
-        import time
-
-        t0 = time.perf_counter()
-        self.viewport.show_garment(result.mesh, result.mesh.group_names)
-        t1 = time.perf_counter()
-        self.display_log.append((t0, t1))
-        ms = result.timings.get("total", 0.0) * 1e3
-        panels = getattr(request, "edit_panels", None)
-        mode = f"local re-drape of {', '.join(panels)}" if panels else "drape"
-        self.latency.setText(f"{mode}{f' ({quality})' if quality else ''}: {ms:.0f} ms (shown in "
-                             f"{(t1 - t0) * 1e3:.0f} ms), {len(result.mesh.verts_v3)} vertices{tail}")
-
-    def _drape_on_its_way(self) -> bool:
-        return self.drapes.busy or (self._drape_timer.isActive() and self._undraped)
-
-    def full_drape(self) -> GarmentResult | None:
-        """The full-quality drape of the garment shown, for export and refinement: never a preview.
-
-        While a preview is shown, its full drape is waited for (the event loop runs; after
-        :data:`FULL_WAIT_DIALOG_MS` a modal dialog offers Cancel), and asked for if none is on its way.
-
-        Returns:
-            The :class:`~diffgi.pipeline.GarmentResult` (:attr:`last_result`); ``None`` when there is no
-            drape yet, or the wait was cancelled (by the user, by closing the window, or because another
-            caller is waiting already).
-
-        Raises:
-            RuntimeError: the full drape could not be made (the message says why).
-        """
-        from PySide6.QtWidgets import QProgressDialog
-
-        if self.preview_result is None:
-            return self.last_result
-        if self._stop_full_wait is not None:
-            self.statusBar().showMessage("Still waiting for the full-quality drape", 5000)
-            return None
-        if not self._drape_on_its_way() and self.request_drape() is None:
-            raise RuntimeError("the full-quality drape could not be made: the pattern has nothing to drape")
-        loop, failures, cancelled = QEventLoop(self), [], []
-        dialog = QProgressDialog("Waiting for the full-quality drape (a preview is shown)...", "Cancel", 0, 0, self)
-        dialog.setWindowTitle("Full drape")
-        dialog.setWindowModality(Qt.WindowModality.WindowModal)
-        dialog.setMinimumDuration(FULL_WAIT_DIALOG_MS)
-
-        def check(*_) -> None:
-            if self.preview_result is None or not self._drape_on_its_way():
-                loop.quit()
-
-        def failed(message: str) -> None:
-            failures.append(message)
-            check()
-
-        def cancel() -> None:
-            cancelled.append(True)
-            loop.quit()
-
-        self.drape_done.connect(check)
-        self.drape_failed.connect(failed)
-        dialog.canceled.connect(cancel)
-        self._stop_full_wait = cancel
-        try:
-            loop.exec()
-        finally:
-            self._stop_full_wait = None
-            self.drape_done.disconnect(check)
-            self.drape_failed.disconnect(failed)
-            dialog.canceled.disconnect(cancel)
-            dialog.reset()
-            dialog.deleteLater()
-        if self.preview_result is None:
-            return self.last_result
-        if cancelled:
-            self.statusBar().showMessage("Stopped waiting for the full-quality drape", 5000)
-            return None
-        raise RuntimeError("the full-quality drape could not be made: "
-                           + (failures[-1] if failures else "the drape worker stopped"))
-
-    def _on_drape_failed(self, request, message: str) -> None:
-        self.latency.setText("drape failed")
-        self.statusBar().showMessage(message, 8000)
-        self.drape_failed.emit(message)
 
     # -- tools -------------------------------------------------------------------------------------------------
     def sleeve_dialog(self) -> None:

@@ -211,7 +211,6 @@ def test_the_arrangement_is_shown_in_3d_and_each_drape_checked(window, qtbot):
     assert before.shape == after.shape and not np.allclose(before, after)  # the 3D view follows the edit
     assert np.linalg.norm(after[:, [0, 2]], axis=1).max() < 0.5  # round the body, metres
     window.placement.show_arrangement.setChecked(False)
-    window._plausibility_here = None  # the drape comes checked: the GUI thread does not measure it again
     with qtbot.waitSignal(window.plausibility_checked, timeout=TIMEOUT) as checked:
         window.request_drape()
     report = checked.args[0]
