@@ -99,15 +99,14 @@ class DrapePipeline(_Pipeline):
         Raises:
             ValueError: an empty pattern.
         """
-        from diffgi.garment.layout import chart_map, pattern_layout, pattern_tsdf, placement_map
+        from diffgi.garment.layout import pattern_fields, pattern_layout, placement_map
         from diffgi.models.conditioning import pattern_condition
 
         if not pattern.panels:
             raise ValueError("the pattern has no panels; draw or load one first")
         c = self.config
         layout = layout or pattern_layout(pattern, c.base_resolution)
-        tsdf = pattern_tsdf(pattern, layout, c.resolution, c.truncation)
-        chart = np.where(tsdf > 0, chart_map(pattern, layout, c.resolution), -1).astype(np.int32)
+        tsdf, chart = pattern_fields(pattern, layout, c.resolution, c.truncation)
         if not (tsdf > 0).any():
             raise ValueError("the pattern's panels cover no pixel of the canvas; are they degenerate?")
         m = torch.from_numpy(np.clip(tsdf / c.truncation, -1, 1).astype(np.float32))[None, None]

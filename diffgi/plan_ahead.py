@@ -113,10 +113,9 @@ def prepare(pattern, layout: Layout, meta: GIMeta, tsdf_rr: np.ndarray, chart_rr
 
     r = meta.resolution if resolution is None else int(resolution)
     if r != meta.resolution:
-        from diffgi.garment.layout import chart_map, pattern_tsdf
+        from diffgi.garment.layout import pattern_fields
 
-        tsdf_rr = pattern_tsdf(pattern, layout, r, meta.truncation)
-        chart_rr = np.where(tsdf_rr > 0, chart_map(pattern, layout, r), -1).astype(np.int32)
+        tsdf_rr, chart_rr = pattern_fields(pattern, layout, r, meta.truncation)
         meta = replace(meta, resolution=r)
     # the plan reads the TSDF and the chart map only: the positions do not change it (tests/diffgi/test_plan_ahead)
     gi = GeometryImage(np.zeros((3, r, r), dtype=np.float32), tsdf_rr.astype(np.float32), chart_rr, meta)

@@ -12,10 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from diffgi.convert import mesh_to_gi
-from diffgi.garment.layout import chart_map, outline_segments, seams_meta
+from diffgi.garment.layout import pattern_fields, seams_meta
 from diffgi.garment.pattern import Pattern
 from diffgi.geometry_image import GeometryImage
-from diffgi.tsdf import exact_tsdf, polygon_mask
 
 
 def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: int = 1024,
@@ -34,8 +33,5 @@ def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: 
     gi = mesh_to_gi(mesh, resolution=resolution, base_resolution=base_resolution, charts="groups",
                     seams=seams_meta(pattern), source=pattern.name, rotations=rotations)
     layout = gi.meta.layout
-    factor = base_resolution / resolution
-    seg, _ = outline_segments(pattern, layout, resolution)
-    tsdf = exact_tsdf(seg, polygon_mask(seg, resolution), gi.meta.truncation / factor) * np.float32(factor)
-    chart = np.where(tsdf > 0, chart_map(pattern, layout, resolution), -1).astype(np.int32)
-    return GeometryImage(gi.position, tsdf.astype(np.float32), chart, gi.meta)
+    tsdf, chart = pattern_fields(pattern, layout, resolution, gi.meta.truncation)
+    return GeometryImage(gi.position, tsdf, chart, gi.meta)

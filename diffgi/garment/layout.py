@@ -7,6 +7,8 @@ a pattern's TSDF and a drape of it rasterised by panel coordinates line up.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from diffgi.charts import Layout, pack_charts
@@ -66,9 +68,53 @@ def chart_map(pattern: Pattern, layout: Layout, resolution: int) -> np.ndarray:
 
 def pattern_tsdf(pattern: Pattern, layout: Layout, resolution: int, truncation: float = 15.0) -> np.ndarray:
     """``(R, R)`` float32 exact TSDF of the panels in *base* pixels (the layout's grid), clamped."""
+    return pattern_fields(pattern, layout, resolution, truncation)[0]
+
+
+def pattern_fields(pattern: Pattern, layout: Layout, resolution: int,
+                   truncation: float = 15.0) -> tuple[np.ndarray, np.ndarray]:
+    """The panels' exact TSDF and chart map on a ``resolution`` grid, made panel by panel.
+
+    The layout keeps panels apart, so the TSDF of all of them is the largest of each panel's own
+    (inside a panel its own boundary is the nearest; outside, the nearest panel's is), and each
+    panel's is computed on the pixels within reach of it only and kept for the next call: an edit of
+    one panel in an unchanged layout recomputes that panel alone.
+
+    Returns:
+        ``(tsdf_rr, chart_rr)``: ``(R, R)`` float32 TSDF in *base* pixels (the layout's grid), clamped at
+        ``truncation``; ``(R, R)`` int32 panel index of every pixel with a positive TSDF, ``-1`` elsewhere.
+    """
     factor = layout.resolution / resolution
-    seg, _ = outline_segments(pattern, layout, resolution)
-    return exact_tsdf(seg, polygon_mask(seg, resolution), truncation / factor) * np.float32(factor)
+    band = float(truncation) / factor
+    seg, owner = outline_segments(pattern, layout, resolution)
+    tsdf = np.full((resolution, resolution), -band, dtype=np.float32)
+    chart = np.full((resolution, resolution), -1, dtype=np.int32)
+    for k in range(len(pattern.panels)):
+        mine = np.ascontiguousarray(seg[owner == k], dtype=np.float64)
+        (y0, x0), crop = _panel_tsdf(mine.tobytes(), len(mine), resolution, band)
+        window = np.s_[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]]
+        here = tsdf[window]
+        chart[window][crop > here] = k  # panels do not overlap: the larger value is the panel's own inside
+        np.maximum(here, crop, out=here)
+    chart[tsdf <= 0] = -1
+    return tsdf * np.float32(factor), chart
+
+
+@functools.lru_cache(maxsize=64)
+def _panel_tsdf(seg_bytes: bytes, n: int, resolution: int, band: float) -> tuple[tuple[int, int], np.ndarray]:
+    """One panel's exact TSDF (grid pixels) on the square of the grid that holds every pixel within reach of its
+    outline; ``((row, column) of the square's corner, (h, w) float32)``, cut to the grid."""
+    seg = np.frombuffer(seg_bytes, dtype=np.float64).reshape(n, 2, 2)
+    margin = int(np.ceil(band)) + 2
+    lo = np.maximum(np.floor(seg.reshape(-1, 2).min(axis=0)).astype(int) - margin, 0)  # (x, y)
+    hi = np.minimum(np.ceil(seg.reshape(-1, 2).max(axis=0)).astype(int) + margin, resolution)
+    side = int(max(hi - lo))
+    local = seg - lo.astype(np.float64)
+    crop = exact_tsdf(local, polygon_mask(local, side), band)
+    h, w = int(hi[1] - lo[1]), int(hi[0] - lo[0])
+    crop = crop[:h, :w]
+    crop.setflags(write=False)
+    return (int(lo[1]), int(lo[0])), crop
 
 
 def seams_meta(pattern: Pattern) -> tuple[dict, ...]:
@@ -157,9 +203,21 @@ def placement_map(pattern: Pattern, layout: Layout, chart_rr: np.ndarray) -> np.
     affines = layout.chart_affines()  # (C, 2, 3): uv -> canvas
     for k in np.unique(chart_rr[chart_rr >= 0]):
         iy, ix = np.nonzero(chart_rr == k)
-        canvas = np.stack([(ix + 0.5) * factor, (iy + 0.5) * factor], axis=1)
-        uv = np.linalg.solve(affines[k, :, :2], (canvas - affines[k, :, 2]).T).T
-        out[:, iy, ix] = placed_positions(pattern, int(k), uv).T
+        out[:, iy, ix] = _panel_placement(pattern.panels[k], affines[k].tobytes(), iy.tobytes(), ix.tobytes(),
+                                          factor)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _panel_placement(panel, affine_bytes: bytes, iy_bytes: bytes, ix_bytes: bytes, factor: float) -> np.ndarray:
+    """``(3, n)`` float32 placed positions (metres) of one panel's pixel centres ``(iy, ix)`` (grid pixels), its
+    chart mapping ``(u, v, 1)`` to canvas pixels by ``affine``; kept for an edit that leaves the panel as it was."""
+    affine = np.frombuffer(affine_bytes, dtype=np.float64).reshape(2, 3)
+    iy, ix = np.frombuffer(iy_bytes, dtype=np.intp), np.frombuffer(ix_bytes, dtype=np.intp)
+    canvas = np.stack([(ix + 0.5) * factor, (iy + 0.5) * factor], axis=1)
+    uv = np.linalg.solve(affine[:, :2], (canvas - affine[:, 2]).T).T
+    out = panel_positions(panel, uv).T.astype(np.float32)
+    out.setflags(write=False)
     return out
 
 
