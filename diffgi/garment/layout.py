@@ -100,7 +100,7 @@ def pattern_fields(pattern: Pattern, layout: Layout, resolution: int,
     return tsdf * np.float32(factor), chart
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=48)  # a crop is at most R x R float32: 12 MB in all at R = 256
 def _panel_tsdf(seg_bytes: bytes, n: int, resolution: int, band: float) -> tuple[tuple[int, int], np.ndarray]:
     """One panel's exact TSDF (grid pixels) on the square of the grid that holds every pixel within reach of its
     outline; ``((row, column) of the square's corner, (h, w) float32)``, cut to the grid."""
@@ -208,7 +208,7 @@ def placement_map(pattern: Pattern, layout: Layout, chart_rr: np.ndarray) -> np.
     return out
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=24)  # key and value about 0.5 MB for a large panel at R = 256
 def _panel_placement(panel, affine_bytes: bytes, iy_bytes: bytes, ix_bytes: bytes, factor: float) -> np.ndarray:
     """``(3, n)`` float32 placed positions (metres) of one panel's pixel centres ``(iy, ix)`` (grid pixels), its
     chart mapping ``(u, v, 1)`` to canvas pixels by ``affine``; kept for an edit that leaves the panel as it was."""
