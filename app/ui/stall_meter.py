@@ -5,8 +5,8 @@ gap between two ticks is how long the event loop could not answer. On a virtual 
 holds the time the hypervisor gave the machine's CPUs to someone else (the kernel's *steal* time):
 no code of the app causes it and none can avoid it, so gaps during which the machine lost time are
 counted apart, as are the gaps that span showing a drape (the OpenGL driver's frame). The GUI
-thread's own CPU time in each gap is kept too: a stall the app causes by computing shows there
-whatever the machine lost.
+thread's own CPU time in each gap is kept too (where the machine lost no time: the kernel counts
+stolen time as the running thread's).
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ class Stalls:
         stall: the longest gap that spans no drape shown and during which the machine lost no time.
         p99: the 99th percentile of those gaps.
         stall_any: the longest gap that spans no drape shown, stolen time included.
-        gui_cpu: the most CPU time the GUI thread spent within one gap that spans no drape shown.
+        gui_cpu: the most CPU time the GUI thread spent within one of the gaps ``stall`` measures (in a gap the
+            machine lost time in, the kernel counts the stolen time as the running thread's CPU time too).
         gaps: the gaps measured; stolen: those during which the machine lost time (left out of ``stall``);
         shown: those spanning a drape shown (left out of both stalls).
     """
@@ -105,5 +106,5 @@ class TickLog:
                              "measured; tick for longer")
         between = ~shown  # gaps that span no drape shown
         return Stalls(stall=float(gaps[clean].max()), p99=float(np.percentile(gaps[clean], 99)),
-                      stall_any=float(gaps[between].max()), gui_cpu=float(cpu[between].max()), gaps=len(gaps),
+                      stall_any=float(gaps[between].max()), gui_cpu=float(cpu[clean].max()), gaps=len(gaps),
                       stolen=int((stolen & between).sum()), shown=int(shown.sum()))

@@ -26,7 +26,7 @@ def test_gaps_with_stolen_time_or_a_drape_shown_are_counted_apart(monkeypatch):
     s = _ticks(monkeypatch, walls, cpus, steals).stalls(shows=[(0.150, 0.390)])  # a drape shown in the 260 ms gap
     assert (s.gaps, s.stolen, s.shown) == (8, 1, 1)
     assert s.stall == pytest.approx(55.0) and s.stall_any == pytest.approx(120.0)
-    assert s.gui_cpu == pytest.approx(55.0)  # the app's own stall shows whatever the machine lost
+    assert s.gui_cpu == pytest.approx(55.0)  # not the 20 ms counted in the gap the machine lost 100 ms in
     assert "55.0 ms" in s.describe()
 
 
