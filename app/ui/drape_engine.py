@@ -131,12 +131,15 @@ class StopFlag:
         self._flag = multiprocessing.get_context("spawn").RawValue(ctypes.c_bool, False)
 
     def set(self) -> None:
+        """Ask the drape in progress to stop at its next stage boundary."""
         self._flag.value = True
 
     def clear(self) -> None:
+        """Take the stop back (before the drape it is not meant for starts)."""
         self._flag.value = False
 
     def is_set(self) -> bool:
+        """Whether a stop is asked for (the drape process's ``cancel``)."""
         return bool(self._flag.value)
 
 
