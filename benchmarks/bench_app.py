@@ -103,7 +103,7 @@ def main() -> None:
         print(f"DiffGI Studio, tee, {args.edits} edits at 5 ms in bursts, {mode}: {r['drapes']} drapes run "
               f"({r['superseded']} superseded requests in all)")
         print(f"  while editing and draping: {r['stalls'].describe()}; target <= 50 ms: "
-              f"{'met' if r['stall'] <= 50 else 'missed'}")
+              f"{'met' if r['stalls'].stall <= 50 else 'missed'}")
         print(f"  an edit costs the GUI thread {r['edit']:.1f} ms (median of 40, the repaint included)")
         print(f"  showing a drape in the 3D view: {', '.join(f'{x:.0f}' for x in r['shows'])} ms")
         print(f"  drape latency in the app: first {r['first']:.0f} ms, after the burst {r['last']:.0f} ms "
@@ -111,9 +111,9 @@ def main() -> None:
     app_run = results["drape process"]
     for mode, _, _ in modes[1:]:
         ref = results[mode]
-        print(f"as the app runs / {mode}: longest stall {app_run['stall']:.1f} / {ref['stall']:.1f} ms = "
-              f"{app_run['stall'] / ref['stall']:.2f}x; an edit {app_run['edit']:.1f} / {ref['edit']:.1f} ms = "
-              f"{app_run['edit'] / ref['edit']:.2f}x")
+        mine, theirs = app_run["stalls"].stall, ref["stalls"].stall
+        print(f"as the app runs / {mode}: longest stall {mine:.1f} / {theirs:.1f} ms = {mine / theirs:.2f}x; an edit "
+              f"{app_run['edit']:.1f} / {ref['edit']:.1f} ms = {app_run['edit'] / ref['edit']:.2f}x")
     if args.json:
         print(json.dumps(summary(steps if args.only is None else None, app_run, load1)))
 
@@ -130,7 +130,7 @@ def summary(steps: dict[bool, dict] | None, app_run: dict | None, load1: float) 
     return {"first_drape_ms_p50": ms("first"), "first_drape_ms_p95": ms("first_p95"),
             "full_drape_ms_p50": ms("full"), "full_drape_ms_p95": ms("full_p95"),
             "preview_own_ms_p50": ms("preview"), "full_own_ms_p50": ms("own"),
-            "stall_ms_max": round(float(app_run["stall"]), 1) if app_run is not None else None,
+            "stall_ms_max": round(app_run["stalls"].stall, 1) if app_run is not None else None,
             "stall_ms_max_with_stolen": round(app_run["stalls"].stall_any, 1) if app_run is not None else None,
             "gui_cpu_ms_max": round(app_run["stalls"].gui_cpu, 1) if app_run is not None else None,
             "device": "cpu", "cpu": _cpu_name(), "threads": worker_threads(), "network_threads": network_threads(),
@@ -192,8 +192,8 @@ def burst(qapp, w, n_edits: int) -> dict:
     timer.stop()
     shows = [(s, e) for s, e in w.display_log if s >= ticks.first]
     stalls = ticks.stalls(shows)
-    out = {"drapes": w.drapes.completed - done0, "superseded": w.drapes.superseded, "stall": stalls.stall,
-           "stalls": stalls, "shows": [(e - s) * 1e3 for s, e in shows], "first": first_ms,
+    out = {"drapes": w.drapes.completed - done0, "superseded": w.drapes.superseded, "stalls": stalls,
+           "shows": [(e - s) * 1e3 for s, e in shows], "first": first_ms,
            "last": w.last_result.timings["total"] * 1e3, "pattern": w.project.pattern}
     cost = []  # one edit and the repaint it causes, on the GUI thread (the drape it asks for comes after the loop)
     for k in range(45):

@@ -19,7 +19,6 @@ import gc
 from collections.abc import Callable, Hashable
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QUndoStack
@@ -38,9 +37,6 @@ from app.ui.commands import ProjectCommand
 from app.ui.docks import PanelList, PanelProperties, SeamList, grain_line
 from app.ui.drape_actions import DRAPE_DEBOUNCE_MS, DrapeActions
 from app.ui.file_actions import FileActions, empty_project
-
-if TYPE_CHECKING:
-    pass
 
 AUTOSAVE_MS = 30_000
 
