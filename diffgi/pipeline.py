@@ -30,7 +30,7 @@ from diffgi.geometry_image import GeometryImage
 from diffgi.mesh import UVMesh
 from diffgi.mesh_plan import nearest_chart
 from diffgi.paths import default_weights
-from diffgi.pipeline_base import NO_PREVIEW, _Pipeline, _timed, _with  # noqa: F401 (_with: named here for tests)
+from diffgi.pipeline_base import NO_PREVIEW, NO_STUDENT, _Pipeline, _timed, _with  # noqa: F401 (_with: named here for tests)
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
 from diffgi.plan_ahead import PlanAhead, Prepared, downsample, prepare
 from diffgi.runtime import torch_threads
@@ -133,7 +133,8 @@ class DrapePipeline(_Pipeline):
                  ensemble: int | None = None, smooth: int | None = None,
                  mesh_resolution: int | None = None, keep_for_edits: bool = False,
                  region_decode: bool = False, preview_decode: bool = False,
-                 carry_finish: bool = False, cancel: Callable[[], bool] | None = None) -> GarmentResult:
+                 carry_finish: bool = False, student: bool = False,
+                 cancel: Callable[[], bool] | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -182,6 +183,10 @@ class DrapePipeline(_Pipeline):
                 that drape's finish moved each pixel by (``GarmentResult.finish_offset``) to the positions before
                 they are meshed, so a preview without a relax shows the held panels where the full drape put them
                 and the edited ones finished as their old selves were.
+            student: take the latent from the pipeline's student (:attr:`student`, trained to give the mean of the
+                generator's ensemble) in one network evaluation, instead of sampling: ``seed``, ``steps`` and
+                ``ensemble`` are then unused. With an ``edit`` the held cells are the previous latent's, as in
+                sampling.
             cancel: called at each stage boundary (after the condition, the sampling, the decode, the mesh and
                 each round of the finish); when it returns ``True`` the drape stops with :class:`DrapeCancelled`.
 
@@ -193,7 +198,8 @@ class DrapePipeline(_Pipeline):
             ValueError: an empty or degenerate pattern, a latent of the wrong shape or layout, a
                 negative ``relax`` or ``smooth``, an ``ensemble`` below 1, or a ``mesh_resolution`` that is not
                 the resolution over a power of two (or without ``exact_boundary``), or ``preview_decode`` without
-                a preview decoder, without ``exact_boundary`` or with another ``mesh_resolution``.
+                a preview decoder, without ``exact_boundary`` or with another ``mesh_resolution``, or ``student``
+                without a student.
         """
         from diffgi.garment.layout import keep_layout, seams_meta
 
@@ -204,6 +210,10 @@ class DrapePipeline(_Pipeline):
         k = c.ensemble if ensemble is None else int(ensemble)
         if k < 1:
             raise ValueError(f"ensemble must be >= 1 sample, got {ensemble}")
+        if student:
+            if self.student is None:
+                raise ValueError(NO_STUDENT)
+            k = 1
         smooth = c.smooth if smooth is None else smooth
         if smooth < 0:
             raise ValueError(f"smooth must be >= 0 iterations, got {smooth}")
@@ -238,9 +248,12 @@ class DrapePipeline(_Pipeline):
                 reference = edit.previous.latent
             t = _timed(timings, "condition", t0)
             _go_on(cancel, "condition")
-            z = self._sample(noise, {"occupancy": cond.expand(k, -1, -1, -1)}, None, steps,
-                             None if mask is None else mask.expand(k, -1, -1, -1),
-                             None if reference is None else reference.expand(k, -1, -1, -1))
+            if student:
+                z = self._sample_student({"occupancy": cond}, mask, reference)
+            else:
+                z = self._sample(noise, {"occupancy": cond.expand(k, -1, -1, -1)}, None, steps,
+                                 None if mask is None else mask.expand(k, -1, -1, -1),
+                                 None if reference is None else reference.expand(k, -1, -1, -1))
             if k > 1:  # the mean of the samples: the drape is one garment, not a distribution of them
                 z = z.mean(0, keepdim=True)
                 if mask is not None:  # held cells stay the previous latent bit for bit

@@ -29,6 +29,8 @@ from diffgi.runtime import Runtime, make_runtime, torch_threads
 
 NO_PREVIEW = ("this pipeline folder has no preview decoder (pipeline.json's \"preview\"); drape without "
               "preview_decode, or add one (training/train_preview_decoder.py)")
+NO_STUDENT = ("this pipeline folder has no student (pipeline.json's \"student\"); drape without student, or add "
+              "one (training/train_student.py)")
 
 
 class _Pipeline:
@@ -48,6 +50,8 @@ class _Pipeline:
         self.config = config
         # a drape's quick decoder to half-resolution positions (diffgi.models.preview_decoder); None: none
         self.preview: PreviewDecoder | None = None
+        # the generator's one-evaluation student (same class, training/train_student.py); None: none
+        self.student: torch.nn.Module | None = None
 
     # -- folders ---------------------------------------------------------------------------------------------
     def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None) -> None:
@@ -66,7 +70,10 @@ class _Pipeline:
         self.generator.save_pretrained(folder / "generator")
         if self.preview is not None:
             self.preview.save_pretrained(folder / "preview")
-        self.config = replace(self.config, preview="preview" if self.preview is not None else "")
+        if self.student is not None:
+            self.student.save_pretrained(folder / "student")
+        self.config = replace(self.config, preview="preview" if self.preview is not None else "",
+                              student="student" if self.student is not None else "")
         self._save_extra(folder)
         write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
                                                       indent=1) + "\n")
@@ -96,10 +103,14 @@ class _Pipeline:
             pipe.preview = PreviewDecoder.from_pretrained(folder / config.preview).eval()
             pipe.preview.use_subpixel_upsampling()
             files.append(folder / config.preview / "model.safetensors")
+        if config.student:
+            pipe.student = cls._generator_class().from_pretrained(folder / config.student).eval()
+            files.append(folder / config.student / "model.safetensors")
         probe = pipe._probe_condition()
         if probe is not None:
             h = config.resolution // 8
-            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime, pipe.preview)
+            pipe.runtime = make_runtime(pipe.vae, pipe.generator, files, probe, (4, h, h), runtime, pipe.preview,
+                                        pipe.student)
         return pipe
 
     def _probe_condition(self) -> dict[str, torch.Tensor] | None:
@@ -124,6 +135,24 @@ class _Pipeline:
         with torch_threads(self.network_threads):
             return flow.sample(self.runtime.velocity, noise, steps or c.steps, c.method, cond=cond, uncond=uncond,
                                guidance=guidance, mask=mask, reference=reference)
+
+    @torch.no_grad()
+    def _sample_student(self, cond: dict, mask: torch.Tensor | None = None,
+                        reference: torch.Tensor | None = None) -> torch.Tensor:
+        """``(B, 4, h, w)`` the student's latents (:attr:`student`): one Euler step from zero noise, held cells
+        (``mask == 0``) set to ``reference`` as in :func:`diffgi.flow.sample`.
+
+        Raises:
+            ValueError: this pipeline has no student.
+        """
+        if self.student is None:
+            raise ValueError(NO_STUDENT)
+        first = next(iter(cond.values()))
+        h = self.config.resolution // 8
+        zero = torch.zeros(first.shape[0], 4, h, h)
+        with torch_threads(self.network_threads):
+            return flow.sample(self.runtime.student or self.student, zero, 1, "euler", cond=cond, mask=mask,
+                               reference=reference)
 
     @torch.no_grad()
     def encode(self, gi: GeometryImage) -> torch.Tensor:

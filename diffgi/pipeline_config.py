@@ -43,6 +43,8 @@ class PipelineConfig:
     frame_scale: float = BODY_FRAME[1]
     vae: str = "vae"  # the VAE folder, relative to the pipeline folder (pipelines may share one)
     preview: str = ""  # drape: the preview decoder's folder (diffgi.models.preview_decoder), relative; "": none
+    # drape: the student's folder (training/train_student.py: the ensemble's mean latent in one evaluation); "": none
+    student: str = ""
     ensemble: int = 1  # drape: the latent is the mean of this many samples drawn from one seed (one batch)
     relax: int = 0  # drape: local-global steps of the isometric relax after welding (diffgi.relax; 0: none)
     relax_anchor: float = 1e-3  # drape: the relax's pull toward the decoded positions
@@ -154,8 +156,8 @@ def _checked(key: str, v):
         if not isinstance(v, list) or len(v) > 10_000 or not all(isinstance(x, str) for x in v):
             raise ValueError(f"labels must be a list of names, got {str(v)[:40]}")
         return tuple(v)
-    if key in ("vae", "preview"):
-        if key == "preview" and v == "":
+    if key in ("vae", "preview", "student"):
+        if key != "vae" and v == "":
             return v
         if not isinstance(v, str) or not v or os.path.isabs(v) or os.path.normpath(v).startswith(("../..", "..\\..")):
             raise ValueError(f"{key} must be a folder inside the pipeline folder or beside it, got {str(v)[:60]!r}")

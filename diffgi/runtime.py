@@ -209,11 +209,13 @@ class Runtime:
     decode_recording: Callable[[torch.Tensor], tuple] | None = None
     # the preview decoder (diffgi.models.preview_decoder): raw latent -> half-resolution positions; None: none
     decode_preview: Callable[[torch.Tensor], torch.Tensor] | None = None
+    # the student's velocity (same contract as ``velocity``; training/train_student.py); None: none
+    student: Callable[..., torch.Tensor] | None = None
 
 
 def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, torch.Tensor],
                  latent_shape: tuple[int, int, int], want: str | None = None,
-                 preview: torch.nn.Module | None = None) -> Runtime:
+                 preview: torch.nn.Module | None = None, student: torch.nn.Module | None = None) -> Runtime:
     """The runtime for a pipeline's networks (see the module docstring).
 
     Args:
@@ -224,8 +226,10 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
         latent_shape: ``(C, h, w)`` of a latent.
         want: ``onnx`` or ``torch`` (default :func:`default_runtime`).
         preview: the pipeline's preview decoder, if it has one (exported too; its weights among ``weights``).
+        student: the pipeline's one-evaluation student, if it has one (a second velocity network like
+            ``generator``; exported too, its weights among ``weights``).
     """
-    torch_rt = Runtime("torch", generator, vae.decode, decode_preview=preview)
+    torch_rt = Runtime("torch", generator, vae.decode, decode_preview=preview, student=student)
     want = want or default_runtime()
     if want not in RUNTIMES:
         raise ValueError(f"runtime {want!r}: choose {' or '.join(RUNTIMES)}")
@@ -246,16 +250,21 @@ def make_runtime(vae, generator, weights: Sequence[Path], probe_cond: dict[str, 
             Network("generator", _Generator(generator, keys).eval(), ("x", "t", *keys),
                     (z, torch.tensor([0.25, 0.75]), *probe_cond.values())),
             Network("decoder_recording", recording, ("z",), (z[:1],))]
+    extra = [m for m in (preview, student) if m is not None]
     if preview is not None:
         nets.append(Network("decoder_preview", preview, ("z",), (z[:1],)))
+    if student is not None:
+        nets.append(Network("student", _Generator(student, keys).eval(), ("x", "t", *keys),
+                            (torch.zeros_like(z), torch.zeros(2), *probe_cond.values())))
     try:
-        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator, recording,
-                                                                 *([preview] if preview is not None else []))])
-        dec, gen, rec, *pre = (export_checked(n, folder) for n in nets)
+        folder = cache_dir() / file_digest([*weights, *code_files(vae, generator, recording, *extra)])
+        dec, gen, rec, *more = (export_checked(n, folder) for n in nets)
     except Exception as exc:  # noqa: BLE001 - any failure of the export leaves the pipeline on torch
         torch_rt.reason = f"the ONNX export failed ({type(exc).__name__}: {str(exc)[:200]})"
         return torch_rt
     rec_module = OnnxModule(rec, ("z",))
+    pre = OnnxModule(more.pop(0), ("z",)) if preview is not None else None
+    stu = OnnxModule(more.pop(0), ("x", "t", *keys)) if student is not None else None
     return Runtime("onnx", OnnxModule(gen, ("x", "t", *keys)), OnnxModule(dec, ("z",)),
                    decode_recording=lambda raw: recording.stats_of(rec_module.outputs(raw)),
-                   decode_preview=OnnxModule(pre[0], ("z",)) if pre else None)
+                   decode_preview=pre, student=stu)

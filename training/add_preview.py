@@ -1,11 +1,15 @@
-"""Add a trained preview decoder to a drape pipeline folder (or replace the one it has).
+"""Add a trained preview decoder or student to a drape pipeline folder (or replace the one it has).
 
     python -m training.add_preview runs/preview_decoder/preview resources/weights/drape
+    python -m training.add_preview --kind student runs/student/student resources/weights/drape
 
 The decoder (``training/train_preview_decoder.py``; a run folder or a checkpoint gives its EMA weights) is checked
 against the pipeline first: it must load as a :class:`~diffgi.models.preview_decoder.PreviewDecoder` of the VAE's
 latent channels and give positions at half the pipeline's resolution. It is copied to ``FOLDER/preview/`` and
 ``pipeline.json`` names it; each file is written atomically, the weights before the config that names them.
+
+A student (``training/train_student.py``) must load as the pipeline's generator class with the generator's own
+config (it is run in its place); it goes to ``FOLDER/student/``.
 """
 
 from __future__ import annotations
@@ -41,24 +45,49 @@ def add_preview(preview: str | Path, folder: str | Path) -> Path:
     if net.config["latent"] != latent or got != want:
         raise ValueError(f"{source}: a preview decoder of {net.config['latent']} latent channels to {got}^2; this "
                          f"pipeline needs {latent} channels to {want}^2")
-    target = folder / "preview"
+    return _copy_in(source, folder, "preview")
+
+
+def add_student(student: str | Path, folder: str | Path) -> Path:
+    """Copy the student ``student`` into the drape pipeline ``folder``; returns its new folder.
+
+    Raises:
+        FileNotFoundError: no pipeline or no student there.
+        ValueError: a student that is not the pipeline's generator class with its config.
+    """
+    from diffgi.pipeline import DrapePipeline
+    from training.common.checkpoint import model_folder
+
+    source = model_folder(student)
+    folder = Path(folder)
+    pipe = DrapePipeline.from_pretrained(folder, runtime="torch")
+    net = type(pipe.generator).from_pretrained(source)
+    if net.config != pipe.generator.config:
+        raise ValueError(f"{source}: a student whose config differs from the pipeline's generator ({net.config} "
+                         f"against {pipe.generator.config})")
+    return _copy_in(source, folder, "student")
+
+
+def _copy_in(source: Path, folder: Path, key: str) -> Path:
+    target = folder / key
     target.mkdir(exist_ok=True)
     for name in ("model.safetensors", "config.json"):
         with atomic_path(target / name) as tmp:
             shutil.copyfile(source / name, tmp)
     config = json.loads((folder / CONFIG).read_text(encoding="utf-8"))
-    config["preview"] = "preview"
+    config[key] = key
     write_text_atomic(folder / CONFIG, json.dumps(config, indent=1) + "\n")
     return target
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.add_preview", description=__doc__.splitlines()[0])
-    parser.add_argument("preview", type=Path, help="a preview decoder: model folder, checkpoint or training run")
+    parser.add_argument("part", type=Path, help="a preview decoder or student: model folder, checkpoint or run")
     parser.add_argument("folder", type=Path, help="the drape pipeline folder")
+    parser.add_argument("--kind", choices=("preview", "student"), default="preview", help="what PART is")
     args = parser.parse_args(argv)
     try:
-        target = add_preview(args.preview, args.folder)
+        target = (add_preview if args.kind == "preview" else add_student)(args.part, args.folder)
     except (ValueError, FileNotFoundError) as exc:
         print(f"add_preview: error: {exc}", file=sys.stderr)
         return 2
