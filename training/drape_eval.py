@@ -364,6 +364,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
                    relax: int | None = None,
                    mesh_resolution: int | None = None,
                    preview_decode: bool = False,
+                   student: bool = False,
                    tags: tuple[str, ...] = (),
                    families: list[str] | None = None,
                    own_body: bool = True) -> tuple[dict[str, float], list[dict[str, float]]]:
@@ -383,8 +384,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     error; needs the dataset's ``gi.exr``). ``ensemble`` overrides the pipeline's number of samples
     averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
     (``PipelineConfig.relax``), ``mesh_resolution`` the resolution its mesh is extracted at (a coarser one, as the
-    app's preview has; ``DrapePipeline``'s argument of that name) and ``preview_decode`` decodes by the pipeline's
-    preview decoder (the same argument's).
+    app's preview has; ``DrapePipeline``'s argument of that name), ``preview_decode`` decodes by the pipeline's
+    preview decoder and ``student`` takes the latent from its student (the same arguments').
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -419,7 +420,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
             result = encoded_drape(pipe, folder, pattern, seed + i)
         else:
             result = pipe(pattern, seed=seed + i, steps=steps, mesh_resolution=mesh_resolution,
-                          **({"preview_decode": True} if preview_decode else {}))
+                          **({"preview_decode": True} if preview_decode else {}),
+                          **({"student": True} if student else {}))
         report = plausibility(result.mesh, collider=pipe.collider)
         rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed),
                      "plausible": float(not report.problems), "empty": 0.0})

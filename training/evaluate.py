@@ -298,7 +298,8 @@ def _main_drape(args: argparse.Namespace) -> int:
         means, per_garment = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed,
                                                        args.steps, args.samples, ensemble=args.ensemble,
                                                        relax=args.relax, mesh_resolution=args.mesh_resolution,
-                                                       preview_decode=args.preview_decode, tags=tags, families=families,
+                                                       preview_decode=args.preview_decode, student=args.student,
+                                                       tags=tags, families=families,
                                                        own_body=not args.default_body)
         ceiling = (drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed, args.steps,
                                              args.samples, encoded=True, relax=args.relax, tags=tags,
@@ -316,6 +317,8 @@ def _main_drape(args: argparse.Namespace) -> int:
         steps += f", mesh at {args.mesh_resolution} px"
     if args.preview_decode:
         steps += ", the preview decoder"
+    if args.student:
+        steps = "the student (one evaluation)" + steps[len(steps.split(",")[0]):]
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
     if len(set(families)) > 1:
@@ -367,6 +370,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="drape: extract the mesh at this coarser resolution, as the app's preview does (e.g. 128)")
     gen.add_argument("--preview-decode", action="store_true",
                      help="drape: decode by the pipeline's preview decoder, meshed at its resolution (as the preview)")
+    gen.add_argument("--student", action="store_true",
+                     help="drape: the latent from the pipeline's student in one evaluation (no sampling)")
     gen.add_argument("--default-body", action="store_true",
                      help="drape: push out of and judge against the default mannequin, not each garment's own body")
     gen.add_argument("--vae", type=Path, help="the VAE folder, if not where the generator's checkpoint says")

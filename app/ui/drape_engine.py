@@ -40,6 +40,8 @@ PREVIEW_COARSEN = 2
 # half resolution lands 6.757 cm from the physics drape with 2 steps against 6.713 cm with the shipped 4
 # (docs/results.md), for half the sampling time.
 PREVIEW_STEPS = 2
+# A pipeline with a student (training/train_student.py) previews by it instead: the full drape's ensemble mean in
+# one network evaluation, in place of PREVIEW_STEPS of one sample (docs/results.md, issue 28, fifth session).
 
 
 def _takes(pipeline, name: str) -> bool:
@@ -60,10 +62,12 @@ def preview_settings(pipeline) -> dict:
     where it can, a local edit's preview decodes only the latent cells it re-sampled (``region_decode``: a tee
     sleeve's in about a third of the whole decode's time, docs/results.md). Where it can, an edit's preview starts
     from what the last full drape's finish did (``carry_finish``), so its held panels stay where that drape put
-    them."""
+    them. A pipeline with a student samples by it (``student``: one network evaluation for the latent)."""
     quick: dict = {"ensemble": PREVIEW_ENSEMBLE, "relax": PREVIEW_RELAX}
     config = getattr(pipeline, "config", None)
-    if isinstance(getattr(config, "steps", None), int) and config.steps > PREVIEW_STEPS:
+    if getattr(pipeline, "student", None) is not None and _takes(pipeline, "student"):
+        quick["student"] = True
+    elif isinstance(getattr(config, "steps", None), int) and config.steps > PREVIEW_STEPS:
         quick["steps"] = PREVIEW_STEPS
     resolution = getattr(config, "resolution", None)
     if getattr(pipeline, "preview", None) is not None and _takes(pipeline, "preview_decode"):

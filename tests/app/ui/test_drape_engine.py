@@ -121,6 +121,31 @@ def test_a_pipeline_with_a_preview_decoder_previews_by_it(three, tees):
     assert len(full.mesh.verts_v3) > 2.5 * len(quick.mesh.verts_v3)
 
 
+def test_a_pipeline_with_a_student_previews_by_it(three, tees):
+    """The preview's latent is the student's one evaluation (held cells the full drape's); the full drape samples."""
+    import copy
+
+    from diffgi.models.unet import UNetTiny
+
+    tee, shorter, sleeves = tees
+    pipe = copy.copy(three)
+    torch.manual_seed(4)
+    pipe.student = UNetTiny(**three.generator.config).eval()
+    quick_settings = preview_settings(pipe)
+    assert quick_settings["student"] and "steps" not in quick_settings and "student" not in preview_settings(three)
+    engine = DrapeEngine(lambda: pipe)
+    _, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
+    assert torch.equal(first.latent, three(tee, seed=5, collide=False).latent)  # the full drape is sampled
+    ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
+    assert ran.preview and ran.edit_panels == sleeves
+    mask = pipe.edit_mask([quick.gi.chart, first.gi.chart],
+                          [shorter.panel_names.index(p) for p in sleeves])
+    cond = pipe.condition(shorter, quick.layout)[0]
+    with torch.no_grad():
+        own = pipe.student(torch.zeros_like(first.latent), torch.zeros(1), occupancy=cond)
+    torch.testing.assert_close(quick.latent, torch.where(mask == 0, first.latent, own), atol=1e-6, rtol=0)
+
+
 def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):
     """No preview is quicker than a pipeline of one sample: the drape asked for as a preview is the full one."""
     tee = tees[0]
