@@ -17,7 +17,8 @@ the p50s are compared with the last one's. Target: p50 <= 0.25 s.
 drape every run, so each pays for its mesh plan), run by run against the preview as it was before (the plan made
 after the decode, the mesh at full resolution, 4 steps): the plan made ahead on a background thread, the mesh at
 half the resolution, 2 sampler steps, and the decode of the edited cells' windows alone or (a pipeline with a
-preview decoder, :mod:`diffgi.models.preview_decoder`) the decode by the preview decoder. With ``--error-data DIR``
+preview decoder, :mod:`diffgi.models.preview_decoder`) the decode by the preview decoder, and (a pipeline with a
+student, ``training/train_student.py``) the latent from the student in one evaluation. With ``--error-data DIR``
 (a drape dataset) each route's drape error on its test split is measured too
 (``training.drape_eval.evaluate_drape``; minutes), so no route buys speed with unseen quality loss.
 """
@@ -92,15 +93,16 @@ def main() -> None:
                                                       f"{p50s[rt] / p50s[ref]:.2f}x" for rt in runtimes[:-1]))
 
 
-# (name, plan ahead, mesh resolution divisor, sampler steps or None for the pipeline's, region decode); the first is
-# the reference
+# (name, plan ahead, mesh resolution divisor, sampler steps or None for the pipeline's, region decode, student); the
+# first is the reference
 PREVIEW_ROUTES = (
-    ("before: plan after the decode, full mesh", False, 1, None, ""),
-    ("plan made ahead", True, 1, None, ""),
-    ("plan ahead + mesh at half resolution", True, 2, None, ""),
-    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2, ""),
-    ("... + region decode (the app without a preview decoder)", True, 2, 2, "region"),
-    ("... + the preview decoder instead (as the app runs)", True, 2, 2, "preview"),
+    ("before: plan after the decode, full mesh", False, 1, None, "", False),
+    ("plan made ahead", True, 1, None, "", False),
+    ("plan ahead + mesh at half resolution", True, 2, None, "", False),
+    ("plan ahead + half-resolution mesh + 2 steps", True, 2, 2, "", False),
+    ("... + region decode (no preview decoder)", True, 2, 2, "region", False),
+    ("... + the preview decoder instead", True, 2, 2, "preview", False),
+    ("... + the student instead of 2 steps (the app)", True, 2, None, "preview", True),
 )
 
 
@@ -111,7 +113,8 @@ def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
 
     base = templates.Design()
     r = pipe.config.resolution
-    routes = [r for r in PREVIEW_ROUTES if r[4] != "preview" or pipe.preview is not None]
+    routes = [r for r in PREVIEW_ROUTES if (r[4] != "preview" or pipe.preview is not None)
+              and (not r[5] or pipe.student is not None)]
     pipes = []
     for _, ahead, *_ in routes:
         p = _with(pipe)
@@ -125,10 +128,10 @@ def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
     for k in range(args.runs + 1):  # a new pattern every run; the first run warms every route up, untimed
         edited = templates.make(args.family,
                                 design=dataclasses.replace(base, sleeve_length=base.sleeve_length - 0.3 * (k + 1)))
-        for i, ((_, _, div, steps, decode), p) in enumerate(zip(routes, pipes, strict=True)):
+        for i, ((_, _, div, steps, decode, student), p) in enumerate(zip(routes, pipes, strict=True)):
             got = p(edited, seed=0, edit=Edit(first, sleeves) if sleeves else None, ensemble=1, relax=0,
                     mesh_resolution=r // div, steps=steps, region_decode=decode == "region",
-                    preview_decode=decode == "preview")
+                    preview_decode=decode == "preview", **({"student": True} if student else {}))
             if k > 0:
                 times[i].append(got.timings["total"] * 1e3)
                 stages[i].append(got.timings)
@@ -154,12 +157,12 @@ def preview_errors(folder, args, routes) -> list[tuple[float, float, float]]:
     out: dict[tuple, tuple[float, float, float]] = {}
     resolution = DrapePipeline.from_pretrained(folder).config.resolution
     rows = []
-    for _, _, div, steps, decode in routes:  # planning ahead changes no drape; the region decode is of edits only
-        key = (div, steps, decode == "preview")
+    for _, _, div, steps, decode, student in routes:  # planning ahead changes no drape; the region decode: edits only
+        key = (div, steps, decode == "preview", student)
         if key not in out:
             means, _ = evaluate_drape(folder, args.error_data, "test", args.error_limit, steps=steps, samples=20000,
                                       progress=False, ensemble=1, relax=0, mesh_resolution=resolution // div,
-                                      preview_decode=key[2], tags=tags)
+                                      preview_decode=key[2], student=student, tags=tags)
             out[key] = (means["vertex error (cm)"], means["p95 vertex error (cm)"], means["plausible"])
         rows.append(out[key])
     return rows

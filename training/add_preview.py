@@ -9,7 +9,8 @@ latent channels and give positions at half the pipeline's resolution. It is copi
 ``pipeline.json`` names it; each file is written atomically, the weights before the config that names them.
 
 A student (``training/train_student.py``) must load as the pipeline's generator class with the generator's own
-config (it is run in its place); it goes to ``FOLDER/student/``.
+config (it is run in its place); it goes to ``FOLDER/student/``. ``--half`` stores the weights in float16 (half the
+file; loading casts them back to float32).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from diffgi.atomic import atomic_path, write_text_atomic
 from diffgi.pipeline_config import CONFIG
 
 
-def add_preview(preview: str | Path, folder: str | Path) -> Path:
+def add_preview(preview: str | Path, folder: str | Path, half: bool = False) -> Path:
     """Copy the preview decoder ``preview`` into the drape pipeline ``folder``; returns its new folder.
 
     Raises:
@@ -45,10 +46,10 @@ def add_preview(preview: str | Path, folder: str | Path) -> Path:
     if net.config["latent"] != latent or got != want:
         raise ValueError(f"{source}: a preview decoder of {net.config['latent']} latent channels to {got}^2; this "
                          f"pipeline needs {latent} channels to {want}^2")
-    return _copy_in(source, folder, "preview")
+    return _copy_in(net, source, folder, "preview", half)
 
 
-def add_student(student: str | Path, folder: str | Path) -> Path:
+def add_student(student: str | Path, folder: str | Path, half: bool = False) -> Path:
     """Copy the student ``student`` into the drape pipeline ``folder``; returns its new folder.
 
     Raises:
@@ -65,15 +66,21 @@ def add_student(student: str | Path, folder: str | Path) -> Path:
     if net.config != pipe.generator.config:
         raise ValueError(f"{source}: a student whose config differs from the pipeline's generator ({net.config} "
                          f"against {pipe.generator.config})")
-    return _copy_in(source, folder, "student")
+    return _copy_in(net, source, folder, "student", half)
 
 
-def _copy_in(source: Path, folder: Path, key: str) -> Path:
+def _copy_in(net, source: Path, folder: Path, key: str, half: bool) -> Path:
+    """``source``'s files (of the loaded ``net``) into ``folder/key``, then ``pipeline.json`` naming them."""
+    import torch
+
     target = folder / key
     target.mkdir(exist_ok=True)
-    for name in ("model.safetensors", "config.json"):
-        with atomic_path(target / name) as tmp:
-            shutil.copyfile(source / name, tmp)
+    if half:
+        net.save_pretrained(target, dtype=torch.float16)
+    else:
+        for name in ("model.safetensors", "config.json"):
+            with atomic_path(target / name) as tmp:
+                shutil.copyfile(source / name, tmp)
     config = json.loads((folder / CONFIG).read_text(encoding="utf-8"))
     config[key] = key
     write_text_atomic(folder / CONFIG, json.dumps(config, indent=1) + "\n")
@@ -85,9 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("part", type=Path, help="a preview decoder or student: model folder, checkpoint or run")
     parser.add_argument("folder", type=Path, help="the drape pipeline folder")
     parser.add_argument("--kind", choices=("preview", "student"), default="preview", help="what PART is")
+    parser.add_argument("--half", action="store_true", help="store the weights in float16 (half the file)")
     args = parser.parse_args(argv)
     try:
-        target = (add_preview if args.kind == "preview" else add_student)(args.part, args.folder)
+        target = (add_preview if args.kind == "preview" else add_student)(args.part, args.folder, args.half)
     except (ValueError, FileNotFoundError) as exc:
         print(f"add_preview: error: {exc}", file=sys.stderr)
         return 2

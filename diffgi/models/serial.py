@@ -78,10 +78,12 @@ class SerialMixin:
             raise TypeError(f"{type(self).__name__}: config names {unknown} are not constructor parameters")
         self.config = _jsonable(dict(kwargs), f"{type(self).__name__} config")
 
-    def save_pretrained(self, folder: str | os.PathLike[str]) -> None:
+    def save_pretrained(self, folder: str | os.PathLike[str], dtype: torch.dtype | None = None) -> None:
         """Write ``folder/model.safetensors`` then ``folder/config.json``, each atomically.
 
-        The folder (and its parents) are created if needed.
+        The folder (and its parents) are created if needed. ``dtype`` stores the floating-point tensors in that type
+        (e.g. ``torch.float16``: half the file of float32 weights); :meth:`from_pretrained` casts them back to the
+        model's own.
         """
         from safetensors.torch import save_file
 
@@ -90,6 +92,8 @@ class SerialMixin:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         state = {k: v.detach().contiguous().cpu() for k, v in self.state_dict().items()}  # type: ignore[attr-defined]
+        if dtype is not None:
+            state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
         with atomic_path(folder / WEIGHTS) as tmp:
             save_file(state, str(tmp))
         text = json.dumps({"model": type(self).__name__, **self.config}, indent=1) + "\n"

@@ -133,3 +133,18 @@ def test_missing_targets_are_one_line(tmp_path, capsys):
     assert ts.main([f"data.targets={tmp_path}", f"run.out={tmp_path / 'r'}"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("train_student: error:") and "training.student_targets" in err and "\n" not in err
+
+
+def test_a_student_stored_in_half_precision_loads_as_float32_of_the_rounded_weights(made, tmp_path):
+    folder = tmp_path / "pipe"
+    shutil.copytree(made[1], folder)
+    net = DrapePipeline.from_pretrained(made[1], runtime="torch").generator
+    net.save_pretrained(tmp_path / "full")
+    assert add_main(["--kind", "student", "--half", str(tmp_path / "full"), str(folder)]) == 0
+    stored = load_file(str(folder / "student" / "model.safetensors"))
+    assert {v.dtype for v in stored.values()} == {torch.float16}
+    size = (folder / "student" / "model.safetensors").stat().st_size
+    assert size < 0.55 * (tmp_path / "full" / "model.safetensors").stat().st_size
+    student = DrapePipeline.from_pretrained(folder, runtime="torch").student
+    for k, v in student.state_dict().items():
+        assert v.dtype == torch.float32 and torch.equal(v, net.state_dict()[k].half().float()), k
