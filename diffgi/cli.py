@@ -57,8 +57,10 @@ def _build_parser() -> argparse.ArgumentParser:
     drp.add_argument("pattern", type=Path, help="native pattern JSON, GarmentCode specification or DXF-AAMA")
     drp.add_argument("out", type=Path, help="output OBJ (pattern-cm UVs, one g per panel)")
     drp.add_argument("--weights", type=Path, help="a DrapePipeline folder (default: the shipped weights)")
-    drp.add_argument("--steps", type=int, help="sampler steps (default: the pipeline's)")
-    drp.add_argument("--seed", type=int, default=0)
+    drp.add_argument("--steps", type=int, help="sampler steps (default: the pipeline's; implies --sample)")
+    drp.add_argument("--seed", type=int, default=0, help="the noise seed of a sampled drape")
+    drp.add_argument("--sample", action="store_true",
+                     help="sample the generator (--seed, --steps) even where the pipeline drapes by its student")
     drp.add_argument("--no-weld", action="store_true", help="keep the panels apart (no seam welding)")
     drp.add_argument("--no-collide", action="store_true",
                      help="keep the generator's positions where they fall inside the mannequin")
@@ -164,9 +166,11 @@ def _drape(args: argparse.Namespace) -> int:
 
         pipe = DrapePipeline.from_pretrained(folder)
     with _Stage(f"draping {len(pattern.panels)} panels"):
+        sample = args.sample or args.steps is not None or not pipe.config.use_student
         result = pipe(pattern, seed=args.seed, steps=args.steps, exact_boundary=not args.decoded_boundary,
-                      weld=not args.no_weld, collide=not args.no_collide, relax=args.relax)
-    write_obj(args.out, result.mesh, comment=f"diffgi drape {args.pattern.name} seed {args.seed}")
+                      weld=not args.no_weld, collide=not args.no_collide, relax=args.relax, student=not sample)
+    how = f"seed {args.seed}" if sample else "by the student"
+    write_obj(args.out, result.mesh, comment=f"diffgi drape {args.pattern.name} {how}")
     if args.gi is not None:
         result.gi.save(args.gi)
     print(f"{args.pattern.name}: " + _report(result, args.out))

@@ -133,7 +133,7 @@ class DrapePipeline(_Pipeline):
                  ensemble: int | None = None, smooth: int | None = None,
                  mesh_resolution: int | None = None, keep_for_edits: bool = False,
                  region_decode: bool = False, preview_decode: bool = False,
-                 carry_finish: bool = False, student: bool = False,
+                 carry_finish: bool = False, student: bool | None = None,
                  cancel: Callable[[], bool] | None = None) -> GarmentResult:
         """Drape a pattern.
 
@@ -186,7 +186,7 @@ class DrapePipeline(_Pipeline):
             student: take the latent from the pipeline's student (:attr:`student`, trained to give the mean of the
                 generator's ensemble) in one network evaluation, instead of sampling: ``seed``, ``steps`` and
                 ``ensemble`` are then unused. With an ``edit`` the held cells are the previous latent's, as in
-                sampling.
+                sampling. Default ``config.use_student``; ``False`` samples.
             cancel: called at each stage boundary (after the condition, the sampling, the decode, the mesh and
                 each round of the finish); when it returns ``True`` the drape stops with :class:`DrapeCancelled`.
 
@@ -210,6 +210,7 @@ class DrapePipeline(_Pipeline):
         k = c.ensemble if ensemble is None else int(ensemble)
         if k < 1:
             raise ValueError(f"ensemble must be >= 1 sample, got {ensemble}")
+        student = c.use_student if student is None else student
         if student:
             if self.student is None:
                 raise ValueError(NO_STUDENT)

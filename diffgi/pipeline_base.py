@@ -72,8 +72,9 @@ class _Pipeline:
             self.preview.save_pretrained(folder / "preview")
         if self.student is not None:
             self.student.save_pretrained(folder / "student")
+        has = self.student is not None
         self.config = replace(self.config, preview="preview" if self.preview is not None else "",
-                              student="student" if self.student is not None else "")
+                              student="student" if has else "", use_student=self.config.use_student and has)
         self._save_extra(folder)
         write_text_atomic(folder / CONFIG, json.dumps({"pipeline": type(self).__name__, **asdict(self.config)},
                                                       indent=1) + "\n")

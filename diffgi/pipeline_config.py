@@ -45,6 +45,8 @@ class PipelineConfig:
     preview: str = ""  # drape: the preview decoder's folder (diffgi.models.preview_decoder), relative; "": none
     # drape: the student's folder (training/train_student.py: the ensemble's mean latent in one evaluation); "": none
     student: str = ""
+    # drape: take the latent from the student unless a call asks to sample (``student=False``); needs ``student``
+    use_student: bool = False
     ensemble: int = 1  # drape: the latent is the mean of this many samples drawn from one seed (one batch)
     relax: int = 0  # drape: local-global steps of the isometric relax after welding (diffgi.relax; 0: none)
     relax_anchor: float = 1e-3  # drape: the relax's pull toward the decoded positions
@@ -71,6 +73,8 @@ class PipelineConfig:
             raise ValueError(f"push_out {self.push_out!r}: choose {', '.join(PUSH_OUT)}")
         if self.condition not in CONDITIONS:
             raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
+        if self.use_student and not self.student:
+            raise ValueError("use_student needs a student folder (\"student\")")
 
     @classmethod
     def from_json(cls, text: str, source: str = "pipeline.json") -> PipelineConfig:
@@ -152,6 +156,10 @@ def _checked(key: str, v):
         if not isinstance(v, list) or len(v) != n:
             raise ValueError(f"{key} must be a list of {n} numbers, got {str(v)[:40]}")
         return tuple(number(x, -1e6, 1e6, key) for x in v)
+    if key == "use_student":
+        if not isinstance(v, bool):
+            raise ValueError(f"use_student must be true or false, got {str(v)[:40]}")
+        return v
     if key == "labels":
         if not isinstance(v, list) or len(v) > 10_000 or not all(isinstance(x, str) for x in v):
             raise ValueError(f"labels must be a list of names, got {str(v)[:40]}")

@@ -75,6 +75,40 @@ def test_drape_command_writes_an_obj_with_panels_and_uvs(weights, tmp_path, caps
     assert np.array_equal(relaxed.faces_f3, mesh.faces_f3) and not np.allclose(relaxed.verts_v3, first)
 
 
+def test_a_pipeline_that_drapes_by_its_student_and_samples_when_asked(weights, tmp_path, capsys):
+    import dataclasses
+    import shutil
+
+    folder = tmp_path / "drape"
+    shutil.copytree(weights / "drape", folder)
+    pipe = DrapePipeline.from_pretrained(folder, runtime="torch")
+    torch.manual_seed(7)
+    pipe.student = unet_from_preset("UNet-Test")
+    pipe.config = dataclasses.replace(pipe.config, student="student", use_student=True)
+    pipe.save_pretrained(folder)
+    loaded = DrapePipeline.from_pretrained(folder, runtime="torch")
+    assert loaded.config.use_student and loaded.config.student == "student"
+    pattern = templates.make("skirt")
+    by_default, sampled = loaded(pattern, relax=0), loaded(pattern, relax=0, student=False)
+    assert torch.equal(by_default.latent, loaded(pattern, relax=0, student=True).latent)
+    assert not torch.equal(by_default.latent, sampled.latent)
+    assert torch.equal(sampled.latent, DrapePipeline.from_pretrained(weights / "drape", runtime="torch")(
+        pattern, relax=0).latent)  # sampling is the generator's, as without a student
+    save_pattern(tmp_path / "skirt.json", pattern)
+    out = tmp_path / "skirt.obj"
+    base = ["drape", str(tmp_path / "skirt.json"), str(out), "--weights", str(folder), "--relax", "0"]
+    assert cli.main(base) == 0
+    assert "skirt.json by the student" in out.read_text()
+    np.testing.assert_allclose(read_obj(out).verts_v3, by_default.mesh.verts_v3, atol=1e-5)
+    assert cli.main(base + ["--sample"]) == 0 and "skirt.json seed 0" in out.read_text()
+    np.testing.assert_allclose(read_obj(out).verts_v3, sampled.mesh.verts_v3, atol=1e-5)
+    capsys.readouterr()
+    config = json.loads((folder / "pipeline.json").read_text())
+    (folder / "pipeline.json").write_text(json.dumps({**config, "student": ""}))
+    assert cli.main(base) == 2
+    assert "use_student needs a student folder" in capsys.readouterr().err
+
+
 def test_drape_and_generate_errors(weights, tmp_path, capsys):
     save_pattern(tmp_path / "p.json", templates.make("skirt"))
     assert cli.main(["drape", str(tmp_path / "p.json"), str(tmp_path / "o.obj"), "--weights",
