@@ -385,7 +385,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
     (``PipelineConfig.relax``), ``mesh_resolution`` the resolution its mesh is extracted at (a coarser one, as the
     app's preview has; ``DrapePipeline``'s argument of that name), ``preview_decode`` decodes by the pipeline's
-    preview decoder and ``student`` takes the latent from its student (the same arguments').
+    preview decoder and ``student`` takes the latent from its student (the same arguments'; without it the pipeline
+    samples, whatever its ``use_student``).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -420,8 +421,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
             result = encoded_drape(pipe, folder, pattern, seed + i)
         else:
             result = pipe(pattern, seed=seed + i, steps=steps, mesh_resolution=mesh_resolution,
-                          **({"preview_decode": True} if preview_decode else {}),
-                          **({"student": True} if student else {}))
+                          student=student, **({"preview_decode": True} if preview_decode else {}))
         report = plausibility(result.mesh, collider=pipe.collider)
         rows.append({**score_drape(result, read_obj(folder / "drape.obj"), pattern, samples, seed),
                      "plausible": float(not report.problems), "empty": 0.0})

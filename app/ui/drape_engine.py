@@ -209,8 +209,10 @@ def describe(pipeline) -> str:
         return f"drape model ready ({type(pipeline).__name__})"
     mean = f", mean of {config.ensemble} samples" if getattr(config, "ensemble", 1) > 1 else ""
     relax = f", {config.relax} relax steps" if getattr(config, "relax", 0) > 0 else ""
-    return (f"drape model ready: {type(generator).__name__}, {config.resolution} px, "
-            f"{config.steps} {config.method} steps{mean}{relax}")
+    how = f"{config.steps} {config.method} steps{mean}"
+    if getattr(config, "use_student", False) and getattr(pipeline, "student", None) is not None:
+        how = "the student's one evaluation"
+    return f"drape model ready: {type(generator).__name__}, {config.resolution} px, {how}{relax}"
 
 
 def previews(pipeline) -> bool:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from helpers import REPO
 
 from diffgi.garment import templates
@@ -24,7 +25,7 @@ def _uv_boundary(mesh, group: int) -> np.ndarray:
 
 def test_the_shipped_models_are_model_folders_within_60_mb():
     folders = [WEIGHTS / "vae", WEIGHTS / "drape" / "generator", WEIGHTS / "drape" / "preview",
-               WEIGHTS / "label" / "generator"]
+               WEIGHTS / "drape" / "student", WEIGHTS / "label" / "generator"]
     for folder in folders:
         assert (folder / "config.json").is_file() and (folder / "model.safetensors").is_file(), folder
     total = sum(f.stat().st_size for f in WEIGHTS.rglob("*") if f.is_file())
@@ -95,6 +96,26 @@ def test_the_shipped_preview_decoder_gives_the_decoders_positions_averaged(drape
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     pieces, _ = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
     assert pieces == 1 and n < 0.4 * len(full.mesh.verts_v3)
+
+
+def test_the_shipped_drape_is_the_students_and_near_the_generators_ensemble(drape):
+    """The shipped drape takes its latent from the student (one evaluation); on the example patterns it lands within
+    2 cm of the generator's mean of 8 four-step samples on average (0.40 and 0.52 cm when shipped, one sample 0.50
+    and 0.62 cm; on the test split the student's full drape lies 4.4 cm from the physics drapes on average, the mean
+    of 8 samples' 4.7 cm)."""
+    from scipy.spatial import cKDTree
+
+    assert drape.config.use_student and drape.student is not None
+    for family in ("tee", "skirt"):
+        pattern = load_pattern(REPO / "resources" / "examples" / "patterns" / f"{family}.json")
+        by_student = drape(pattern, relax=0, smooth=0, collide=False)
+        assert torch.equal(by_student.latent, drape(pattern, student=True, relax=0, smooth=0, collide=False).latent)
+        sampled = drape(pattern, seed=0, student=False, relax=0, smooth=0, collide=False)
+        gap = cKDTree(sampled.mesh.verts_v3).query(by_student.mesh.verts_v3)[0]
+        assert gap.mean() < 0.02, f"{family}: {gap.mean() * 100:.2f} cm"
+        one = drape(pattern, seed=0, student=False, ensemble=1, relax=0, smooth=0, collide=False)
+        alone = cKDTree(sampled.mesh.verts_v3).query(one.mesh.verts_v3)[0]
+        assert gap.mean() < alone.mean(), (family, gap.mean(), alone.mean())  # nearer the mean than one sample is
 
 
 def test_the_shipped_drape_relaxes_its_edges_to_the_pattern_lengths(drape):

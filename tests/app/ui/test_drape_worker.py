@@ -413,3 +413,6 @@ def test_the_status_line_names_the_samples_averaged(tiny_pipe):
     assert describe(_with(tiny_pipe, ensemble=3)).endswith(f"{tiny_pipe.config.steps} euler steps, mean of 3 samples")
     assert describe(_with(tiny_pipe, relax=10)).endswith("euler steps, 10 relax steps") and "relax" not in describe(
         tiny_pipe)
+    student = _with(tiny_pipe, ensemble=3, student="student", use_student=True)
+    student.student = tiny_pipe.generator
+    assert describe(student).endswith("px, the student's one evaluation") and "steps" not in describe(student)
