@@ -1,7 +1,7 @@
 """End-to-end DrapePipeline latency on this machine's CPU: p50/p95 and the time of each stage.
 
     python benchmarks/bench_pipeline.py [--runs 20] [--weights DIR] [--family tee] [--runtimes onnx,torch]
-        [--threads N] [--preview] [--error-data DIR [--error-limit N]]
+        [--threads N] [--latents student,sample] [--preview] [--error-data DIR [--error-limit N]]
 
 Drapes a template pattern ``--runs`` times (seeds 0..runs-1) with the default
 layout (UNet-Tiny + the small VAE; the shipped weights when present, random
@@ -47,6 +47,9 @@ def main() -> None:
     parser.add_argument("--runtimes", default="onnx,torch",
                         help="what runs the networks, each measured in turn, run by run (default onnx,torch)")
     parser.add_argument("--threads", type=int, help="torch (and ONNX Runtime) intra-op threads")
+    parser.add_argument("--latents", default="",
+                        help="student,sample: each runtime's drapes with the latent from the pipeline's student and "
+                             "sampled, run by run (default: the pipeline's own way)")
     parser.add_argument("--preview", action="store_true", help="the routes of the app's preview, against today's")
     parser.add_argument("--error-data", help="with --preview: a drape dataset; each route's error on its test split")
     parser.add_argument("--error-limit", type=int, default=0, help="garments of the test split scored (0: all)")
@@ -69,6 +72,12 @@ def main() -> None:
         preview_routes(pipes[runtimes[0]], folder, pattern, args)
         return
     weld = not args.no_weld
+    ways = [w.strip() for w in args.latents.split(",") if w.strip()]
+    if any(w not in ("student", "sample") for w in ways):
+        parser.error(f"--latents {args.latents!r}: give student, sample or both")
+    if ways:  # each runtime's pipeline once per way of making the latent
+        pipes = {f"{rt}, {w}": _Way(p, w == "student") for rt, p in pipes.items() for w in ways}
+        runtimes = list(pipes)
     for pipe in pipes.values():
         pipe(pattern, seed=0, weld=weld)  # warm-up
     results = {rt: [] for rt in pipes}
@@ -85,7 +94,9 @@ def main() -> None:
             cold[rt].append(pipe(p, seed=0, weld=weld).timings["total"] * 1e3)
     p50s = {}
     for rt, pipe in pipes.items():
-        actual = pipe.runtime.name + (f" (asked for {rt}: {pipe.runtime.reason})" if pipe.runtime.name != rt else "")
+        asked = rt.split(",")[0]
+        actual = pipe.runtime.name + (f" (asked for {asked}: {pipe.runtime.reason})" if pipe.runtime.name != asked
+                                      else "") + rt[len(asked):]
         p50s[rt] = report(pipe, results[rt], np.array(cold[rt]), pattern, args, f"{what}, runtime {actual}")
     if len(p50s) > 1:
         ref = runtimes[-1]
@@ -131,7 +142,7 @@ def preview_routes(pipe: DrapePipeline, folder, pattern, args) -> None:
         for i, ((_, _, div, steps, decode, student), p) in enumerate(zip(routes, pipes, strict=True)):
             got = p(edited, seed=0, edit=Edit(first, sleeves) if sleeves else None, ensemble=1, relax=0,
                     mesh_resolution=r // div, steps=steps, region_decode=decode == "region",
-                    preview_decode=decode == "preview", **({"student": True} if student else {}))
+                    preview_decode=decode == "preview", student=student)
             if k > 0:
                 times[i].append(got.timings["total"] * 1e3)
                 stages[i].append(got.timings)
@@ -166,6 +177,19 @@ def preview_errors(folder, args, routes) -> list[tuple[float, float, float]]:
             out[key] = (means["vertex error (cm)"], means["p95 vertex error (cm)"], means["plausible"])
         rows.append(out[key])
     return rows
+
+
+class _Way:
+    """A pipeline called with its latent made one way (``student`` or sampled); its other attributes its own."""
+
+    def __init__(self, pipe: DrapePipeline, student: bool) -> None:
+        self._pipe, self._student = pipe, student
+
+    def __call__(self, *args, **kwargs):
+        return self._pipe(*args, student=self._student, **kwargs)
+
+    def __getattr__(self, name: str):
+        return getattr(self._pipe, name)
 
 
 def report(pipe: DrapePipeline, results: list, cold: np.ndarray, pattern, args, what: str) -> float:

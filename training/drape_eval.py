@@ -362,6 +362,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
                    encoded: bool = False,
                    ensemble: int | None = None,
                    relax: int | None = None,
+                   relax_rounds: int | None = None,
                    mesh_resolution: int | None = None,
                    preview_decode: bool = False,
                    student: bool = False,
@@ -383,8 +384,9 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     With ``encoded`` every garment is made by :func:`encoded_drape` instead (the VAE's share of the
     error; needs the dataset's ``gi.exr``). ``ensemble`` overrides the pipeline's number of samples
     averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
-    (``PipelineConfig.relax``), ``mesh_resolution`` the resolution its mesh is extracted at (a coarser one, as the
-    app's preview has; ``DrapePipeline``'s argument of that name), ``preview_decode`` decodes by the pipeline's
+    (``PipelineConfig.relax``), ``relax_rounds`` the rounds they run in, ``mesh_resolution`` the resolution its
+    mesh is extracted at (a coarser one, as the app's preview has; ``DrapePipeline``'s argument of that name),
+    ``preview_decode`` decodes by the pipeline's
     preview decoder and ``student`` takes the latent from its student (the same arguments'; without it the pipeline
     samples, whatever its ``use_student``).
 
@@ -408,6 +410,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
         pipe.config = replace(pipe.config, ensemble=ensemble)
     if relax is not None:
         pipe.config = replace(pipe.config, relax=relax)
+    if relax_rounds is not None:
+        pipe.config = replace(pipe.config, relax_rounds=relax_rounds)
     garments = held_out(data, split, limit, tags)
     pipe(templates.make("skirt"), seed=seed, steps=steps)  # warm-up
     rows = []

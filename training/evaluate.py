@@ -294,10 +294,13 @@ def _main_drape(args: argparse.Namespace) -> int:
             raise ValueError(f"--ensemble must be at least 1, got {args.ensemble}")
         if args.relax is not None and args.relax < 0:
             raise ValueError(f"--relax must be >= 0 steps, got {args.relax}")
+        if args.relax_rounds is not None and args.relax_rounds < 1:
+            raise ValueError(f"--relax-rounds must be at least 1, got {args.relax_rounds}")
         tags, families = split_tags(args.held_out), []
         means, per_garment = drape_eval.evaluate_drape(args.model, args.data, split, args.limit, args.seed,
                                                        args.steps, args.samples, ensemble=args.ensemble,
-                                                       relax=args.relax, mesh_resolution=args.mesh_resolution,
+                                                       relax=args.relax, relax_rounds=args.relax_rounds,
+                                                       mesh_resolution=args.mesh_resolution,
                                                        preview_decode=args.preview_decode, student=args.student,
                                                        tags=tags, families=families,
                                                        own_body=not args.default_body)
@@ -313,6 +316,8 @@ def _main_drape(args: argparse.Namespace) -> int:
         steps += f", mean of {args.ensemble} samples"
     if args.relax is not None:
         steps += f", {args.relax} relax steps"
+    if args.relax_rounds is not None:
+        steps += f" in {args.relax_rounds} rounds"
     if args.mesh_resolution:
         steps += f", mesh at {args.mesh_resolution} px"
     if args.preview_decode:
@@ -366,6 +371,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="drape: also score the physics drapes encoded and decoded by the pipeline (no sampling)")
     gen.add_argument("--ensemble", type=int, help="drape: samples averaged per garment (default the pipeline's)")
     gen.add_argument("--relax", type=int, help="drape: steps of isometric relax (default the pipeline's; 0 none)")
+    gen.add_argument("--relax-rounds", type=int, help="drape: rounds the relax steps run in, each followed by the "
+                                                      "push-out (default the pipeline's)")
     gen.add_argument("--mesh-resolution", type=int,
                      help="drape: extract the mesh at this coarser resolution, as the app's preview does (e.g. 128)")
     gen.add_argument("--preview-decode", action="store_true",

@@ -122,6 +122,14 @@ def test_evaluate_task_drape_can_relax(pipe_folder, data, capsys):
     assert rc == 0 and "4 relax steps" in capsys.readouterr().out
     assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--relax", "-1"]) == 2
     assert "--relax must be >= 0" in capsys.readouterr().err
+    rounds, _ = drape_eval.evaluate_drape(pipe_folder, data, "test", samples=2000, progress=False, relax=4,
+                                          relax_rounds=2)
+    assert rounds["vertex error (cm)"] != relaxed["vertex error (cm)"]  # a push-out between the two rounds
+    rc = evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--relax", "4", "--relax-rounds",
+                        "2", "--samples", "2000"])
+    assert rc == 0 and "4 relax steps in 2 rounds" in capsys.readouterr().out
+    assert evaluate.main(["--task", "drape", str(pipe_folder), "--data", str(data), "--relax-rounds", "0"]) == 2
+    assert "--relax-rounds must be at least 1" in capsys.readouterr().err
 
 
 def test_evaluate_task_drape_at_a_coarser_mesh(pipe_folder, data, capsys):
