@@ -3,7 +3,7 @@
     diffgi convert MESH OUT.exr [--resolution 256] [--preview PNG]
     diffgi convert MESH_DIR OUT_DIR [--preview PNG_DIR]     (a progress bar, one EXR per mesh)
     diffgi extract GI.exr OUT.obj [--eps 1e-5]              (differentiable marching squares)
-    diffgi drape PATTERN OUT.obj [--weights DIR] [--steps N] [--seed S] [--gi OUT.exr]
+    diffgi drape PATTERN OUT.obj [--weights DIR] [--sample [--steps N] [--seed S]] [--gi OUT.exr]
     diffgi drape PATTERN OUT.obj --physics [--reset]        (Newton cloth from the arrangement, a progress bar)
     diffgi arrange PATTERN OUT.json [--reset]               (a placement on the body for every panel)
     diffgi generate --label NAME OUT.obj   |   diffgi generate --image NORMALS.png OUT.obj

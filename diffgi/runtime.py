@@ -188,9 +188,10 @@ def export_checked(net: Network, folder: Path) -> Path:
         torch.onnx.export(net.module, net.probe, str(tmp), input_names=list(net.inputs), output_names=names,
                           dynamic_axes=batch, opset_version=OPSET, dynamo=False)
         got = OnnxModule(tmp, net.inputs).outputs(*net.probe)
-        # the first output to TOLERANCE; further ones (sums over many values) relative to their size
-        diff = max(float((np.abs(w.numpy() - g.numpy()) / (1.0 if k == 0 else np.maximum(1.0, np.abs(w.numpy()))))
-                         .max()) for k, (w, g) in enumerate(zip(want, got, strict=True)))
+        # the first output to TOLERANCE; further ones (sums over many values) relative to the tensor's largest value:
+        # a float sum's error scales with its terms, and a sum that nearly cancels is no more exact than its largest
+        diff = max(float(np.abs(w.numpy() - g.numpy()).max() / (1.0 if k == 0 else max(1.0, float(w.abs().max()))))
+                   for k, (w, g) in enumerate(zip(want, got, strict=True)))
         if not diff <= TOLERANCE:
             raise ValueError(f"{net.name}: the ONNX export differs from torch by {diff:.2e} (> {TOLERANCE:g})")
     write_text_atomic(record, json.dumps({"max_abs_diff": diff, "tolerance": TOLERANCE, "torch": torch.__version__}))

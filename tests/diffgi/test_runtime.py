@@ -70,7 +70,7 @@ def test_the_onnx_networks_match_torch_and_so_does_the_drape(folder, cache, skir
     assert torch.allclose(x_o, x_t, atol=runtime.TOLERANCE) and s_o.count == s_t.count
     for name in s_t.sum:
         for got, want in ((s_o.sum[name], s_t.sum[name]), (s_o.sq[name], s_t.sq[name])):
-            assert ((got - want).abs() / want.abs().clamp_min(1.0)).max() <= runtime.TOLERANCE, name
+            assert (got - want).abs().max() / want.abs().max().clamp_min(1.0) <= runtime.TOLERANCE, name
     a, b = pt(skirt, seed=2, collide=False), po(skirt, seed=2, collide=False)
     assert np.array_equal(a.mesh.faces_f3, b.mesh.faces_f3)
     assert (a.latent - b.latent).abs().max() <= runtime.TOLERANCE
