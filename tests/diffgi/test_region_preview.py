@@ -31,7 +31,8 @@ def test_keeping_a_result_for_edits_changes_no_drape(drape_pipe, tees):
     plain = drape_pipe(tee, seed=3)
     kept = drape_pipe(tee, seed=3, keep_for_edits=True)
     assert torch.equal(plain.latent, kept.latent)
-    np.testing.assert_allclose(kept.gi.position, plain.gi.position, atol=1e-5)
+    # the recording decoder sums its GroupNorm statistics in another order: 1.3e-5 m apart at most on an AVX-512 host
+    np.testing.assert_allclose(kept.gi.position, plain.gi.position, atol=5e-5)
 
 
 def test_a_region_decode_holds_the_rest_and_decodes_the_window(drape_pipe, tees, monkeypatch):
