@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -76,8 +77,11 @@ def build_chunk(pipe, cache, start: int) -> dict[str, torch.Tensor]:
     return made
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m training.preview_targets", description=__doc__.split("\n\n")[0])
+def run_targets(name: str, doc: str, argv: list[str] | None, build: Callable, check: Callable | None = None) -> int:
+    """The command line of a targets job (``--cache --pipeline --out --shard --threads``): every chunk of the shard
+    not yet written is made by ``build(pipe, cache, start)`` and written atomically; ``check(pipe, args)`` runs
+    first (it may refuse with ``ValueError``). Returns the exit code; an error is one line."""
+    parser = argparse.ArgumentParser(prog=f"python -m training.{name}", description=doc.split("\n\n")[0])
     parser.add_argument("--cache", type=Path, required=True, help="a latent cache folder (training.latents)")
     parser.add_argument("--pipeline", type=Path, default=None, help="the drape pipeline folder (default: shipped)")
     parser.add_argument("--out", type=Path, required=True)
@@ -100,17 +104,23 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"the cache is at {cache.meta['resolution']}^2, the pipeline at "
                              f"{pipe.config.resolution}^2")
         args.out.mkdir(parents=True, exist_ok=True)
+        if check is not None:
+            check(pipe, args)
         todo = [s for s in chunk_starts(len(cache), shard) if not (args.out / FILE.format(s)).is_file()]
         with torch_threads(max(1, args.threads)):
-            for start in tqdm(todo, desc=f"preview targets {args.shard}", unit="chunk"):
-                made = build_chunk(pipe, cache, start)
+            for start in tqdm(todo, desc=f"{name.replace('_', ' ')} {args.shard}", unit="chunk"):
+                made = build(pipe, cache, start)
                 with atomic_path(args.out / FILE.format(start)) as tmp:
                     save_file({k: v.contiguous() for k, v in made.items()}, str(tmp))
     except (ValueError, FileNotFoundError) as exc:
-        print(f"preview_targets: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
-    print(f"preview_targets: {args.out}: {len(list(args.out.glob('targets-*.safetensors')))} chunks")
+    print(f"{name}: {args.out}: {len(list(args.out.glob('targets-*.safetensors')))} chunks")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_targets("preview_targets", __doc__, argv, build_chunk)
 
 
 if __name__ == "__main__":

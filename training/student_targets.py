@@ -17,14 +17,13 @@ refused.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
 import torch
 
-from training.preview_targets import CHUNK, FILE, chunk_starts, parse_shard
+from training.preview_targets import CHUNK, run_targets
 
 ENSEMBLE = 8  # samples averaged per target (the shipped full drape's ``ensemble``)
 STEPS = 4  # Euler steps per sample (the shipped full drape's ``steps``)
@@ -56,46 +55,19 @@ def teacher_record(pipeline: Path | None, ensemble: int, steps: int) -> dict:
             "steps": steps, "method": "euler"}
 
 
+def _same_teacher(pipe, args) -> None:
+    """Record the targets' teacher in ``OUT/teacher.json``, or refuse a folder holding another teacher's."""
+    from diffgi.atomic import write_text_atomic
+
+    record = teacher_record(args.pipeline, ENSEMBLE, STEPS)
+    known = args.out / "teacher.json"
+    if known.is_file() and json.loads(known.read_text()) != record:
+        raise ValueError(f"{args.out} holds targets of another teacher ({known}); give another --out")
+    write_text_atomic(known, json.dumps(record, indent=1) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m training.student_targets", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--cache", type=Path, required=True, help="a latent cache folder (training.latents)")
-    parser.add_argument("--pipeline", type=Path, default=None, help="the drape pipeline folder (default: shipped)")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--shard", default="0/1", help="k/n: this process's share of the chunks")
-    parser.add_argument("--threads", type=int, default=1, help="torch / ONNX Runtime intra-op threads")
-    args = parser.parse_args(argv)
-    try:
-        shard = parse_shard(args.shard)
-        from safetensors.torch import save_file
-        from tqdm import tqdm
-
-        from diffgi.atomic import atomic_path, write_text_atomic
-        from diffgi.pipeline import DrapePipeline
-        from diffgi.runtime import torch_threads
-        from training.latents import load_cache
-
-        cache = load_cache(args.cache)
-        pipe = DrapePipeline.from_pretrained(args.pipeline)
-        if pipe.config.resolution != cache.meta["resolution"]:
-            raise ValueError(f"the cache is at {cache.meta['resolution']}^2, the pipeline at "
-                             f"{pipe.config.resolution}^2")
-        record = teacher_record(args.pipeline, ENSEMBLE, STEPS)
-        args.out.mkdir(parents=True, exist_ok=True)
-        known = args.out / "teacher.json"
-        if known.is_file() and json.loads(known.read_text()) != record:
-            raise ValueError(f"{args.out} holds targets of another teacher ({known}); give another --out")
-        write_text_atomic(known, json.dumps(record, indent=1) + "\n")
-        todo = [s for s in chunk_starts(len(cache), shard) if not (args.out / FILE.format(s)).is_file()]
-        with torch_threads(max(1, args.threads)):
-            for start in tqdm(todo, desc=f"student targets {args.shard}", unit="chunk"):
-                made = build_chunk(pipe, cache, start)
-                with atomic_path(args.out / FILE.format(start)) as tmp:
-                    save_file({k: v.contiguous() for k, v in made.items()}, str(tmp))
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"student_targets: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"student_targets: {args.out}: {len(list(args.out.glob('targets-*.safetensors')))} chunks")
-    return 0
+    return run_targets("student_targets", __doc__, argv, build_chunk, _same_teacher)
 
 
 if __name__ == "__main__":

@@ -35,10 +35,9 @@ from diffgi.models.unet import UNetTiny
 from diffgi.runtime import torch_threads
 from training.common.batches import step_indices
 from training.common.board import Board
-from training.common.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from training.common.checkpoint import begin_run, latest_checkpoint, save_checkpoint
 from training.common.cli import run_training, training_parser
 from training.common.config import load_config
-from training.common.ema import EMA
 from training.common.schedule import warmup_cosine
 
 DEFAULTS: dict = {
@@ -152,17 +151,9 @@ def _train(cfg: dict, resume: bool) -> Path:
     rows = load_rows(cfg["data"]["targets"], cfg["data"]["cache"], condition)
     held = rows["garment"] % cfg["data"]["val_every"] == 0
     train_idx, val_idx = torch.nonzero(~held)[:, 0], torch.nonzero(held)[:, 0]
-    opt = torch.optim.AdamW(net.parameters(), lr=t_cfg["lr"], weight_decay=t_cfg["weight_decay"])
-    ema = EMA(net, t_cfg["ema_decay"])
-    start = 0
-    found = latest_checkpoint(out) if resume else None
-    if found is not None:
-        start = int(load_checkpoint(found, net, opt, ema)["step"])
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(cfg, indent=1) + "\n")
+    opt, ema, start, stop, resumed = begin_run(cfg, net, resume)
     print(f"train_student: {len(train_idx)} train rows, {len(val_idx)} held out, from {folder}, "
-          + (f"resumed at step {start}" if found is not None else "from scratch"), file=sys.stderr)
-    stop = min(t_cfg["steps"], t_cfg["stop_at"]) if t_cfg["stop_at"] > 0 else t_cfg["steps"]
+          + (f"resumed at step {start}" if resumed else "from scratch"), file=sys.stderr)
     board = Board(out / "tb", True)
     bar = tqdm(total=t_cfg["steps"], initial=start, desc="train_student", unit="step")
     w_data = float(cfg["loss"]["data"])

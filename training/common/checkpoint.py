@@ -177,3 +177,19 @@ def trained_data(folder: str | os.PathLike[str], key: str) -> str | None:
             if isinstance(cfg.get("data"), dict) and key in cfg["data"]:
                 return cfg["data"][key]
     return None
+
+
+def begin_run(cfg: dict, net: nn.Module, resume: bool) -> tuple[torch.optim.Optimizer, EMA, int, int, bool]:
+    """The AdamW optimiser and EMA of a small trainer's ``net`` (``train.lr``, ``train.weight_decay``,
+    ``train.ema_decay``), restored from ``run.out``'s latest checkpoint when ``resume``; the run folder made and its
+    ``config.json`` written. Returns ``(optimiser, ema, first step, step to stop before, resumed)``, the stop being
+    ``train.stop_at`` where set below ``train.steps``."""
+    out, t = Path(cfg["run"]["out"]), cfg["train"]
+    opt = torch.optim.AdamW(net.parameters(), lr=t["lr"], weight_decay=t["weight_decay"])
+    ema = EMA(net, t["ema_decay"])
+    found = latest_checkpoint(out) if resume else None
+    start = int(load_checkpoint(found, net, opt, ema)["step"]) if found is not None else 0
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(cfg, indent=1) + "\n")
+    stop = min(t["steps"], t["stop_at"]) if t["stop_at"] > 0 else t["steps"]
+    return opt, ema, start, stop, found is not None
