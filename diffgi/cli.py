@@ -27,6 +27,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 from diffgi.charts import CHART_MODES
 from diffgi.geometry_image import TSDF_METHODS
@@ -387,5 +388,22 @@ def main(argv: list[str] | None = None) -> int:
     return 2
 
 
+def run(argv: list[str] | None = None) -> NoReturn:
+    """The ``diffgi`` command: :func:`main`, then the exit. Once torch is loaded, the process leaves without the
+    interpreter's teardown (``os._exit`` after flushing stdout and stderr): every output is written and closed by
+    then, and unloading torch's modules took 0.3-0.5 s of a 3 s drape."""
+    import os
+
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse's --help and usage errors
+        rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    if "torch" not in sys.modules:
+        sys.exit(rc)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

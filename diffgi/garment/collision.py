@@ -4,7 +4,8 @@
 mesh (outward-wound faces, as :func:`diffgi.garment.body.mannequin` makes
 them) and keeps them in a KD-tree (pykdtree: 2-3x faster than SciPy's for
 these queries, the same nearest samples; `benchmarks/bench_collide.py`) with
-their face normals. A query point's signed distance is its offset from the
+their face normals (kept on disk, so a later process reads them instead of sampling). A query point's signed
+distance is its offset from the
 nearest sample along that sample's normal: negative inside. That is exact for a convex body and right for the
 mannequin except within about one sample spacing (``sqrt(area / samples)``,
 4 mm for the default body at 100K samples) of a crease such as the armpits.
@@ -21,6 +22,48 @@ import numpy as np
 from diffgi.mesh import UVMesh
 
 
+def _cache_path(body: UVMesh, samples: int, seed: int):
+    """The cache file of a body's surface samples: keyed by its vertices and faces, the sampling and the versions
+    of the libraries that make it (trimesh's version read without importing it)."""
+    import hashlib
+    from importlib.metadata import version
+
+    from diffgi.paths import cache_root
+
+    h = hashlib.sha256(f"samples {samples} seed {seed} trimesh {version('trimesh')} numpy {np.__version__}".encode())
+    h.update(np.ascontiguousarray(body.verts_v3, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(body.faces_f3, dtype=np.int64).tobytes())
+    return cache_root() / "collider" / f"{h.hexdigest()[:32]}.npz"
+
+
+def _samples(body: UVMesh, samples: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(S, 3)`` points spread uniformly over the body (``trimesh.sample.sample_surface``) and their faces'
+    ``(S, 3)`` normals, float64. Kept on disk (:func:`diffgi.paths.cache_root`, ``collider/``), so a later process
+    reads them in milliseconds instead of importing trimesh and sampling (0.4 s); a cache that cannot be read or
+    written is skipped."""
+    from diffgi.atomic import atomic_path
+
+    path = _cache_path(body, samples, seed)
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            return np.ascontiguousarray(d["points"], dtype=np.float64), np.asarray(d["normals"], dtype=np.float64)
+    except (OSError, KeyError, ValueError):
+        pass
+    import trimesh
+
+    tm = trimesh.Trimesh(body.verts_v3, body.faces_f3, process=False)
+    surface_s3, face_s = trimesh.sample.sample_surface(tm, samples, seed=seed)
+    points = np.ascontiguousarray(surface_s3, dtype=np.float64)
+    normals = np.asarray(tm.face_normals[face_s], dtype=np.float64)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, points=points, normals=normals)
+    except OSError:
+        pass
+    return points, normals
+
+
 class BodyCollider:
     """Signed distances to, and push-out from, a closed body surface (metres)."""
 
@@ -35,17 +78,13 @@ class BodyCollider:
         Raises:
             ValueError: a body without faces, or ``samples < 1``.
         """
-        import trimesh
         from pykdtree.kdtree import KDTree
 
         if len(body.faces_f3) == 0:
             raise ValueError("the body mesh has no faces")
         if samples < 1:
             raise ValueError(f"samples must be at least 1, got {samples}")
-        tm = trimesh.Trimesh(body.verts_v3, body.faces_f3, process=False)
-        surface_s3, face_s = trimesh.sample.sample_surface(tm, samples, seed=seed)
-        self.points_s3 = np.ascontiguousarray(surface_s3, dtype=np.float64)
-        self.normals_s3 = np.asarray(tm.face_normals[face_s], dtype=np.float64)
+        self.points_s3, self.normals_s3 = _samples(body, samples, seed)
         self._tree = KDTree(self.points_s3)
 
     def _nearest(self, points_p3: np.ndarray) -> np.ndarray:

@@ -109,6 +109,29 @@ def test_a_pipeline_that_drapes_by_its_student_and_samples_when_asked(weights, t
     assert "use_student needs a student folder" in capsys.readouterr().err
 
 
+def test_the_command_leaves_after_torch_with_its_output_written_and_its_exit_code(weights, tmp_path):
+    """``diffgi`` (``cli.run``) skips the interpreter's teardown once torch is loaded: the OBJ and the printed
+    report are complete and the exit code is main's."""
+    import subprocess
+    import sys
+
+    save_pattern(tmp_path / "skirt.json", templates.make("skirt"))
+    out = tmp_path / "skirt.obj"
+    env = {**__import__("os").environ, "DIFFGI_RUNTIME": "torch"}
+    ran = subprocess.run([sys.executable, "-m", "diffgi.cli", "drape", str(tmp_path / "skirt.json"), str(out),
+                          "--weights", str(weights / "drape"), "--no-weld"], capture_output=True, text=True,
+                         timeout=300, env=env, cwd=REPO)
+    assert ran.returncode == 0, ran.stderr[-2000:]
+    assert "vertices" in ran.stdout and "edge stretch p50/p95/p99" in ran.stdout
+    assert len(read_obj(out).faces_f3) > 100
+    bad = subprocess.run([sys.executable, "-m", "diffgi.cli", "drape", str(tmp_path / "skirt.json"), str(out),
+                          "--weights", str(tmp_path)], capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("diffgi: error:")
+    usage = subprocess.run([sys.executable, "-m", "diffgi.cli", "drape"], capture_output=True, text=True,
+                           timeout=300, env=env, cwd=REPO)
+    assert usage.returncode == 2 and "the following arguments are required" in usage.stderr
+
+
 def test_drape_and_generate_errors(weights, tmp_path, capsys):
     save_pattern(tmp_path / "p.json", templates.make("skirt"))
     assert cli.main(["drape", str(tmp_path / "p.json"), str(tmp_path / "o.obj"), "--weights",

@@ -93,3 +93,27 @@ def test_push_out_toward_the_start_keeps_each_point_on_its_starts_side():
         collider.push_out_toward(points, starts[:10])
     with pytest.raises(ValueError, match="steps"):
         collider.push_out_toward(points, starts, steps=0)
+
+
+def test_the_body_samples_are_kept_on_disk_and_read_back_without_sampling(tmp_path, monkeypatch):
+    monkeypatch.setenv("DIFFGI_CACHE", str(tmp_path))
+    ball = _ball()
+    first = BodyCollider(ball, samples=5000, seed=3)
+    assert len(list((tmp_path / "collider").glob("*.npz"))) == 1
+
+    def no_sampling(*args, **kwargs):
+        raise AssertionError("sampled again")
+
+    monkeypatch.setattr(trimesh.sample, "sample_surface", no_sampling)
+    again = BodyCollider(ball, samples=5000, seed=3)
+    assert np.array_equal(again.points_s3, first.points_s3) and np.array_equal(again.normals_s3, first.normals_s3)
+    with pytest.raises(AssertionError, match="sampled again"):  # another body, seed or count is its own entry
+        BodyCollider(ball, samples=5000, seed=4)
+    moved = UVMesh(verts_v3=ball.verts_v3 * 1.01, faces_f3=ball.faces_f3)
+    with pytest.raises(AssertionError, match="sampled again"):
+        BodyCollider(moved, samples=5000, seed=3)
+    (next((tmp_path / "collider").glob("*.npz"))).write_bytes(b"not a cache")  # unreadable: sampled afresh
+    monkeypatch.undo()
+    monkeypatch.setenv("DIFFGI_CACHE", str(tmp_path))
+    fresh = BodyCollider(ball, samples=5000, seed=3)
+    assert np.array_equal(fresh.points_s3, first.points_s3)
