@@ -40,7 +40,34 @@ def default_weights() -> Path:
 
 
 def cache_root() -> Path:
-    """Where what is expensive to remake and cheap to keep is cached (exported networks, deformed bodies):
-    ``$DIFFGI_CACHE``, else ``~/.cache/diffgi``. Not created here."""
+    """Where what is expensive to remake and cheap to keep is cached (exported networks, deformed bodies, the
+    collider's body samples): ``$DIFFGI_CACHE``, else ``~/.cache/diffgi``. Not created here."""
     root = os.environ.get("DIFFGI_CACHE")
     return Path(root) if root else Path.home() / ".cache" / "diffgi"
+
+
+def read_cached(path: Path, names: tuple[str, ...]) -> dict | None:
+    """The arrays ``names`` of a cache file :func:`keep_cached` wrote (no pickles), or ``None`` when the file is
+    missing, unreadable or lacks one of them."""
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            return {n: d[n].copy() for n in names}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def keep_cached(path: Path, **arrays) -> None:
+    """Write ``arrays`` to the cache file ``path`` (``.npz``) atomically for a later process; a cache that cannot be
+    written is skipped."""
+    import numpy as np
+
+    from diffgi.atomic import atomic_path
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    except OSError:
+        pass

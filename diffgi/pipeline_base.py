@@ -70,9 +70,9 @@ class _Pipeline:
         self.generator.save_pretrained(folder / "generator")
         if self.preview is not None:
             self.preview.save_pretrained(folder / "preview")
-        if self.student is not None:
-            self.student.save_pretrained(folder / "student")
         has = self.student is not None
+        if has:
+            self.student.save_pretrained(folder / "student")
         self.config = replace(self.config, preview="preview" if self.preview is not None else "",
                               student="student" if has else "", use_student=self.config.use_student and has)
         self._save_extra(folder)

@@ -386,9 +386,8 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     averaged per drape (``PipelineConfig.ensemble``), ``relax`` its steps of isometric relax
     (``PipelineConfig.relax``), ``relax_rounds`` the rounds they run in, ``mesh_resolution`` the resolution its
     mesh is extracted at (a coarser one, as the app's preview has; ``DrapePipeline``'s argument of that name),
-    ``preview_decode`` decodes by the pipeline's
-    preview decoder and ``student`` takes the latent from its student (the same arguments'; without it the pipeline
-    samples, whatever its ``use_student``).
+    ``preview_decode`` decodes by the pipeline's preview decoder and ``student`` takes the latent from its student
+    (the same arguments'; without it the pipeline samples, whatever its ``use_student``).
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
@@ -413,7 +412,7 @@ def evaluate_drape(pipeline: str | Path, data: str | Path, split: str = "test", 
     if relax_rounds is not None:
         pipe.config = replace(pipe.config, relax_rounds=relax_rounds)
     garments = held_out(data, split, limit, tags)
-    pipe(templates.make("skirt"), seed=seed, steps=steps)  # warm-up
+    pipe(templates.make("skirt"), seed=seed, steps=steps, student=student)  # warm-up, the networks scored
     rows = []
     for i, (folder, entry) in enumerate(tqdm(garments, desc=f"drape {split}", unit="garment", disable=not progress)):
         pattern = load_pattern(folder / "pattern.json")

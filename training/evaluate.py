@@ -311,7 +311,8 @@ def _main_drape(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2
-    steps = f"{args.steps} steps" if args.steps else "the pipeline's steps"
+    steps = ("the student (one evaluation)" if args.student
+             else f"{args.steps} steps" if args.steps else "the pipeline's steps")
     if args.ensemble:
         steps += f", mean of {args.ensemble} samples"
     if args.relax is not None:
@@ -322,8 +323,6 @@ def _main_drape(args: argparse.Namespace) -> int:
         steps += f", mesh at {args.mesh_resolution} px"
     if args.preview_decode:
         steps += ", the preview decoder"
-    if args.student:
-        steps = "the student (one evaluation)" + steps[len(steps.split(",")[0]):]
     target = {c: drape_eval.TARGETS.get(c, math.nan) for c in drape_eval.COLUMNS}
     rows = [(f"{args.model} ({split}, {int(means['garments'])} garments, {steps})", means)]
     if len(set(families)) > 1:

@@ -260,6 +260,15 @@ class LatentCache:
         """The label vocabulary (class ``i`` is ``labels[i]``)."""
         return list(self.meta["labels"])
 
+    def condition(self, rows, mode: str) -> torch.Tensor:
+        """``(B, C, R, R)`` float32 the drape generator's condition (:func:`~diffgi.models.conditioning.
+        pattern_condition` in ``mode``) of the cache rows ``rows`` (an index tensor or a slice)."""
+        from diffgi.models.conditioning import pattern_condition
+
+        t = self.tensors
+        placement = t["placement"][rows].float() if mode == "tsdf+placement" else None
+        return pattern_condition(t["cond"][rows].float(), mode, placement)
+
     def stats(self, device: torch.device | str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
         """``shift`` and ``scale`` as ``(1, C, 1, 1)`` float32 tensors."""
         s = self.meta["stats"]

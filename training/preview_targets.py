@@ -55,7 +55,6 @@ def parse_shard(text: str) -> tuple[int, int]:
 
 def build_chunk(pipe, cache, start: int) -> dict[str, torch.Tensor]:
     """The targets of rows ``start .. start + CHUNK`` (see the module docstring)."""
-    from diffgi.models.conditioning import pattern_condition
     from diffgi.plan_ahead import downsample
 
     t = cache.tensors
@@ -65,8 +64,7 @@ def build_chunk(pipe, cache, start: int) -> dict[str, torch.Tensor]:
     out = {k: [] for k in ("mean", "gen", "z_mean", "z_gen")}
     for i in range(start, stop):
         z_mean = (t["mean"][i:i + 1] - shift) / scale
-        placement = t["placement"][i:i + 1].float() if pipe.config.condition == "tsdf+placement" else None
-        cond = pattern_condition(t["cond"][i:i + 1].float(), pipe.config.condition, placement)
+        cond = cache.condition(slice(i, i + 1), pipe.config.condition)
         z_gen = pipe._sample(pipe._noise(i, 1), {"occupancy": cond}, None, STEPS)
         for name, z in (("mean", z_mean), ("gen", z_gen)):
             x = pipe._decode(z)[:3].numpy()

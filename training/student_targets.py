@@ -32,14 +32,10 @@ STEPS = 4  # Euler steps per sample (the shipped full drape's ``steps``)
 def build_chunk(pipe, cache, start: int, ensemble: int = ENSEMBLE, steps: int = STEPS) -> dict[str, torch.Tensor]:
     """The targets of rows ``start .. start + CHUNK``: ``rows`` ``(n,)`` and ``z`` ``(n, 4, h, w)`` (see the module
     docstring)."""
-    from diffgi.models.conditioning import pattern_condition
-
-    t = cache.tensors
     stop = min(start + CHUNK, len(cache))
     out = []
     for i in range(start, stop):
-        placement = t["placement"][i:i + 1].float() if pipe.config.condition == "tsdf+placement" else None
-        cond = pattern_condition(t["cond"][i:i + 1].float(), pipe.config.condition, placement)
+        cond = cache.condition(slice(i, i + 1), pipe.config.condition)
         z = pipe._sample(pipe._noise(i, ensemble), {"occupancy": cond.expand(ensemble, -1, -1, -1)}, None, steps)
         out.append(z.mean(0).float())
     return {"rows": torch.arange(start, stop, dtype=torch.int64), "z": torch.stack(out)}

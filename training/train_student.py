@@ -23,7 +23,6 @@ training.export_pipeline ... --student RUN/student``).
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -91,12 +90,7 @@ def load_rows(targets: str | Path, cache: str | Path, condition: str) -> dict[st
 
 def conditions(rows: dict, idx: torch.Tensor, condition: str) -> torch.Tensor:
     """``(B, C, R, R)`` the generator's condition of the target rows ``idx``."""
-    from diffgi.models.conditioning import pattern_condition
-
-    t = rows["cache"].tensors
-    r = rows["rows"][idx]
-    placement = t["placement"][r].float() if condition == "tsdf+placement" else None
-    return pattern_condition(t["cond"][r].float(), condition, placement)
+    return rows["cache"].condition(rows["rows"][idx], condition)
 
 
 def learning_rate(cfg: dict, step: int) -> float:
@@ -124,14 +118,14 @@ def teacher_of(cfg: dict) -> tuple[Path, str]:
 
     Raises:
         FileNotFoundError: no ``pipeline.json`` there.
+        ValueError: one of another pipeline, or not valid.
     """
     from diffgi.paths import default_weights
+    from diffgi.pipeline_config import read_config
 
     given = cfg["data"]["teacher"]
     folder = Path(given) if given else default_weights() / "drape"
-    if not (folder / "pipeline.json").is_file():
-        raise FileNotFoundError(f"data.teacher = {folder}: no pipeline.json; give a drape pipeline folder")
-    return folder, json.loads((folder / "pipeline.json").read_text()).get("condition", "tsdf")
+    return folder, read_config(folder, "DrapePipeline").condition
 
 
 def train(cfg: dict, resume: bool = False) -> Path:

@@ -4,9 +4,9 @@
 mesh (outward-wound faces, as :func:`diffgi.garment.body.mannequin` makes
 them) and keeps them in a KD-tree (pykdtree: 2-3x faster than SciPy's for
 these queries, the same nearest samples; `benchmarks/bench_collide.py`) with
-their face normals (kept on disk, so a later process reads them instead of sampling). A query point's signed
-distance is its offset from the
-nearest sample along that sample's normal: negative inside. That is exact for a convex body and right for the
+their face normals (kept on disk, so a later process reads them instead of
+sampling). A query point's signed distance is its offset from the nearest
+sample along that sample's normal: negative inside. That is exact for a convex body and right for the
 mannequin except within about one sample spacing (``sqrt(area / samples)``,
 4 mm for the default body at 100K samples) of a crease such as the armpits.
 
@@ -41,26 +41,19 @@ def _samples(body: UVMesh, samples: int, seed: int) -> tuple[np.ndarray, np.ndar
     ``(S, 3)`` normals, float64. Kept on disk (:func:`diffgi.paths.cache_root`, ``collider/``), so a later process
     reads them in milliseconds instead of importing trimesh and sampling (0.4 s); a cache that cannot be read or
     written is skipped."""
-    from diffgi.atomic import atomic_path
+    from diffgi.paths import keep_cached, read_cached
 
     path = _cache_path(body, samples, seed)
-    try:
-        with np.load(path, allow_pickle=False) as d:
-            return np.ascontiguousarray(d["points"], dtype=np.float64), np.asarray(d["normals"], dtype=np.float64)
-    except (OSError, KeyError, ValueError):
-        pass
+    kept = read_cached(path, ("points", "normals"))
+    if kept is not None:
+        return np.ascontiguousarray(kept["points"], dtype=np.float64), np.asarray(kept["normals"], dtype=np.float64)
     import trimesh
 
     tm = trimesh.Trimesh(body.verts_v3, body.faces_f3, process=False)
     surface_s3, face_s = trimesh.sample.sample_surface(tm, samples, seed=seed)
     points = np.ascontiguousarray(surface_s3, dtype=np.float64)
     normals = np.asarray(tm.face_normals[face_s], dtype=np.float64)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, points=points, normals=normals)
-    except OSError:
-        pass
+    keep_cached(path, points=points, normals=normals)
     return points, normals
 
 

@@ -112,12 +112,13 @@ def test_a_pipeline_that_drapes_by_its_student_and_samples_when_asked(weights, t
 def test_the_command_leaves_after_torch_with_its_output_written_and_its_exit_code(weights, tmp_path):
     """``diffgi`` (``cli.run``) skips the interpreter's teardown once torch is loaded: the OBJ and the printed
     report are complete and the exit code is main's."""
+    import os
     import subprocess
     import sys
 
     save_pattern(tmp_path / "skirt.json", templates.make("skirt"))
     out = tmp_path / "skirt.obj"
-    env = {**__import__("os").environ, "DIFFGI_RUNTIME": "torch"}
+    env = {**os.environ, "DIFFGI_RUNTIME": "torch"}
     ran = subprocess.run([sys.executable, "-m", "diffgi.cli", "drape", str(tmp_path / "skirt.json"), str(out),
                           "--weights", str(weights / "drape"), "--no-weld"], capture_output=True, text=True,
                          timeout=300, env=env, cwd=REPO)

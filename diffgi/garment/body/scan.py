@@ -218,24 +218,17 @@ def _cache_path(body: Body) -> Path:
 
 def _from_cache(body: Body) -> SegmentedBody | None:
     """The deformed body kept on disk by an earlier process, if any (an unreadable file is ignored)."""
-    try:
-        with np.load(_cache_path(body), allow_pickle=False) as d:
-            return SegmentedBody(d["verts"].astype(np.float64), d["faces"].astype(np.int64), d["part"].copy())
-    except (OSError, KeyError, ValueError):
-        return None
+    from diffgi.paths import read_cached
+
+    d = read_cached(_cache_path(body), ("verts", "faces", "part"))
+    return None if d is None else SegmentedBody(d["verts"].astype(np.float64), d["faces"].astype(np.int64), d["part"])
 
 
 def _to_cache(body: Body, made: SegmentedBody) -> None:
     """Keep ``made`` on disk for the next process; a cache that cannot be written is skipped."""
-    from diffgi.atomic import atomic_path
+    from diffgi.paths import keep_cached
 
-    try:
-        path = _cache_path(body)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, verts=made.verts_v3, faces=made.faces_f3, part=made.part_v)
-    except OSError:
-        pass
+    keep_cached(_cache_path(body), verts=made.verts_v3, faces=made.faces_f3, part=made.part_v)
 
 
 @functools.lru_cache(maxsize=8)
