@@ -29,8 +29,6 @@ ones keep it where it was.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from diffgi.mesh import UVMesh
@@ -85,8 +83,26 @@ def checked_positions(verts_v3: np.ndarray, vertices: int, iterations: int) -> n
     return x
 
 
+def block3(matrix):
+    """A SciPy CSR matrix with three copies of ``matrix`` on its diagonal: one product of it with a ``(3 n,)`` vector
+    (the three coordinates of ``(3, n)`` positions, one after the other) does the three columns' in a single call."""
+    import scipy.sparse as sp
+
+    m = matrix.tocsr()
+    n_rows, n_cols, nnz = m.shape[0], m.shape[1], m.nnz
+    indptr = np.concatenate([m.indptr[:-1] + k * nnz for k in range(3)] + [[3 * nnz]])
+    indices = np.concatenate([m.indices + k * n_cols for k in range(3)])
+    return sp.csr_matrix((np.tile(m.data, 3), indices, indptr), shape=(3 * n_rows, 3 * n_cols))
+
+
 class EdgeRelax:
     """The isometric relax of one mesh connectivity, built once and applied to many vertex sets.
+
+    Runs in float32 on SciPy sparse products, one thread, the positions laid out coordinate by coordinate
+    (``(3, V)`` flattened): each sparse product does all three columns in one call, and every vector operation
+    runs over contiguous memory. The local step gathers the edge vectors as a product with the ``(E, V)``
+    edge-difference matrix ``A`` and scatters them back as one with ``A^T`` (`benchmarks/bench_relax.py` compares
+    it with the same solve in torch).
 
     Args:
         mesh: the mesh (its faces and UVs; the vertex positions are not used).
@@ -98,6 +114,7 @@ class EdgeRelax:
         edges_e2, rest_e: the unique edges and their rest lengths (:func:`rest_edges`).
         weight: the anchor per vertex, ``a``.
         system: ``(V, V)`` the global step's matrix ``A^T A + a I`` (SciPy CSR, float64).
+        inner: conjugate-gradient iterations per global step.
 
     Raises:
         ValueError: a mesh without UVs or faces, an anchor that is not positive or ``inner < 1``.
@@ -105,7 +122,6 @@ class EdgeRelax:
 
     def __init__(self, mesh: UVMesh, anchor: float, uv_scale: float = 0.01, inner: int = 10) -> None:
         import scipy.sparse as sp
-        import torch
 
         if not anchor > 0:
             raise ValueError(f"the relax anchor must be > 0, got {anchor}")
@@ -116,18 +132,15 @@ class EdgeRelax:
         n_v, n_e = self.vertices, len(self.edges_e2)
         self.weight = anchor * 2.0 * n_e / max(n_v, 1)
         e = self.edges_e2
-        self._i, self._j = torch.from_numpy(e[:, 0]), torch.from_numpy(e[:, 1])
         diag = np.bincount(e.ravel(), minlength=n_v) + self.weight
         rows, cols = np.r_[e[:, 0], e[:, 1], np.arange(n_v)], np.r_[e[:, 1], e[:, 0], np.arange(n_v)]
-        system = sp.coo_matrix((np.r_[-np.ones(2 * n_e), diag], (rows, cols)), shape=(n_v, n_v)).tocsr()
-        self.system = system  # A^T A + a I, float64 (SciPy CSR)
-        with warnings.catch_warnings():  # torch calls its CSR support beta; the product is all that is used
-            warnings.simplefilter("ignore", UserWarning)
-            self._system = torch.sparse_csr_tensor(torch.from_numpy(system.indptr.astype(np.int64)),
-                                                   torch.from_numpy(system.indices.astype(np.int64)),
-                                                   torch.from_numpy(system.data.astype(np.float32)), (n_v, n_v))
-        self._dinv = torch.from_numpy((1.0 / diag).astype(np.float32))[:, None]
-        self._rest = torch.from_numpy(self.rest_e).to(torch.float32)
+        self.system = sp.coo_matrix((np.r_[-np.ones(2 * n_e), diag], (rows, cols)), shape=(n_v, n_v)).tocsr()
+        diff = sp.csr_matrix((np.tile(np.array([1.0, -1.0], np.float32), n_e), e.ravel(), 2 * np.arange(n_e + 1)),
+                             shape=(n_e, n_v))  # A: row e is x_i - x_j of edge e = (i, j)
+        self._diff, self._gather = block3(diff), block3(diff.T.tocsr())  # A and A^T, three columns each
+        self._system = block3(self.system.astype(np.float32))
+        self._dinv = np.tile((1.0 / diag).astype(np.float32), 3)
+        self._rest = self.rest_e.astype(np.float32)
 
     def __call__(self, verts_v3: np.ndarray, iterations: int) -> np.ndarray:
         """``(V, 3)`` float64 relaxed positions (metres) after ``iterations`` local-global steps from ``verts_v3``.
@@ -135,35 +148,49 @@ class EdgeRelax:
         Raises:
             ValueError: positions of another shape, or a negative number of iterations.
         """
-        import torch
-
         x0 = checked_positions(verts_v3, self.vertices, iterations)
         if iterations == 0:
             return x0.copy()
+        n_v, n_e = self.vertices, len(self.edges_e2)
         origin = x0.mean(axis=0)  # float32 around the garment's centre keeps sub-micrometre steps
-        start = torch.from_numpy((x0 - origin).astype(np.float32))
-        pull = self.weight * start
-        x = start.clone()
-        with torch.no_grad():
-            for _ in range(iterations):
-                d = x[self._i] - x[self._j]
-                d = d * (self._rest / d.norm(dim=1).clamp_min(1e-12))[:, None]
-                b = torch.zeros_like(x).index_add_(0, self._i, d).index_add_(0, self._j, -d) + pull
-                x = self._solve(b, x)
-        return x.double().numpy() + origin
+        x = np.ascontiguousarray((x0 - origin).T, dtype=np.float32).ravel()  # (3 V,): x's, then y's, then z's
+        pull = self.weight * x
+        scale = np.empty(n_e, dtype=np.float32)
+        for _ in range(iterations):
+            d = (self._diff @ x).reshape(3, n_e)  # edge vectors
+            np.sqrt(np.einsum("ce,ce->e", d, d), out=scale)
+            np.maximum(scale, 1e-12, out=scale)
+            np.divide(self._rest, scale, out=scale)
+            d *= scale  # each edge's target: its rest length along its direction
+            b = self._gather @ d.ravel()
+            b += pull
+            x = self._solve(b, x)
+        return x.reshape(3, n_v).T.astype(np.float64) + origin
 
-    def _solve(self, b, x):
-        """A few Jacobi-preconditioned CG iterations on ``(A^T A + a I) x = b`` from ``x``, per column."""
+    def _solve(self, b: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """A few Jacobi-preconditioned CG iterations on ``(A^T A + a I) x = b`` from ``x``, per coordinate
+        (``(3 V,)`` float32 vectors, coordinate by coordinate)."""
+        n_v = self.vertices
+
+        def dots(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.einsum("cv,cv->c", u.reshape(3, n_v), v.reshape(3, n_v))
+
+        def per_coordinate(values_3: np.ndarray) -> np.ndarray:
+            return np.repeat(values_3.astype(np.float32), n_v)
+
+        x = x.copy()
         r = b - self._system @ x
         z = r * self._dinv
-        p, rz = z, (r * z).sum(0)
+        p, rz = z.copy(), dots(r, z)
+        step = np.empty_like(x)
         for _ in range(self.inner):
             q = self._system @ p
-            alpha = rz / (p * q).sum(0).clamp_min(1e-30)
-            x = x + alpha * p
-            r = r - alpha * q
-            z = r * self._dinv
-            rz_next = (r * z).sum(0)
-            p = z + (rz_next / rz.clamp_min(1e-30)) * p
+            alpha = per_coordinate(rz / np.maximum(dots(p, q), 1e-30))
+            x += np.multiply(alpha, p, out=step)
+            r -= np.multiply(alpha, q, out=step)
+            np.multiply(r, self._dinv, out=z)
+            rz_next = dots(r, z)
+            p *= per_coordinate(rz_next / np.maximum(rz, 1e-30))
+            p += z
             rz = rz_next
         return x
