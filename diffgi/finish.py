@@ -8,6 +8,8 @@ Three stages, in this order (:class:`Finish`):
   that the next round mends what pushing vertices out of the body stretched: to the nearest surface, or, given
   where each vertex started (the pattern's placement, :func:`~diffgi.garment.layout.mesh_placement`), back toward
   it to where it leaves the body, which keeps a leg or sleeve the generator put into a limb on its own side of it.
+  The push-outs after the first look only at the vertices that may have come near the body since
+  (:class:`~diffgi.garment.collision.Band`: the tee's five push-outs 203 -> 86 ms, the same vertices).
 
 A :class:`Finish` is made once per mesh topology (a pattern in a layout) and applied to any positions of it. Its
 systems may be built on another thread (:mod:`diffgi.plan_ahead` builds them while the networks run): each is
@@ -22,6 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from diffgi.garment.collision import Band
 from diffgi.mesh import UVMesh
 from diffgi.relax import EdgeRelax, rest_edges
 from diffgi.smooth import TaubinSmooth
@@ -97,6 +100,7 @@ class Finish:
             verts_v3 = self.smoother(verts_v3, smooth)
             lap("smooth")
         moved_any = np.zeros(len(verts_v3), dtype=bool)
+        band = Band()  # each push-out after the first looks only at the vertices that may have come near the body
         for steps in rounds_of(relax, rounds):
             if between_rounds is not None:
                 between_rounds()
@@ -104,8 +108,8 @@ class Finish:
                 verts_v3 = self.relaxer(verts_v3, steps)
                 lap("relax")
             if collider is not None:
-                verts_v3, moved = (collider.push_out(verts_v3, clearance) if starts_v3 is None
-                                   else collider.push_out_toward(verts_v3, starts_v3, clearance))
+                verts_v3, moved = (collider.push_out(verts_v3, clearance, band=band) if starts_v3 is None
+                                   else collider.push_out_toward(verts_v3, starts_v3, clearance, band=band))
                 moved_any |= moved
                 lap("collide")
         return verts_v3, moved_any

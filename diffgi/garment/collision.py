@@ -13,9 +13,18 @@ mannequin except within about one sample spacing (``sqrt(area / samples)``,
 :meth:`BodyCollider.push_out` moves every vertex closer than ``clearance`` (or
 inside) along the normal to ``clearance`` outside: the learned drape's
 counterpart of a cloth engine's collision response, run after sampling.
+
+A drape's finish pushes the same vertices out several times, moved a little between the push-outs. A
+:class:`Band` given to the push-outs keeps what each one saw: how far each vertex was from the body. The next one
+then queries only the vertices that may have come within :attr:`Band.margin` of the body since (its first
+push-out queries all of them), and leaves the others where they are. A vertex that far out is never pushed by the
+nearest sample's rule either, except right beside a sharp rim of the body (the nearest sample's normal nearly
+across the way to the point), which garments do not reach.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -57,6 +66,43 @@ def _samples(body: UVMesh, samples: int, seed: int) -> tuple[np.ndarray, np.ndar
     return points, normals
 
 
+@dataclass
+class Band:
+    """What the last push-out of a set of points saw of them (:meth:`BodyCollider.push_out`'s ``band``).
+
+    Attributes:
+        margin: metres: a point that was at least this far outside the body, plus how far it has moved since,
+            is not looked at again (at least twice the push-out's clearance is used).
+        at_p3: ``(P, 3)`` where each point was when last looked at (``None`` before the first push-out).
+        reach_p: ``(P,)`` metres each may move from there before it may come within ``margin`` of the body;
+            negative for the points that were too close (or inside).
+        queried: how many points the push-outs looked up in the body's samples, all told.
+    """
+
+    margin: float = 0.01
+    at_p3: np.ndarray | None = None
+    reach_p: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    queried: int = 0
+
+    def near(self, points_p3: np.ndarray) -> np.ndarray:
+        """``(K,)`` indices of the points that may be within :attr:`margin` of the body (all of them the first
+        time, or for points of another count than the last time)."""
+        if self.at_p3 is None or self.at_p3.shape != points_p3.shape:
+            return np.arange(len(points_p3))
+        moved_p = np.sqrt(np.einsum("pi,pi->p", points_p3 - self.at_p3, points_p3 - self.at_p3))
+        return np.nonzero(moved_p >= self.reach_p)[0]
+
+    def saw(self, points_p3: np.ndarray, look_k: np.ndarray, distance_k: np.ndarray, clear_k: np.ndarray,
+            clearance: float) -> None:
+        """Keep what a push-out to ``clearance`` saw: the points ``look_k`` (of ``(P, 3)`` ``points_p3``, before
+        it moved them), their distance to the nearest body sample and whether they were clear of the body."""
+        if self.at_p3 is None or self.at_p3.shape != points_p3.shape:
+            self.at_p3, self.reach_p = np.empty_like(points_p3), np.full(len(points_p3), -1.0)
+        self.at_p3[look_k] = points_p3[look_k]
+        self.reach_p[look_k] = np.where(clear_k, distance_k - max(self.margin, 2.0 * clearance), -1.0)
+        self.queried += len(look_k)
+
+
 class BodyCollider:
     """Signed distances to, and push-out from, a closed body surface (metres)."""
 
@@ -82,10 +128,27 @@ class BodyCollider:
 
     def _nearest(self, points_p3: np.ndarray) -> np.ndarray:
         """``(P,)`` index of the body sample nearest each of ``(P, 3)`` float64 points."""
+        return self._nearest_and_distance(points_p3)[0]
+
+    def _nearest_and_distance(self, points_p3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(P,)`` index of, and ``(P,)`` distance to, the body sample nearest each of ``(P, 3)`` points."""
         if len(points_p3) == 0:
-            return np.zeros(0, dtype=np.int64)
-        _, nearest = self._tree.query(np.ascontiguousarray(points_p3, dtype=np.float64), k=1)
-        return nearest.astype(np.int64)
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        distance, nearest = self._tree.query(np.ascontiguousarray(points_p3, dtype=np.float64), k=1)
+        return nearest.astype(np.int64), distance
+
+    def _first_look(self, points_p3: np.ndarray, clearance: float,
+                    band: Band | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The points a push-out looks at first: ``(K,)`` their indices (all of them, or those ``band`` says may
+        be near the body), ``(K, 3)`` the normals of their nearest samples and ``(K,)`` their depths along them;
+        ``band`` keeps what was seen."""
+        look = np.arange(len(points_p3)) if band is None else band.near(points_p3)
+        nearest, distance = self._nearest_and_distance(points_p3[look])
+        normal_k3 = self.normals_s3[nearest]
+        depth_k = np.einsum("ki,ki->k", points_p3[look] - self.points_s3[nearest], normal_k3)
+        if band is not None:
+            band.saw(points_p3, look, distance, depth_k >= clearance, clearance)
+        return look, normal_k3, depth_k
 
     def signed_distance(self, points_p3: np.ndarray) -> np.ndarray:
         """``(P,)`` signed distance (metres, negative inside) of ``(P, 3)`` points.
@@ -104,14 +167,18 @@ class BodyCollider:
         """``(P,)`` bool: which points lie inside the body."""
         return self.signed_distance(points_p3) < 0.0
 
-    def push_out(self, points_p3: np.ndarray, clearance: float = 0.003,
-                 passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    def push_out(self, points_p3: np.ndarray, clearance: float = 0.003, passes: int = 3,
+                 band: Band | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Move points that are inside or closer than ``clearance`` (metres) out to ``clearance``.
 
         Each such point moves along the normal of its nearest body sample by
         ``clearance - signed_distance``. A point deep inside can land inside
         another part of the body (the tangent plane of a curved surface), so
         ``passes - 1`` more passes look again at the points that moved.
+
+        Args:
+            band: what the last push-out of these points saw (:class:`Band`, updated): only the points that may
+                have come within its margin of the body since are looked at (``None``: all of them).
 
         Returns:
             ``(points_p3, moved_p)``: the new points (a copy) and which moved.
@@ -127,11 +194,13 @@ class BodyCollider:
         if points_p3.ndim != 2 or points_p3.shape[1] != 3:
             raise ValueError(f"points must be (P, 3), got {points_p3.shape}")
         moved_p = np.zeros(len(points_p3), dtype=bool)
-        look = np.arange(len(points_p3))
-        for _ in range(passes):
-            nearest = self._nearest(points_p3[look])
-            normal_k3 = self.normals_s3[nearest]
-            depth_k = np.einsum("ki,ki->k", points_p3[look] - self.points_s3[nearest], normal_k3)
+        for k in range(passes):
+            if k == 0:
+                look, normal_k3, depth_k = self._first_look(points_p3, clearance, band)
+            else:
+                nearest = self._nearest(points_p3[look])
+                normal_k3 = self.normals_s3[nearest]
+                depth_k = np.einsum("ki,ki->k", points_p3[look] - self.points_s3[nearest], normal_k3)
             hit = depth_k < clearance
             look, normal_k3, depth_k = look[hit], normal_k3[hit], depth_k[hit]
             points_p3[look] += (clearance - depth_k)[:, None] * normal_k3
@@ -141,7 +210,8 @@ class BodyCollider:
         return points_p3, moved_p
 
     def push_out_toward(self, points_p3: np.ndarray, starts_p3: np.ndarray, clearance: float = 0.003,
-                        steps: int = 32, bisect: int = 6) -> tuple[np.ndarray, np.ndarray]:
+                        steps: int = 32, bisect: int = 6,
+                        band: Band | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Move points that are inside or closer than ``clearance`` back toward where they started, to where they
         leave the body on the way.
 
@@ -157,6 +227,7 @@ class BodyCollider:
         Args:
             points_p3: ``(P, 3)`` points (metres).
             starts_p3: ``(P, 3)`` where each started (metres), e.g. the pattern's placement on the body.
+            band: as for :meth:`push_out`.
 
         Returns:
             ``(points_p3, moved_p)``: the new points (a copy) and which moved.
@@ -176,9 +247,9 @@ class BodyCollider:
         moved_p = np.zeros(len(points_p3), dtype=bool)
         if len(points_p3) == 0:
             return points_p3, moved_p
-        nearest = self._nearest(points_p3)
-        normal_p3 = self.normals_s3[nearest]
-        depth_p = np.einsum("pi,pi->p", points_p3 - self.points_s3[nearest], normal_p3)
+        seen, normal_k3, depth_k = self._first_look(points_p3, clearance, band)
+        normal_p3, depth_p = np.zeros_like(points_p3), np.full(len(points_p3), np.inf)
+        normal_p3[seen], depth_p[seen] = normal_k3, depth_k
         close = depth_p < clearance
         away = close & (np.einsum("pi,pi->p", starts_p3 - points_p3, normal_p3) < 0)
         near = np.nonzero(close & ~away)[0]

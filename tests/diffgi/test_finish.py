@@ -21,7 +21,7 @@ class _Floor:
 
     calls = 0
 
-    def push_out(self, verts, clearance):
+    def push_out(self, verts, clearance, band=None):
         self.calls += 1
         moved = verts[:, 1] < clearance
         out = verts.copy()

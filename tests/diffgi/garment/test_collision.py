@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from diffgi.garment.body import mannequin
-from diffgi.garment.collision import BodyCollider, inside_body
+from diffgi.garment.collision import Band, BodyCollider, inside_body
 from diffgi.garment.templates import Body
 from diffgi.mesh import UVMesh
 
@@ -93,6 +93,35 @@ def test_push_out_toward_the_start_keeps_each_point_on_its_starts_side():
         collider.push_out_toward(points, starts[:10])
     with pytest.raises(ValueError, match="steps"):
         collider.push_out_toward(points, starts, steps=0)
+
+
+def test_a_band_looks_again_only_at_points_that_may_have_come_near_and_pushes_the_same():
+    """Points around the mannequin, pushed out, moved a little (and some a lot, into the body) and pushed again:
+    with a band the second push-out looks up a fraction of them and gives the very same points."""
+    collider = BodyCollider(mannequin(Body()))
+    rng = np.random.default_rng(4)
+    points = rng.uniform([-0.35, 0.1, -0.25], [0.35, 1.7, 0.25], size=(6000, 3))
+    band = Band()
+    plain, plain_moved = collider.push_out(points, 0.003)
+    banded, banded_moved = collider.push_out(points, 0.003, band=band)
+    assert np.array_equal(plain, banded) and np.array_equal(plain_moved, banded_moved) and band.queried == 6000
+    moved = banded + rng.normal(scale=0.002, size=banded.shape)  # a relax round's worth of moving
+    dropped = rng.choice(len(moved), 200, replace=False)
+    moved[dropped] = np.array([0.0, 1.2, 0.0])  # and some moved far, into the chest
+    for toward in (False, True):
+        again = Band(at_p3=band.at_p3.copy(), reach_p=band.reach_p.copy())
+        if toward:
+            starts = moved + np.array([0.0, 0.0, 1.0])
+            want, want_moved = collider.push_out_toward(moved, starts, 0.003)
+            got, got_moved = collider.push_out_toward(moved, starts, 0.003, band=again)
+        else:
+            want, want_moved = collider.push_out(moved, 0.003)
+            got, got_moved = collider.push_out(moved, 0.003, band=again)
+        assert np.array_equal(want, got) and np.array_equal(want_moved, got_moved)
+        assert want_moved[dropped].all()  # the far-moved points were looked at and pushed out
+        assert again.queried < 0.3 * len(moved)  # the rest, far out and moved little, were not looked up
+    assert len(Band().near(moved)) == len(moved)  # a band that has seen nothing looks at everything
+    assert len(band.near(moved[:10])) == 10  # nor does it hold for points of another count
 
 
 def test_the_body_samples_are_kept_on_disk_and_read_back_without_sampling(tmp_path, monkeypatch):
