@@ -126,7 +126,7 @@ def self_test(weights: Path | None = None) -> int:
     example = example_pattern("tee")
     try:
         from app.ui.drape_engine import DrapeRequest
-        from app.ui.drape_worker import ProcessEngine
+        from app.ui.drape_process import ProcessEngine
 
         t0 = time.perf_counter()
         pattern = load_pattern(example)

@@ -27,8 +27,9 @@ with the drape on a worker thread of the GUI process. Latency reference: the
 same pipeline draping the final pattern directly. Target: no stall over 50 ms.
 
 Progressive drapes: first, with the app as it runs (drape process, native 3D view), one edit at a
-time (a shoulder point moves 0.5 mm, the next edit once the full drape is shown), the time from the
-edit to the first drape shown (the one-sample preview) and to the full-quality drape shown, p50
+time (a shoulder point moves 0.5 mm, the next edit once the full drape and its plausibility report, which the
+drape process makes after sending the drape, are shown), the time from the edit to the first drape shown (the
+preview), to the full-quality drape shown and to its report shown, p50
 over ``--progressive-edits`` edits, with the preview on and, as the reference in the same run, off
 (each edit is then draped once, in full): two windows, edited in turn, so that a change in the
 machine's load hits both alike. An edit made while nothing drapes is sent at once (the 120 ms debounce holds back
@@ -129,7 +130,7 @@ def summary(steps: dict[bool, dict] | None, app_run: dict | None, load1: float) 
 
     return {"first_drape_ms_p50": ms("first"), "first_drape_ms_p95": ms("first_p95"),
             "full_drape_ms_p50": ms("full"), "full_drape_ms_p95": ms("full_p95"),
-            "preview_own_ms_p50": ms("preview"), "full_own_ms_p50": ms("own"),
+            "report_shown_ms_p50": ms("checked"), "preview_own_ms_p50": ms("preview"), "full_own_ms_p50": ms("own"),
             "stall_ms_max": round(app_run["stalls"].stall, 1) if app_run is not None else None,
             "stall_ms_max_with_stolen": round(app_run["stalls"].stall_any, 1) if app_run is not None else None,
             "gui_cpu_ms_max": round(app_run["stalls"].gui_cpu, 1) if app_run is not None else None,
@@ -220,16 +221,17 @@ def progressive(qapp, windows: dict[bool, object], n_edits: int) -> dict[bool, d
         shown[on] = got = []
         w.preview_shown.connect(lambda r, got=got: got.append(("preview", time.perf_counter(), r.timings)))
         w.drape_done.connect(lambda r, got=got: got.append(("full", time.perf_counter(), r.timings)))
+        w.drapes.checked.connect(lambda request, report, got=got: got.append(("checked", time.perf_counter(), {})))
 
     wait = functools.partial(wait_for, qapp, timeout=300.0)
 
-    def settled(on: bool) -> bool:
+    def settled(on: bool) -> bool:  # the full drape shown and its plausibility report after it
         w, got = windows[on], shown[on]
-        return bool(got) and got[-1][0] == "full" and not w.drapes.busy and not w._drape_timer.isActive()
+        return bool(got) and got[-1][0] == "checked" and not w.drapes.busy and not w._drape_timer.isActive()
 
     for on in windows:
         wait(lambda on=on: settled(on))  # the first drape of the tee (loading the weights, planning the pattern)
-    spans = {on: {"first": [], "full": [], "preview": [], "own": [], "stages": []} for on in windows}
+    spans = {on: {"first": [], "full": [], "checked": [], "preview": [], "own": [], "stages": []} for on in windows}
     for k in range(n_edits):
         for on, w in windows.items():
             i = w.project.pattern.panel("front").vertices.index((20.0 + 0.05 * k, 62.0))
@@ -238,11 +240,14 @@ def progressive(qapp, windows: dict[bool, object], n_edits: int) -> dict[bool, d
             w.commit(edits.move_vertex(w.project, "front", i, (20.0 + 0.05 * (k + 1), 62.0)), f"edit {k}")
             wait(lambda on=on: settled(on))
             got, span = shown[on], spans[on]
+            full = [g for g in got if g[0] == "full"][-1]
             span["first"].append((got[0][1] - t0) * 1e3)
-            span["full"].append((got[-1][1] - t0) * 1e3)
+            span["full"].append((full[1] - t0) * 1e3)
+            span["checked"].append((got[-1][1] - t0) * 1e3)
             for kind, _, own in got:
-                span["preview" if kind == "preview" else "own"].append(own["total"] * 1e3)
-            span["stages"].append(got[-1][2])
+                if kind != "checked":
+                    span["preview" if kind == "preview" else "own"].append(own["total"] * 1e3)
+            span["stages"].append(full[2])
     out = {}
     for on, w in windows.items():
         stages = spans[on].pop("stages")
@@ -265,7 +270,7 @@ def report_progressive(steps: dict[bool, dict], n_edits: int) -> None:
     print(f"DiffGI Studio, tee, {n_edits} edits one at a time, drape process (p50, from the edit):")
     print(f"  preview on:  edit -> first drape shown {on['first']:.0f} ms (the preview's own time "
           f"{on['preview']:.0f} ms), -> full drape shown {on['full']:.0f} ms (its own time "
-          f"{on['own']:.0f} ms); "
+          f"{on['own']:.0f} ms), -> its plausibility report shown {on['checked']:.0f} ms; "
           f"{on['previews']} previews")
     print(f"  preview off (reference): edit -> the (full) drape shown {off['full']:.0f} ms (its own time "
           f"{off['own']:.0f} ms)")

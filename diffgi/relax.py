@@ -169,28 +169,23 @@ class EdgeRelax:
 
     def _solve(self, b: np.ndarray, x: np.ndarray) -> np.ndarray:
         """A few Jacobi-preconditioned CG iterations on ``(A^T A + a I) x = b`` from ``x``, per coordinate
-        (``(3 V,)`` float32 vectors, coordinate by coordinate)."""
+        (``(3 V,)`` float32 vectors, coordinate by coordinate; the step sizes broadcast over ``(3, V)`` views)."""
         n_v = self.vertices
-
-        def dots(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return np.einsum("cv,cv->c", u.reshape(3, n_v), v.reshape(3, n_v))
-
-        def per_coordinate(values_3: np.ndarray) -> np.ndarray:
-            return np.repeat(values_3.astype(np.float32), n_v)
-
         x = x.copy()
         r = b - self._system @ x
         z = r * self._dinv
-        p, rz = z.copy(), dots(r, z)
-        step = np.empty_like(x)
+        p = z.copy()
+        x3, r3, z3, p3 = (v.reshape(3, n_v) for v in (x, r, z, p))
+        rz = np.einsum("cv,cv->c", r3, z3)
+        step = np.empty_like(x3)
         for _ in range(self.inner):
-            q = self._system @ p
-            alpha = per_coordinate(rz / np.maximum(dots(p, q), 1e-30))
-            x += np.multiply(alpha, p, out=step)
-            r -= np.multiply(alpha, q, out=step)
+            q3 = (self._system @ p).reshape(3, n_v)
+            alpha = (rz / np.maximum(np.einsum("cv,cv->c", p3, q3), 1e-30))[:, None]
+            x3 += np.multiply(alpha, p3, out=step)
+            r3 -= np.multiply(alpha, q3, out=step)
             np.multiply(r, self._dinv, out=z)
-            rz_next = dots(r, z)
-            p *= per_coordinate(rz_next / np.maximum(rz, 1e-30))
-            p += z
+            rz_next = np.einsum("cv,cv->c", r3, z3)
+            p3 *= (rz_next / np.maximum(rz, 1e-30))[:, None]
+            p3 += z3
             rz = rz_next
         return x

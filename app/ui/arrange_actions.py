@@ -38,7 +38,8 @@ class ArrangeActions:
         p.picking_toggled.connect(self.set_point_picking)
         self.canvas.selection_changed.connect(self._placement_selection)
         self.project_applied.connect(self._after_apply)
-        self.drape_done.connect(self._check_plausibility)
+        self.drape_done.connect(self._after_drape)
+        self.drapes.checked.connect(self._show_plausibility)
 
     def _fill_points(self) -> None:
         body = arrange_edits.project_body(self.project)
@@ -131,10 +132,14 @@ class ArrangeActions:
         self.viewport.show_garment(mesh, pattern.panel_names)
         self.arrangement_shown.emit(mesh)
 
-    def _check_plausibility(self, result) -> None:
-        """Report an implausible drape in the status bar and offer physics (the drape engine checked it where the
-        drape was made: ``result.report``, ``None`` for a garment without pattern UVs, which is not measured)."""
-        report = getattr(result, "report", None)
+    def _after_drape(self, result) -> None:
+        if self._show_arrangement:  # the arrangement stays in view over the new drape
+            self._draw_arrangement()
+
+    def _show_plausibility(self, request, report) -> None:
+        """Report an implausible drape in the status bar and offer physics. The drape engine checks each full drape
+        where it was made, after it is shown (``report``; ``None`` for a garment without pattern UVs, which is
+        not measured)."""
         if report is None:
             return
         if report.plausible:
@@ -143,5 +148,3 @@ class ArrangeActions:
             self.plausibility_label.setText(f"\u26a0 implausible drape: {report.problems[0]} - try Refine with "
                                             "physics (Ctrl+P)")
         self.plausibility_checked.emit(report)
-        if self._show_arrangement:
-            self._draw_arrangement()

@@ -310,9 +310,29 @@ class DrapeEngine:
             quick["cancel"] = cancel
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:
-            _check(pipeline, result)
             self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
         return replace(request, edit_panels=None if edit is None else tuple(panels), preview=preview), result
+
+    def check(self, cancel: Callable[[], bool] | None = None):
+        """The plausibility report of the last full drape, made here where the drape was made (so that the GUI
+        thread only shows it), set on it (``result.report``) and returned. A drape is sent to the GUI before it
+        is checked: the report (150 ms for a 46k-vertex drape) follows it. ``None`` for a drape that cannot have
+        one (no drape yet, a stand-in pipeline or result, a drape without pattern UVs).
+
+        Raises:
+            CheckStopped: ``cancel`` said so, between the check's parts.
+        """
+        result, pipeline = self._last_result, self.pipeline
+        if result is None or not hasattr(result, "report") or not hasattr(pipeline, "collider"):
+            return None
+        if result.report is None:
+            from diffgi.garment.quality import plausibility
+
+            try:
+                result.report = plausibility(result.mesh, collider=pipeline.collider, cancel=cancel)
+            except ValueError:  # no pattern UVs: nothing to measure it against
+                return None
+        return result.report
 
     def _changed_panels(self, pattern: Pattern, seed: int) -> tuple[str, ...] | None:
         """The panels that differ from the last drape's (``None``: a full drape is needed)."""
@@ -327,20 +347,6 @@ class DrapeEngine:
         return tuple(p.name for p in pattern.panels if before[p.name] != p)
 
 
-def _check(pipeline, result) -> None:
-    """Set a full drape's plausibility report (``result.report``) here, where the drape was made, so that the GUI
-    thread only shows it (it takes a few hundred milliseconds for a 46k-vertex drape); results and pipelines that
-    cannot have one (stand-ins, drapes without pattern UVs) are left as they are."""
-    if not hasattr(result, "report") or not hasattr(pipeline, "collider"):
-        return
-    from diffgi.garment.quality import plausibility
-
-    try:
-        result.report = plausibility(result.mesh, collider=pipeline.collider)
-    except ValueError:  # no pattern UVs: nothing to measure it against
-        result.report = None
-
-
 def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) -> None:
     """The drape process: answer the GUI side's messages on ``conn`` until ``("stop",)`` or a closed pipe.
 
@@ -349,13 +355,18 @@ def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) 
         factory: a picklable pipeline factory (a module-level function or a :func:`functools.partial`).
         torch_threads: torch's intra-op threads in this process.
         cancel: a :class:`StopFlag` the GUI side sets to stop the drape in progress at its next stage
-            boundary (answered ``("cancelled", request)``); ``None``: drapes run to their end.
+            boundary (answered ``("cancelled", request)``), or a plausibility check between its parts (answered
+            ``("unchecked",)``); ``None``: both run to their end.
+
+    Messages: ``("load",)``, ``("drape", request)`` (answered ``("done", request, result)``), ``("check",)``
+    (the last full drape's report: ``("checked", report)``) and ``("stop",)``.
     """
     import faulthandler
     import signal
 
     import torch
 
+    from diffgi.garment.quality import CheckStopped
     from diffgi.pipeline import DrapeCancelled
 
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints where the drape process is (for a drape that hangs)
@@ -371,6 +382,14 @@ def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) 
         kind = msg[0]
         if kind == "stop":
             return
+        if kind == "check":  # the last full drape's report (answered "unchecked" when a stop stopped it)
+            try:
+                send(conn, ("checked", engine.check(None if cancel is None else cancel.is_set)))
+            except CheckStopped:
+                send(conn, ("unchecked",))
+            except Exception as exc:  # noqa: BLE001 (reported; the drape stands, unchecked)
+                send(conn, ("check_failed", message(exc)))
+            continue
         if kind == "load" or kind == "drape":
             try:
                 pipeline, made = engine.load()

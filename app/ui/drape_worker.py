@@ -26,9 +26,14 @@ while it runs (it stops it), the full-quality drape of the same request follows 
 :attr:`~DrapeService.finished`. A preview is never the
 last result that local edits are held to. A pipeline of one sample is draped once, without a preview.
 
+Each full drape is checked for plausibility where it was made, after it is emitted: the designer sees the drape
+first and its report (:attr:`~DrapeService.checked`) a moment later. A newer request stops the check between its
+parts, so it waits for the check by a few tens of milliseconds at most.
+
 Results reach the GUI thread by queued signals only: the worker emits private
 signals that are connected, queued, to the public ones, so :attr:`~DrapeService.started`,
-:attr:`~DrapeService.previewed`, :attr:`~DrapeService.finished`, :attr:`~DrapeService.failed` and
+:attr:`~DrapeService.previewed`, :attr:`~DrapeService.finished`, :attr:`~DrapeService.checked`,
+:attr:`~DrapeService.failed` and
 :attr:`~DrapeService.pipeline_ready` are always emitted on the service's (GUI)
 thread and any slot, plain function or lambda connected to them runs there.
 
@@ -41,157 +46,20 @@ counts the previews emitted besides (each belongs to a request counted once abov
 
 from __future__ import annotations
 
-import multiprocessing
-import pickle
 import threading
 from collections.abc import Callable
 from dataclasses import replace
 
 from PySide6.QtCore import QCoreApplication, QObject, Qt, QThread, Signal
 
-from app.ui.drape_engine import (
-    DrapeEngine,
-    DrapeRequest,
-    StopFlag,
-    default_factory,
-    describe,
-    message,
-    nothing_left,
-    receive,
-    send,
-    serve,
-    worker_threads,
-)
+from app.ui.drape_engine import DrapeRequest, default_factory, describe, message, nothing_left
+from app.ui.drape_process import ProcessEngine, Superseded, ThreadEngine
 from diffgi.garment.pattern import Pattern
 
 __all__ = ["DrapeRequest", "DrapeService", "describe", "nothing_left"]
 
-POLL_S = 0.25  # how often the worker checks that the drape process is alive while it waits
 WORKER_TORCH_THREADS = 1  # torch threads when the drape runs on the worker thread (isolate=False)
 _LINGERING: list[QThread] = []  # threads that outlived shutdown's timeout: kept referenced until they end
-
-
-class Superseded(Exception):
-    """The drape in progress was cancelled because a newer request replaced it."""
-
-
-class _ThreadEngine:
-    """Drapes on the calling (worker) thread."""
-
-    pid = None
-
-    def __init__(self, factory: Callable[[], object]) -> None:
-        self.engine = DrapeEngine(factory)
-        self.stop = threading.Event()  # set: the drape in progress stops at its next stage boundary
-
-    def load(self, on_loaded: Callable[[str], None]) -> None:
-        pipeline, made = self.engine.load()
-        if made:
-            on_loaded(describe(pipeline))
-
-    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
-        from diffgi.pipeline import DrapeCancelled
-
-        self.load(on_loaded)
-        try:
-            return self.engine.drape(request, self.stop.is_set)
-        except DrapeCancelled as exc:
-            raise Superseded(str(exc)) from exc
-
-    def close(self) -> None:
-        pass
-
-
-class ProcessEngine:
-    """Drapes in a child process (:func:`app.ui.drape_engine.serve`), started on first use and after a crash."""
-
-    def __init__(self, factory: Callable[[], object]) -> None:
-        try:
-            pickle.dumps(factory)
-        except Exception as exc:
-            raise ValueError(f"an isolated drape service needs a picklable pipeline factory (a module-level "
-                             f"function or functools.partial), not {factory!r}; or pass isolate=False") from exc
-        self._factory = factory
-        self._proc = None
-        self._conn = None
-        self._lock = threading.Lock()  # guards _proc and _conn: pid is read from the GUI thread
-        # set: the drape in progress stops at its next stage boundary (shared with the drape process)
-        self.stop = StopFlag()
-
-    @property
-    def pid(self) -> int | None:
-        with self._lock:
-            return self._proc.pid if self._proc is not None and self._proc.is_alive() else None
-
-    def _ensure(self) -> None:
-        with self._lock:
-            if self._proc is not None and self._proc.is_alive():
-                return
-            if self._conn is not None:  # a process that ended while idle
-                self._conn.close()
-            ctx = multiprocessing.get_context("spawn")
-            mine, theirs = ctx.Pipe()
-            proc = ctx.Process(target=serve, args=(theirs, self._factory, worker_threads(), self.stop),
-                               name="diffgi-drape", daemon=True)
-            proc.start()
-            theirs.close()
-            self._proc, self._conn = proc, mine
-
-    def _exchange(self, msg: tuple, on_loaded: Callable[[str], None]) -> tuple:
-        """Send ``msg``; relay ``loaded``; return the answer that ends it."""
-        self._ensure()
-        conn, proc = self._conn, self._proc
-        try:
-            send(conn, msg)
-            while True:
-                while not conn.poll(POLL_S):  # a process that hangs up without closing its pipe still ends this
-                    if not proc.is_alive():
-                        raise EOFError("the drape process ended")
-                reply = receive(conn)
-                if reply[0] != "loaded":
-                    return reply
-                if reply[2]:
-                    on_loaded(reply[1])
-                if msg[0] == "load":
-                    return reply
-        except (EOFError, OSError) as exc:
-            proc.join(2.0)
-            code = proc.exitcode
-            with self._lock:
-                if self._proc is proc:
-                    self._proc = self._conn = None
-            conn.close()
-            raise RuntimeError(f"the drape process stopped (exit code {code}); the next drape starts a new "
-                               f"one") from exc
-
-    def load(self, on_loaded: Callable[[str], None]) -> None:
-        reply = self._exchange(("load",), on_loaded)
-        if reply[0] == "load_failed":
-            raise RuntimeError(reply[1])
-
-    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
-        reply = self._exchange(("drape", request), on_loaded)
-        if reply[0] == "failed":
-            raise RuntimeError(reply[2])  # already a message
-        if reply[0] == "cancelled":
-            raise Superseded("the drape was cancelled for a newer request")
-        return reply[1], reply[2]
-
-    def close(self) -> None:
-        """Ask the process to stop and wait for it (terminated after 2 s)."""
-        with self._lock:
-            proc, conn, self._proc, self._conn = self._proc, self._conn, None, None
-        if proc is None:
-            return
-        try:
-            send(conn, ("stop",))
-        except (OSError, ValueError):
-            pass
-        proc.join(2.0)
-        if proc.is_alive():
-            proc.terminate()
-            proc.join(2.0)
-        conn.close()
 
 
 class _DrapeThread(QThread):
@@ -214,8 +82,11 @@ class DrapeService(QObject):
         previewed(request, result): a quick preview of the request's drape (``request.preview`` is
             ``True``); its full drape follows by ``finished`` unless a newer request supersedes it.
         finished(request, result): a :class:`~diffgi.pipeline.GarmentResult`, the full-quality drape.
+        checked(request, report): the full drape's :class:`~diffgi.garment.quality.Plausibility` report, made
+            where the drape was, after ``finished`` (``None``: a drape that cannot have one); a newer request
+            that arrives first stops the check, and its own drape's report follows instead.
         failed(request, message): the drape could not be made; the message says why (``request`` is
-            ``None`` when loading the pipeline for :meth:`warm_up` failed).
+            ``None`` when loading the pipeline for :meth:`warm_up`, or checking a drape, failed).
         pipeline_ready(description): the weights are loaded (once).
 
     Args:
@@ -239,12 +110,14 @@ class DrapeService(QObject):
     started = Signal(object)
     previewed = Signal(object, object)
     finished = Signal(object, object)
+    checked = Signal(object, object)
     failed = Signal(object, str)
     pipeline_ready = Signal(str)
 
     _began = Signal(object)
     _previewed = Signal(object, object)
     _done = Signal(object, object)
+    _checked = Signal(object, object)
     _error = Signal(object, str)
     _loaded = Signal(str)
 
@@ -252,13 +125,14 @@ class DrapeService(QObject):
                  isolate: bool = False, preview: bool = True) -> None:
         super().__init__(parent)
         factory = pipeline_factory or default_factory
-        self._engine = ProcessEngine(factory) if isolate else _ThreadEngine(factory)
+        self._engine = ProcessEngine(factory) if isolate else ThreadEngine(factory)
         self.isolated = bool(isolate)
         self.preview = bool(preview)
         queued = Qt.ConnectionType.QueuedConnection
         self._began.connect(self.started, queued)
         self._previewed.connect(self.previewed, queued)
         self._done.connect(self.finished, queued)
+        self._checked.connect(self.checked, queued)
         self._error.connect(self.failed, queued)
         self._loaded.connect(self.pipeline_ready, queued)
         self._cond = threading.Condition()
@@ -266,6 +140,7 @@ class DrapeService(QObject):
         self._pending: DrapeRequest | None = None
         self._running: DrapeRequest | None = None
         self._finishing = False  # the running drape is the full drape of a previewed request (cancellable)
+        self._checking = False  # the last full drape's plausibility check is running (cancellable)
         self._warm = False
         self._stopping = False
         self._next_id = 1
@@ -302,8 +177,8 @@ class DrapeService(QObject):
             if self._pending is not None:
                 self._superseded += 1
             self._pending = request
-            if self._finishing:  # the full drape of a request already previewed: the newer one's preview first
-                self._engine.stop.set()
+            if self._finishing or self._checking:  # a previewed request's full drape, or a drape's check: the
+                self._engine.stop.set()  # newer request's preview first
             self._cond.notify()
         self._ensure_thread()
         return request.id
@@ -328,6 +203,8 @@ class DrapeService(QObject):
             if self._pending is not None:
                 self._superseded += 1
                 self._pending = None
+            if self._checking:  # a drape's check is not worth waiting for
+                self._engine.stop.set()
             self._cond.notify_all()
         thread = self._thread
         if thread is None:
@@ -421,6 +298,7 @@ class DrapeService(QObject):
                 request, self._pending = self._pending, None
                 self._running = request
                 self._warm = False
+                self._engine.stop.clear()  # a stop meant for what ran before
             if request is None:  # warm_up
                 try:
                     self._engine.load(self._loaded.emit)
@@ -450,6 +328,32 @@ class DrapeService(QObject):
                     self._completed += 1
                     self._running = None
                 self._done.emit(*made)
+                self._check(*made)
+
+    def _check(self, request: DrapeRequest, result) -> None:
+        """Check the full drape just emitted and emit its report by ``checked`` (``result.report`` set too), unless
+        a newer request is waiting or arrives meanwhile (its own drape's report follows it instead)."""
+        if getattr(result, "report", None) is not None:  # nothing changed: the last drape, checked already
+            self._checked.emit(request, result.report)
+            return
+        with self._cond:
+            if self._pending is not None or self._stopping:
+                return
+            self._engine.stop.clear()
+            self._checking = True
+        try:
+            report = self._engine.check(self._loaded.emit)
+        except Superseded:
+            return
+        except Exception as exc:  # noqa: BLE001 (the drape stands, unchecked; the failure is reported)
+            self._error.emit(None, f"cannot check the drape: {message(exc)}")
+            return
+        finally:
+            with self._cond:
+                self._checking = False
+        if hasattr(result, "report"):
+            result.report = report
+        self._checked.emit(request, report)
 
     def _drape(self, request: DrapeRequest) -> tuple[DrapeRequest, object] | None:
         """``(request as it ran, result)``; ``None`` after a failure (counted and reported: it ends the request)."""

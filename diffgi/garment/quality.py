@@ -21,6 +21,7 @@ data generator rejects samples with it, the CLI and the app show it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,10 @@ LAYER_MM = 6.0
 EDGE_BAND_CM = 3.0
 LIMITS = {"area_low": 0.9, "area_high": 1.1, "stretch_p95": 1.15, "sharp_folds": 0.03, "inside_body": 0.01,
           "layered": 0.10}
+
+
+class CheckStopped(Exception):
+    """A plausibility check stopped between its parts because its ``cancel`` said so."""
 
 
 @dataclass(frozen=True)
@@ -138,7 +143,7 @@ def _layered_share(mesh: UVMesh) -> float:
 
 
 def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarray | None = None,
-                 uv_per_cm: float = 1.0, collider=None) -> Plausibility:
+                 uv_per_cm: float = 1.0, collider=None, cancel: Callable[[], bool] | None = None) -> Plausibility:
     """The plausibility report of a drape.
 
     Args:
@@ -149,10 +154,18 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
         uv_per_cm: UV units per centimetre.
         collider: a :class:`~diffgi.garment.collision.BodyCollider` of the body, instead of ``body`` (built once,
             it makes the report of a live drape cost milliseconds).
+        cancel: asked between the parts of the check (each a few tens of milliseconds for a 46k-vertex drape);
+            ``True`` stops it (the app's drape process stops a check when a newer edit waits).
 
     Raises:
         ValueError: a mesh without UVs or faces.
+        CheckStopped: ``cancel`` said so.
     """
+
+    def go_on() -> None:
+        if cancel is not None and cancel():
+            raise CheckStopped("the plausibility check was stopped")
+
     if not mesh.has_uvs or len(mesh.faces_f3) == 0:
         raise ValueError("the drape has no pattern UVs (or no faces); its plausibility is measured against the "
                          "pattern")
@@ -169,8 +182,11 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
     keep = l2 > 1e-6
     s = l3[keep] / l2[keep]
     stretch = {f"p{q}": float(np.percentile(s, q)) for q in (50, 95, 99)}
+    go_on()
     folds = _fold_share(mesh.verts_v3, mesh.faces_f3)
+    go_on()
     layered = _layered_share(mesh)
+    go_on()
     inside = float("nan")
     if collider is None and body is not None:
         from diffgi.garment.collision import BodyCollider
@@ -178,6 +194,7 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
         collider = BodyCollider(body, samples=200_000, seed=1)
     if collider is not None:
         inside = float(collider.inside(mesh.verts_v3).mean())
+        go_on()
     gap = {}
     if seam_gap_m is not None and len(seam_gap_m):
         gap = {"mean": float(np.mean(seam_gap_m) * 1000), "max": float(np.max(seam_gap_m) * 1000)}

@@ -22,6 +22,7 @@ from app.ui.drape_engine import (
     worker_threads,
 )
 from diffgi.garment import templates
+from diffgi.garment.quality import CheckStopped
 from diffgi.pipeline import Edit, _with
 
 
@@ -67,7 +68,11 @@ def test_a_preview_is_held_to_the_last_full_drape_and_never_replaces_it(three, t
     assert ran.preview and ran.edit_panels is None and engine.last_result is None  # the first drape's preview
     ran, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
     assert not ran.preview and ran.edit_panels is None and engine.last_result is first
-    assert first.report is not None and first.report.area_ratio  # checked where it was made, not on the GUI thread
+    assert first.report is None  # sent unchecked; the check follows, where the drape was made
+    with pytest.raises(CheckStopped):
+        engine.check(lambda: True)
+    report = engine.check()
+    assert first.report is report and report.area_ratio and engine.check() is report  # made once
     # the sleeve edit: its preview re-drapes the sleeves alone, one sample, held to the full drape, and is not kept
     ran, quick = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
     assert ran.preview and ran.edit_panels == sleeves and engine.last_result is first and quick.report is None

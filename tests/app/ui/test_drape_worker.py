@@ -17,6 +17,7 @@ import torch  # noqa: E402
 from helpers import pid_pipeline, tiny_drape_pipeline  # noqa: E402
 from PySide6.QtCore import QThread  # noqa: E402
 
+from app.ui.drape_process import Superseded  # noqa: E402
 from app.ui.drape_worker import DrapeRequest, DrapeService  # noqa: E402
 from diffgi.garment import templates  # noqa: E402
 from diffgi.garment.pattern import Edge, Panel, Pattern  # noqa: E402
@@ -286,7 +287,11 @@ def test_an_isolated_drape_runs_in_its_own_process_and_matches_the_same_weights_
     assert service.worker_pid is None  # nothing starts before the first request
     with qtbot.waitSignal(service.finished, timeout=60_000) as blocker:
         service.submit(skirt_pattern, seed=3, collide=False)
+        with qtbot.waitSignal(service.checked, timeout=60_000) as checked:  # the drape first, its report after
+            pass
     request, result = blocker.args
+    assert checked.args[0] == request and result.report is checked.args[1]  # checked in the drape process
+    assert set(result.report.area_ratio) == set(skirt_pattern.panel_names)
     pid = service.worker_pid
     assert pid is not None and pid != os.getpid() and service._pipeline is None  # no pipeline in this process
     if hasattr(os, "SCHED_IDLE"):  # below every ordinary process: the GUI and the X server preempt it at once
@@ -296,10 +301,77 @@ def test_an_isolated_drape_runs_in_its_own_process_and_matches_the_same_weights_
     here = DrapePipeline.from_pretrained(tiny_folder)(skirt_pattern, seed=3, collide=False)
     assert result.mesh.group_names == here.mesh.group_names
     np.testing.assert_allclose(result.mesh.verts_v3, here.mesh.verts_v3, atol=1e-4)
-    # the drape process keeps the last result: an unchanged local request costs no drape
-    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as blocker:
+    # the drape process keeps the last result: an unchanged local request costs no drape, nor another check
+    events = []
+    service.finished.connect(lambda r, res: events.append(("finished", r, res)))
+    with qtbot.waitSignal(service.checked, timeout=TIMEOUT) as checked:
         service.submit(skirt_pattern, seed=3, collide=False, local=True)
-    assert blocker.args[0].edit_panels == () and service.worker_pid == pid
+    [(_, ran, again)] = events
+    assert ran.edit_panels == () and service.worker_pid == pid
+    assert again.report == checked.args[1] == result.report
+
+
+def test_the_drape_process_checks_its_last_drape_when_asked_and_stops_when_told(tiny_folder, skirt_pattern):
+    from app.ui.drape_process import ProcessEngine
+    from diffgi.pipeline import DrapePipeline
+
+    engine = ProcessEngine(functools.partial(DrapePipeline.from_pretrained, tiny_folder))
+    try:
+        assert engine.check(lambda description: None) is None  # no drape yet: nothing to check
+        _, result = engine.drape(DrapeRequest(1, skirt_pattern, 3, collide=False), lambda description: None)
+        assert result.report is None  # sent before it was checked
+        engine.stop.set()  # a newer request waits: the check stops between its parts
+        with pytest.raises(Superseded):
+            engine.check(lambda description: None)
+        engine.stop.clear()
+        report = engine.check(lambda description: None)
+        assert set(report.area_ratio) == set(skirt_pattern.panel_names)
+        here = DrapePipeline.from_pretrained(tiny_folder)
+        from diffgi.garment.quality import plausibility
+
+        assert report == plausibility(result.mesh, collider=here.collider)  # the same report as made here
+    finally:
+        engine.close()
+
+
+class _GatedCollider:
+    """A collider stand-in whose inside test (the check's last part) waits for ``gate``."""
+
+    def __init__(self, inner, gate: threading.Event) -> None:
+        self.inner, self.gate, self.entered = inner, gate, threading.Event()
+
+    def inside(self, points):
+        self.entered.set()
+        self.gate.wait(30)
+        return self.inner.inside(points)
+
+
+def test_a_newer_request_stops_the_check_of_the_last_drape(qtbot, make_service, tiny_pipe, skirt_pattern):
+    """The drape is shown before it is checked; an edit made while it is checked stops the check (no report for
+    that drape) and its own drape and report follow."""
+    gate = threading.Event()
+    collider = _GatedCollider(tiny_pipe.collider, gate)
+
+    class Gated(Recorder):
+        collider = property(lambda self: collider)
+
+    service = make_service(lambda: Gated(tiny_pipe))
+    reports, finished = [], []
+    service.checked.connect(lambda request, report: reports.append((request.id, report)))
+    service.finished.connect(lambda request, result: finished.append((request, result)))
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT) as first:
+        service.submit(skirt_pattern, seed=3, collide=False)
+    assert collider.entered.wait(20) and service._checking  # its check waits at the inside test
+    assert first.args[1].report is None and reports == []
+    shorter = replace(skirt_pattern, name="shorter")
+    with qtbot.waitSignal(service.checked, timeout=TIMEOUT) as second:
+        service.submit(shorter, seed=3, collide=False)
+        assert service._engine.stop.is_set()  # the submit asked the check to stop
+        gate.set()
+    (ran, result), (checked_request, report) = finished[-1], second.args
+    assert len(finished) == 2 and ran.id == checked_request.id == 2 and result.report is report is not None
+    assert [rid for rid, _ in reports] == [2] and first.args[1].report is None  # the first drape was not checked
+    assert service.completed == 2 and service.failed_count == 0
 
 
 def test_an_isolated_service_coalesces_a_burst_and_survives_a_crashed_process(qtbot, make_service, skirt_pattern):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from diffgi.garment.quality import plausibility
+from diffgi.garment.quality import CheckStopped, plausibility
 from diffgi.mesh import UVMesh
 
 
@@ -101,3 +101,18 @@ def test_a_mesh_without_uvs_is_refused():
     v, f, _ = _sheet()
     with pytest.raises(ValueError, match="no pattern UVs"):
         plausibility(UVMesh(v, f))
+
+
+def test_a_check_stops_between_its_parts_when_told():
+    ball = trimesh.creation.icosphere(4, radius=0.15)
+    body = UVMesh(ball.vertices, ball.faces)
+    v, f, uv = _sheet()
+    garment = _garment((v - [0.2, 0.2, 0.0], f, uv))
+    asked = []
+    whole = plausibility(garment, body, cancel=lambda: asked.append(1) and False)
+    parts = len(asked)
+    assert parts >= 4 and whole == plausibility(garment, body)  # asked between every part; the same report
+    for stop_at in range(parts):
+        calls = iter(range(parts))
+        with pytest.raises(CheckStopped):
+            plausibility(garment, body, cancel=lambda stop_at=stop_at, calls=calls: next(calls) == stop_at)
