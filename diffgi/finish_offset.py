@@ -60,3 +60,22 @@ def carried(offset_3rr: np.ndarray, resolution: int) -> np.ndarray:
     if f * have != resolution:
         raise ValueError(f"a {have}^2 offset map does not repeat into {resolution}^2 pixels")
     return np.repeat(np.repeat(offset_3rr, f, axis=1), f, axis=2)
+
+
+def upsampled(offset_3rr: np.ndarray, resolution: int) -> np.ndarray:
+    """``(3, resolution, resolution)`` float32: a coarser offset map interpolated bilinearly between its pixel
+    centres (held beyond the outer ones), for a finish made on a coarser mesh and carried onto the full one.
+
+    Raises:
+        ValueError: a map that is not coarser by a whole factor.
+    """
+    from scipy import ndimage
+
+    have = offset_3rr.shape[-1]
+    f = resolution // have
+    if f < 1 or f * have != resolution:
+        raise ValueError(f"a {have}^2 offset map does not upsample to {resolution}^2 pixels")
+    if f == 1:
+        return np.asarray(offset_3rr, dtype=np.float32)
+    return ndimage.zoom(np.asarray(offset_3rr, dtype=np.float32), (1, f, f), order=1, mode="nearest",
+                        grid_mode=True).astype(np.float32)

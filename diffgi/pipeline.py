@@ -222,6 +222,9 @@ class DrapePipeline(_Pipeline):
         if preview_decode:
             r_mesh = self._preview_resolution(mesh_resolution, exact_boundary)
         early = self.plan_ahead
+        # a full-resolution drape with a relax may finish on a coarser mesh first (config.finish_coarsen)
+        coarse_first = (c.finish_coarsen > 1 and relax > 0 and exact_boundary and not preview_decode
+                        and r_mesh == c.resolution and r_mesh // c.finish_coarsen >= 32)
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
         mask = None
@@ -235,11 +238,15 @@ class DrapePipeline(_Pipeline):
                                  f"pattern's panels {pattern.panel_names}")
             cond, tsdf, chart, layout = self.condition(pattern, given)
             ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary and early else None
+            if coarse_first and early:
+                self._prepare(pattern, layout, tsdf, chart, weld, r_mesh // c.finish_coarsen)
             t = _timed(timings, "condition", t0)
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
             ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary and early else None
+            if coarse_first and early:
+                self._prepare(pattern, layout, tsdf, chart, weld, r_mesh // c.finish_coarsen)
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
@@ -295,14 +302,39 @@ class DrapePipeline(_Pipeline):
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
         _go_on(cancel, "mesh")
-        verts, moved_any = finish(mesh.verts_v3, smooth, relax, c.relax_rounds, self.collider if collide else None,
-                                  self.clearance, timings, starts,
-                                  None if cancel is None else lambda: _go_on(cancel, "finish round"))
-        offset = finish_offset(plan.blend, mesh.verts_v3, verts, prep.resolution) if keep_for_edits else None
+        between = None if cancel is None else lambda: _go_on(cancel, "finish round")
+        collider = self.collider if collide else None
+        decoded_v3 = mesh.verts_v3
+        if coarse_first:  # the finish on the coarser mesh, carried onto this one, then a few fine rounds
+            cprep = self._plans.result(*self._prepare(pattern, layout, tsdf, chart, weld,
+                                                      prep.resolution // c.finish_coarsen))
+            flat = flat + self._coarse_finish(cprep, gi.position, prep.resolution, smooth, relax, collider,
+                                              timings, between)
+            mesh = replace(mesh, verts_v3=np.asarray(plan.blend @ flat))
+            smooth, relax, rounds = c.fine_smooth, c.fine_relax, c.fine_rounds
+        else:
+            rounds = c.relax_rounds
+        verts, moved_any = finish(mesh.verts_v3, smooth, relax, rounds, collider, self.clearance, timings, starts,
+                                  between)
+        offset = finish_offset(plan.blend, decoded_v3, verts, prep.resolution) if keep_for_edits else None
         mesh = replace(mesh, verts_v3=verts)
         pushed = int(moved_any.sum())
         timings["total"] = time.perf_counter() - t0
         return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed, offset)
+
+    def _coarse_finish(self, cprep: Prepared, position_3rr: np.ndarray, resolution: int, smooth: int, relax: int,
+                       collider, timings: dict[str, float], between) -> np.ndarray:
+        """``(r r, 3)`` metres: what the finish moves each pixel of a ``resolution``-pixel position map by when it
+        runs on the coarser mesh of ``cprep`` (its smoothing, ``relax`` steps in ``config.relax_rounds`` rounds and
+        push-outs), interpolated bilinearly between the coarse pixels (:func:`~diffgi.finish_offset.upsampled`)."""
+        from diffgi.finish_offset import upsampled
+
+        r_c = cprep.resolution
+        before = np.asarray(cprep.plan.blend @ downsample(position_3rr, r_c).reshape(3, -1).T.astype(np.float64))
+        after, _ = cprep.finish(before, smooth, relax, self.config.relax_rounds, collider, self.clearance, timings,
+                                cprep.starts_v3 if collider is not None else None, between)
+        moved = finish_offset(cprep.plan.blend, before, after, r_c)
+        return upsampled(moved, resolution).reshape(3, -1).T.astype(np.float64)
 
     clearance: float = 0.003  # metres between the body and a pushed-out vertex
     # make the pattern's half of a drape on the background thread while the networks run (False: after the decode,
@@ -334,9 +366,10 @@ class DrapePipeline(_Pipeline):
 
     @property
     def _plans(self) -> PlanAhead[Prepared]:
-        """The pattern halves of drapes (:mod:`diffgi.plan_ahead`), made ahead and kept for the last 4 patterns."""
+        """The pattern halves of drapes (:mod:`diffgi.plan_ahead`), made ahead and kept for the last 8 (a pattern
+        may have two: at the full resolution and at a preview's or a coarse finish's)."""
         if "_plan_ahead" not in self.__dict__:
-            self.__dict__["_plan_ahead"] = PlanAhead(size=4)
+            self.__dict__["_plan_ahead"] = PlanAhead(size=8)
         return self.__dict__["_plan_ahead"]
 
     def _prepare(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool,

@@ -53,6 +53,13 @@ class PipelineConfig:
     relax_inner: int = 10  # drape: conjugate-gradient iterations per relax step
     relax_rounds: int = 1  # drape: the relax steps split into this many rounds, each followed by the push-out
     smooth: int = 0  # drape: Taubin smoothing iterations before the relax (diffgi.smooth; 0: none)
+    # drape: run the finish (smoothing, relax, push-outs) first on the mesh planned at resolution / finish_coarsen,
+    # add its displacement (bilinearly upsampled) to the full mesh, then finish that with fine_relax steps in
+    # fine_rounds rounds after fine_smooth Taubin iterations (1: the whole finish on the full mesh)
+    finish_coarsen: int = 1
+    fine_relax: int = 0
+    fine_rounds: int = 1
+    fine_smooth: int = 0
     push_out: str = "nearest"  # drape: out of the body to the nearest surface, or back toward the placement ("start")
 
     def __post_init__(self) -> None:
@@ -69,6 +76,11 @@ class PipelineConfig:
         if self.relax_inner < 1 or self.relax_rounds < 1 or self.smooth < 0:
             raise ValueError(f"relax_inner and relax_rounds must be >= 1 and smooth >= 0, got {self.relax_inner}, "
                              f"{self.relax_rounds} and {self.smooth}")
+        if self.finish_coarsen < 1 or self.finish_coarsen & (self.finish_coarsen - 1) or self.fine_relax < 0 \
+                or self.fine_rounds < 1 or self.fine_smooth < 0:
+            raise ValueError(f"finish_coarsen must be a power of two, fine_relax and fine_smooth >= 0 and fine_rounds "
+                             f">= 1, got {self.finish_coarsen}, {self.fine_relax}, {self.fine_smooth} and "
+                             f"{self.fine_rounds}")
         if self.push_out not in PUSH_OUT:
             raise ValueError(f"push_out {self.push_out!r}: choose {', '.join(PUSH_OUT)}")
         if self.condition not in CONDITIONS:
@@ -131,7 +143,9 @@ def read_config(folder: str | os.PathLike[str], kind: str) -> PipelineConfig:
 
 
 _INT_RANGE = {"steps": (1, 1000), "resolution": (16, 4096), "base_resolution": (16, 16384), "ensemble": (1, 256),
-              "relax": (0, 10_000), "relax_inner": (1, 1000), "relax_rounds": (1, 100), "smooth": (0, 1000)}
+              "relax": (0, 10_000), "relax_inner": (1, 1000), "relax_rounds": (1, 100), "smooth": (0, 1000),
+              "finish_coarsen": (1, 16), "fine_relax": (0, 10_000), "fine_rounds": (1, 100),
+              "fine_smooth": (0, 1000)}
 _FLOAT_RANGE = {"guidance": (0.0, 1000.0), "truncation": (1e-3, 1e4), "frame_scale": (1e-6, 1e6),
                 "relax_anchor": (1e-12, 1e6)}
 _VECTORS = {"latent_shift": 4, "latent_scale": 4, "frame_center": 3}

@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from helpers import tiny_drape_pipeline
 from scipy.spatial import cKDTree
 
-from diffgi.finish_offset import carried, finish_offset
+from diffgi.finish_offset import carried, finish_offset, upsampled
 from diffgi.garment import templates
 from diffgi.pipeline import Edit, _with
 
@@ -37,6 +37,23 @@ def test_an_offset_map_is_averaged_to_a_coarser_mesh_and_repeated_to_a_finer_one
     assert carried(off, 4) is off and np.array_equal(carried(half, 4)[:, 1, 1], half[:, 0, 0])
     with pytest.raises(ValueError, match="does not divide"):
         carried(off, 3)
+
+
+def test_an_offset_map_is_interpolated_bilinearly_onto_a_finer_one():
+    """Between the coarse pixel centres a plane stays a plane; beyond the outer ones the edge value holds."""
+    rows, cols = np.meshgrid(np.arange(8.0), np.arange(8.0), indexing="ij")
+    plane = np.stack([rows, cols, 2 * rows - cols]).astype(np.float32)  # (3, 8, 8), value at coarse pixel centres
+    fine = upsampled(plane, 16)
+    assert fine.shape == (3, 16, 16) and fine.dtype == np.float32
+    fr, fc = np.meshgrid((np.arange(16) + 0.5) / 2 - 0.5, (np.arange(16) + 0.5) / 2 - 0.5, indexing="ij")
+    inner = (slice(1, 15), slice(1, 15))  # fine pixels between coarse centres
+    np.testing.assert_allclose(fine[0][inner], fr[inner], atol=1e-5)
+    np.testing.assert_allclose(fine[1][inner], fc[inner], atol=1e-5)
+    np.testing.assert_allclose(fine[2][inner], 2 * fr[inner] - fc[inner], atol=1e-5)
+    np.testing.assert_allclose(fine[0, 0], 0.0, atol=1e-6)  # held at the edge
+    np.testing.assert_array_equal(upsampled(plane, 8), plane)
+    with pytest.raises(ValueError, match="does not upsample"):
+        upsampled(plane, 12)
 
 
 def _held_vertices(mesh, groups: list[int]) -> np.ndarray:

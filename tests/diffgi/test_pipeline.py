@@ -271,6 +271,51 @@ def test_push_out_toward_the_placement(drape_pipe, tee):
         PipelineConfig.from_json(json.dumps({**dataclasses.asdict(set_up), "push_out": 3}))
 
 
+def test_a_coarse_finish_is_carried_onto_the_full_mesh_and_finished_there(drape_pipe, tee):
+    """``finish_coarsen = 2``: the finish runs on the half-resolution mesh (as a drape meshed there does), its
+    displacement is interpolated onto the full mesh, and ``fine_relax`` steps finish that; previews are left as
+    they were."""
+    from diffgi.finish_offset import finish_offset, upsampled
+    from diffgi.mesh_plan import mesh_plan
+    from diffgi.relax import rest_edges, stretch
+
+    _, _, pattern = tee
+    r = drape_pipe.config.resolution
+    base = dataclasses.replace(drape_pipe.config, relax=4, relax_rounds=2, relax_inner=4, smooth=2)
+
+    def pipe(**kw):
+        p = DrapePipeline(drape_pipe.vae, drape_pipe.generator, dataclasses.replace(base, **kw))
+        p.body = drape_pipe.body
+        return p
+
+    carried_only = pipe(finish_coarsen=2, fine_relax=0, fine_smooth=0)(pattern, seed=2, collide=False,
+                                                                       keep_for_edits=True)
+    coarse = pipe()(pattern, seed=2, collide=False, mesh_resolution=r // 2, keep_for_edits=True)
+    np.testing.assert_array_equal(coarse.gi.position, carried_only.gi.position)  # the same latent and decode
+    plan = mesh_plan(pattern, carried_only.layout, carried_only.gi, True)
+    flat = carried_only.gi.position.reshape(3, -1).T.astype(np.float64)
+    want = plan.blend @ (flat + upsampled(coarse.finish_offset, r).reshape(3, -1).T)
+    np.testing.assert_allclose(carried_only.mesh.verts_v3, want, atol=1e-6)
+    # what the finish moved each pixel by is measured from the decoded mesh, not from the carried one
+    moved = finish_offset(plan.blend, plan.blend @ flat, carried_only.mesh.verts_v3, r)
+    np.testing.assert_allclose(carried_only.finish_offset, moved, atol=1e-6)
+    fine = pipe(finish_coarsen=2, fine_relax=3, fine_smooth=2)(pattern, seed=2, collide=False)
+    edges, rest = rest_edges(fine.mesh)
+
+    def strain(v):
+        return np.median(np.abs(stretch(v, edges, rest) - 1))
+
+    assert strain(fine.mesh.verts_v3) < strain(carried_only.mesh.verts_v3)  # the fine steps mend what was carried
+    full = pipe()(pattern, seed=2, collide=False)
+    assert not np.allclose(full.mesh.verts_v3, fine.mesh.verts_v3)  # it is another finish
+    quick = pipe(finish_coarsen=2, fine_relax=3)(pattern, seed=2, collide=False, relax=0)
+    np.testing.assert_array_equal(quick.mesh.verts_v3, pipe()(pattern, seed=2, collide=False, relax=0).mesh.verts_v3)
+    for bad in ({"finish_coarsen": 3}, {"finish_coarsen": 0}, {"fine_relax": -1}, {"fine_rounds": 0},
+                {"fine_smooth": -2}):
+        with pytest.raises(ValueError, match="finish_coarsen must be a power of two"):
+            dataclasses.replace(base, **bad)
+
+
 def test_image_pipeline(tmp_path):
     pytest.importorskip("transformers")
     from diffgi.models.conditioning import DinoEncoder
