@@ -71,7 +71,8 @@ class Finish:
     def __call__(self, verts_v3: np.ndarray, smooth: int, relax: int, rounds: int, collider=None,
                  clearance: float = 0.0, timings: dict[str, float] | None = None,
                  starts_v3: np.ndarray | None = None,
-                 between_rounds: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 between_rounds: Callable[[], None] | None = None,
+                 inner: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Finish ``(V, 3)`` positions (metres) of the mesh.
 
         Args:
@@ -83,6 +84,7 @@ class Finish:
             starts_v3: ``(V, 3)`` where each vertex started (metres): the push-out goes back toward it
                 (:meth:`~diffgi.garment.collision.BodyCollider.push_out_toward`); ``None``: to the nearest surface.
             between_rounds: called before each round (a drape's cancellation check, which raises to stop it).
+            inner: conjugate-gradient iterations per relax step (default the finish's own).
 
         Returns:
             The finished positions ``(V, 3)`` and which vertices were pushed out in any round ``(V,)`` bool.
@@ -105,7 +107,7 @@ class Finish:
             if between_rounds is not None:
                 between_rounds()
             if steps > 0:
-                verts_v3 = self.relaxer(verts_v3, steps)
+                verts_v3 = self.relaxer(verts_v3, steps, inner)
                 lap("relax")
             if collider is not None:
                 verts_v3, moved = (collider.push_out(verts_v3, clearance, band=band) if starts_v3 is None

@@ -237,16 +237,14 @@ class DrapePipeline(_Pipeline):
                 raise ValueError(f"the latent's layout has the charts {[ch.name for ch in given.charts]}, not the "
                                  f"pattern's panels {pattern.panel_names}")
             cond, tsdf, chart, layout = self.condition(pattern, given)
-            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary and early else None
-            if coarse_first and early:
-                self._prepare(pattern, layout, tsdf, chart, weld, r_mesh // c.finish_coarsen)
+            ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, early and exact_boundary,
+                                        coarse_first, relax > 0)
             t = _timed(timings, "condition", t0)
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
-            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh) if exact_boundary and early else None
-            if coarse_first and early:
-                self._prepare(pattern, layout, tsdf, chart, weld, r_mesh // c.finish_coarsen)
+            ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, early and exact_boundary,
+                                        coarse_first, relax > 0)
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
@@ -286,7 +284,14 @@ class DrapePipeline(_Pipeline):
         t = _timed(timings, "decode", t)
         _go_on(cancel, "decode")
         if exact_boundary and ahead is None:  # plan_ahead off: the pattern's half made now, after the decode
-            ahead = self._prepare(pattern, layout, tsdf, chart, weld, r_mesh)
+            ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first, relax > 0)
+        collider = self.collider if collide else None
+        between = None if cancel is None else lambda: _go_on(cancel, "finish round")
+        if coarse_first:  # the finish on the coarser mesh first, while the full-resolution plan is still made
+            cprep = self._plans.result(*cahead)
+            t = _timed(timings, "dms", t)
+            moved = self._coarse_finish(cprep, gi.position, r_mesh, smooth, relax, collider, timings, between)
+            t = time.perf_counter()
         if ahead is not None:
             prep = self._plans.result(*ahead)
         else:
@@ -302,20 +307,15 @@ class DrapePipeline(_Pipeline):
         gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
         t = _timed(timings, "weld", t)
         _go_on(cancel, "mesh")
-        between = None if cancel is None else lambda: _go_on(cancel, "finish round")
-        collider = self.collider if collide else None
         decoded_v3 = mesh.verts_v3
-        if coarse_first:  # the finish on the coarser mesh, carried onto this one, then a few fine rounds
-            cprep = self._plans.result(*self._prepare(pattern, layout, tsdf, chart, weld,
-                                                      prep.resolution // c.finish_coarsen))
-            flat = flat + self._coarse_finish(cprep, gi.position, prep.resolution, smooth, relax, collider,
-                                              timings, between)
+        if coarse_first:  # the coarse finish carried onto this mesh, then a few fine rounds
+            flat = flat + moved
             mesh = replace(mesh, verts_v3=np.asarray(plan.blend @ flat))
-            smooth, relax, rounds = c.fine_smooth, c.fine_relax, c.fine_rounds
+            smooth, relax, rounds, inner = c.fine_smooth, c.fine_relax, c.fine_rounds, c.fine_inner or None
         else:
-            rounds = c.relax_rounds
+            rounds, inner = c.relax_rounds, None
         verts, moved_any = finish(mesh.verts_v3, smooth, relax, rounds, collider, self.clearance, timings, starts,
-                                  between)
+                                  between, inner)
         offset = finish_offset(plan.blend, decoded_v3, verts, prep.resolution) if keep_for_edits else None
         mesh = replace(mesh, verts_v3=verts)
         pushed = int(moved_any.sum())
@@ -372,9 +372,21 @@ class DrapePipeline(_Pipeline):
             self.__dict__["_plan_ahead"] = PlanAhead(size=8)
         return self.__dict__["_plan_ahead"]
 
+    def _start(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool, resolution: int,
+               now: bool, coarse_first: bool, relax: bool) -> tuple:
+        """Start (``now``) the pattern's halves of a drape at ``resolution`` and, with ``coarse_first``, at the coarse
+        finish's: ``(ahead, coarse)``, each ``(key, job)`` or ``None``. The coarse one is started first (its finish
+        runs first, while the full-resolution plan is still made); with ``relax`` each job builds its relax too."""
+        if not now:
+            return None, None
+        coarse = (self._prepare(pattern, layout, tsdf, chart, weld, resolution // self.config.finish_coarsen, relax)
+                  if coarse_first else None)
+        return self._prepare(pattern, layout, tsdf, chart, weld, resolution, relax), coarse
+
     def _prepare(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool,
-                 resolution: int) -> tuple[tuple, Future]:
-        """Start (or find) the pattern's half of a drape: ``(key, job)`` for :meth:`PlanAhead.result`."""
+                 resolution: int, relax: bool = False) -> tuple[tuple, Future]:
+        """Start (or find) the pattern's half of a drape: ``(key, job)`` for :meth:`PlanAhead.result`; with ``relax``
+        a job started now builds the relax's system too (a job already started for the key is taken as it is)."""
         from diffgi.garment.layout import seams_meta
 
         c = self.config
@@ -382,7 +394,7 @@ class DrapePipeline(_Pipeline):
         key = (pattern, layout, weld, resolution, c.relax_anchor, c.relax_inner, starts)
         meta = self._meta(layout, seams_meta(pattern), pattern.name)
         return key, self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,
-                                                           c.relax_inner, starts, resolution))
+                                                           c.relax_inner, starts, resolution, relax))
 
     def _decode(self, z: torch.Tensor, keep: bool = False) -> torch.Tensor:
         """The decoded ``(C, R, R)`` image of a normalised latent; with ``keep``, its GroupNorm statistics kept for

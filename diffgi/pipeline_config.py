@@ -60,6 +60,7 @@ class PipelineConfig:
     fine_relax: int = 0
     fine_rounds: int = 1
     fine_smooth: int = 0
+    fine_inner: int = 0  # conjugate-gradient iterations per fine relax step (0: relax_inner)
     push_out: str = "nearest"  # drape: out of the body to the nearest surface, or back toward the placement ("start")
 
     def __post_init__(self) -> None:
@@ -77,10 +78,10 @@ class PipelineConfig:
             raise ValueError(f"relax_inner and relax_rounds must be >= 1 and smooth >= 0, got {self.relax_inner}, "
                              f"{self.relax_rounds} and {self.smooth}")
         if self.finish_coarsen < 1 or self.finish_coarsen & (self.finish_coarsen - 1) or self.fine_relax < 0 \
-                or self.fine_rounds < 1 or self.fine_smooth < 0:
-            raise ValueError(f"finish_coarsen must be a power of two, fine_relax and fine_smooth >= 0 and fine_rounds "
-                             f">= 1, got {self.finish_coarsen}, {self.fine_relax}, {self.fine_smooth} and "
-                             f"{self.fine_rounds}")
+                or self.fine_rounds < 1 or self.fine_smooth < 0 or self.fine_inner < 0:
+            raise ValueError(f"finish_coarsen must be a power of two, fine_relax, fine_smooth and fine_inner >= 0 and "
+                             f"fine_rounds >= 1, got {self.finish_coarsen}, {self.fine_relax}, {self.fine_smooth}, "
+                             f"{self.fine_inner} and {self.fine_rounds}")
         if self.push_out not in PUSH_OUT:
             raise ValueError(f"push_out {self.push_out!r}: choose {', '.join(PUSH_OUT)}")
         if self.condition not in CONDITIONS:
@@ -145,7 +146,7 @@ def read_config(folder: str | os.PathLike[str], kind: str) -> PipelineConfig:
 _INT_RANGE = {"steps": (1, 1000), "resolution": (16, 4096), "base_resolution": (16, 16384), "ensemble": (1, 256),
               "relax": (0, 10_000), "relax_inner": (1, 1000), "relax_rounds": (1, 100), "smooth": (0, 1000),
               "finish_coarsen": (1, 16), "fine_relax": (0, 10_000), "fine_rounds": (1, 100),
-              "fine_smooth": (0, 1000)}
+              "fine_smooth": (0, 1000), "fine_inner": (0, 1000)}
 _FLOAT_RANGE = {"guidance": (0.0, 1000.0), "truncation": (1e-3, 1e4), "frame_scale": (1e-6, 1e6),
                 "relax_anchor": (1e-12, 1e6)}
 _VECTORS = {"latent_shift": 4, "latent_scale": 4, "frame_center": 3}

@@ -2,11 +2,14 @@
 
 What a :class:`~diffgi.pipeline.DrapePipeline` drape needs besides the decoded positions depends on the pattern
 alone: the mesh plan (DMS topology, seam weld and the blends of :mod:`diffgi.mesh_plan`), the finish's smoothing
-system (:class:`~diffgi.finish.Finish`) and, for the push-out toward the start, where each vertex starts. For a
+and relax systems (:class:`~diffgi.finish.Finish`) and, for the push-out toward the start, where each vertex
+starts. For a
 new pattern (every edit is one) these cost as much as the sampling and the decode (the tee: plan 320 ms and
 smoother 94 ms against 690 ms of networks, one thread each). :class:`PlanAhead` makes them on one background
 thread, started as soon as the pattern's TSDF is known, so they are ready, or nearly, when the decode is done;
-ONNX Runtime and torch release the interpreter lock while they compute, so the two use two cores.
+ONNX Runtime and torch release the interpreter lock while they compute, so the two use two cores. A drape that
+finishes on a coarser mesh first starts that plan first and runs its coarse finish while the full-resolution
+plan is still being made.
 
 The work is kept per key for the last few patterns (a preview and the full drape after it share it); a failed
 job is not kept, so the next call tries again and raises the same error where it is made.
@@ -92,7 +95,8 @@ class Prepared:
 
 
 def prepare(pattern, layout: Layout, meta: GIMeta, tsdf_rr: np.ndarray, chart_rr: np.ndarray, weld: bool,
-            anchor: float, inner: int, starts: bool, resolution: int | None = None) -> Prepared:
+            anchor: float, inner: int, starts: bool, resolution: int | None = None,
+            relax: bool = False) -> Prepared:
     """Make the pattern's half of a drape (on any thread).
 
     Args:
@@ -105,6 +109,7 @@ def prepare(pattern, layout: Layout, meta: GIMeta, tsdf_rr: np.ndarray, chart_rr
         starts: make the vertices' starts (:func:`~diffgi.garment.layout.mesh_placement`).
         resolution: plan the mesh at this coarser resolution (the pattern's TSDF and chart map made afresh there);
             ``None``: at ``meta.resolution``.
+        relax: build the relax's system too (else it is built where it is first used).
 
     Raises:
         ValueError: a TSDF with no surface at the resolution.
@@ -122,6 +127,8 @@ def prepare(pattern, layout: Layout, meta: GIMeta, tsdf_rr: np.ndarray, chart_rr
     plan = mesh_plan(pattern, layout, gi, weld)
     finish = Finish(plan.mesh, anchor, inner)
     finish.smoother  # noqa: B018 (built here, off the drape's path)
+    if relax:
+        finish.relaxer  # noqa: B018
     placed = None
     if starts:
         from diffgi.garment.layout import mesh_placement

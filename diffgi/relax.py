@@ -142,13 +142,17 @@ class EdgeRelax:
         self._dinv = np.tile((1.0 / diag).astype(np.float32), 3)
         self._rest = self.rest_e.astype(np.float32)
 
-    def __call__(self, verts_v3: np.ndarray, iterations: int) -> np.ndarray:
-        """``(V, 3)`` float64 relaxed positions (metres) after ``iterations`` local-global steps from ``verts_v3``.
+    def __call__(self, verts_v3: np.ndarray, iterations: int, inner: int | None = None) -> np.ndarray:
+        """``(V, 3)`` float64 relaxed positions (metres) after ``iterations`` local-global steps from ``verts_v3``,
+        each global step ``inner`` conjugate-gradient iterations (default :attr:`inner`).
 
         Raises:
-            ValueError: positions of another shape, or a negative number of iterations.
+            ValueError: positions of another shape, a negative number of iterations or ``inner < 1``.
         """
         x0 = checked_positions(verts_v3, self.vertices, iterations)
+        inner = self.inner if inner is None else int(inner)
+        if inner < 1:
+            raise ValueError(f"inner must be at least 1 conjugate-gradient iteration, got {inner}")
         if iterations == 0:
             return x0.copy()
         n_v, n_e = self.vertices, len(self.edges_e2)
@@ -164,11 +168,11 @@ class EdgeRelax:
             d *= scale  # each edge's target: its rest length along its direction
             b = self._gather @ d.ravel()
             b += pull
-            x = self._solve(b, x)
+            x = self._solve(b, x, inner)
         return x.reshape(3, n_v).T.astype(np.float64) + origin
 
-    def _solve(self, b: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """A few Jacobi-preconditioned CG iterations on ``(A^T A + a I) x = b`` from ``x``, per coordinate
+    def _solve(self, b: np.ndarray, x: np.ndarray, inner: int) -> np.ndarray:
+        """``inner`` Jacobi-preconditioned CG iterations on ``(A^T A + a I) x = b`` from ``x``, per coordinate
         (``(3 V,)`` float32 vectors, coordinate by coordinate; the step sizes broadcast over ``(3, V)`` views)."""
         n_v = self.vertices
         x = x.copy()
@@ -178,7 +182,7 @@ class EdgeRelax:
         x3, r3, z3, p3 = (v.reshape(3, n_v) for v in (x, r, z, p))
         rz = np.einsum("cv,cv->c", r3, z3)
         step = np.empty_like(x3)
-        for _ in range(self.inner):
+        for _ in range(inner):
             q3 = (self._system @ p).reshape(3, n_v)
             alpha = (rz / np.maximum(np.einsum("cv,cv->c", p3, q3), 1e-30))[:, None]
             x3 += np.multiply(alpha, p3, out=step)

@@ -310,8 +310,13 @@ def test_a_coarse_finish_is_carried_onto_the_full_mesh_and_finished_there(drape_
     assert not np.allclose(full.mesh.verts_v3, fine.mesh.verts_v3)  # it is another finish
     quick = pipe(finish_coarsen=2, fine_relax=3)(pattern, seed=2, collide=False, relax=0)
     np.testing.assert_array_equal(quick.mesh.verts_v3, pipe()(pattern, seed=2, collide=False, relax=0).mesh.verts_v3)
+    # the fine relax's own conjugate-gradient iterations: the coarse pass's count gives the same drape, others not
+    same = pipe(finish_coarsen=2, fine_relax=3, fine_smooth=2, fine_inner=4)(pattern, seed=2, collide=False)
+    np.testing.assert_array_equal(same.mesh.verts_v3, fine.mesh.verts_v3)
+    fewer = pipe(finish_coarsen=2, fine_relax=3, fine_smooth=2, fine_inner=1)(pattern, seed=2, collide=False)
+    assert not np.allclose(fewer.mesh.verts_v3, fine.mesh.verts_v3, atol=1e-6)
     for bad in ({"finish_coarsen": 3}, {"finish_coarsen": 0}, {"fine_relax": -1}, {"fine_rounds": 0},
-                {"fine_smooth": -2}):
+                {"fine_smooth": -2}, {"fine_inner": -1}):
         with pytest.raises(ValueError, match="finish_coarsen must be a power of two"):
             dataclasses.replace(base, **bad)
 

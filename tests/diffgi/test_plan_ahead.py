@@ -65,6 +65,23 @@ def test_the_plan_made_ahead_is_the_plan_of_the_decoded_image(drape_pipe, tee):
     assert np.array_equal(ahead.plan.mesh.faces_f3, inline.mesh.faces_f3)
     assert ahead.finish._smoother is not None and ahead.starts_v3.shape == (len(inline.mesh.verts_v3), 3)
     assert ahead.resolution == meta.resolution
+    assert ahead.finish._relaxer is None  # built on first use, unless asked for ahead
+    relaxing = prepare(tee, r.layout, meta, r.gi.tsdf, r.gi.chart, True, 1e-4, 4, starts=False, relax=True)
+    assert relaxing.finish._relaxer is not None and relaxing.finish._relaxer.inner == 4
+
+
+def test_a_coarse_first_drape_plans_its_coarse_mesh_first(drape_pipe, tee):
+    """The coarse finish runs first, so its plan is started first and the full-resolution one after it, each
+    with its relax built on the background thread."""
+    from diffgi.pipeline import _with
+
+    pipe = _with(drape_pipe, finish_coarsen=2, fine_relax=2)
+    pipe.__dict__.pop("_plan_ahead", None)
+    pipe(tee, seed=3, relax=2, collide=False)
+    keys = list(pipe._plans._jobs)
+    r = drape_pipe.config.resolution
+    assert [k[3] for k in keys] == [r // 2, r]
+    assert all(pipe._plans._jobs[k].result().finish._relaxer is not None for k in keys)
 
 
 def test_downsample_averages_the_pixels_each_coarse_pixel_covers():

@@ -71,3 +71,19 @@ def test_bad_input():
         relax(mesh.verts_v3[:5], 3)
     with pytest.raises(ValueError, match="iterations"):
         relax(mesh.verts_v3, -1)
+    with pytest.raises(ValueError, match="inner must be at least 1"):
+        relax(mesh.verts_v3, 2, inner=0)
+
+
+def test_a_call_may_take_its_own_conjugate_gradient_iterations():
+    """``inner`` given to a call is the relax built with that many iterations, and fewer solve less."""
+    mesh = _sheet(16)
+    stretched = 1.1 * mesh.verts_v3 + np.random.default_rng(1).normal(scale=0.002, size=mesh.verts_v3.shape)
+    ten = EdgeRelax(mesh, anchor=1e-3, inner=10)
+    np.testing.assert_array_equal(ten(stretched, 4, inner=2), EdgeRelax(mesh, anchor=1e-3, inner=2)(stretched, 4))
+    np.testing.assert_array_equal(ten(stretched, 4, inner=10), ten(stretched, 4))
+
+    def strain(v):
+        return np.median(np.abs(stretch(v, ten.edges_e2, ten.rest_e) - 1))
+
+    assert strain(ten(stretched, 4)) < strain(ten(stretched, 4, inner=1)) < strain(stretched)
