@@ -1,7 +1,7 @@
 """End-to-end DrapePipeline latency on this machine's CPU: p50/p95 and the time of each stage.
 
     python benchmarks/bench_pipeline.py [--runs 20] [--weights DIR] [--family tee] [--runtimes onnx,torch]
-        [--threads N] [--latents student,sample] [--finishes coarse,full] [--preview]
+        [--threads N] [--latents student,sample] [--finishes coarse,coarse-inner,full] [--preview]
         [--error-data DIR [--error-limit N]]
 
 Drapes a template pattern ``--runs`` times (seeds 0..runs-1) with the default
@@ -12,10 +12,11 @@ decode, DMS, weld, smoothing, relax, push-out). The DMS topology and the weld of
 once and kept; a second series drapes a different pattern (a sleeve edit)
 every run, so each pays for its plan. Reference: the small VAE's decode alone, measured in the
 same run. Each runtime of ``--runtimes`` (diffgi.runtime: ONNX Runtime, torch) drapes in turn, run by run, and
-the p50s are compared with the last one's. ``--finishes coarse,full`` drapes each runtime's pipeline twice a run:
-with its own finish (``coarse``: first on the mesh at ``resolution / finish_coarsen``, then ``fine_relax`` steps on
-the full mesh) and with the whole finish on the full mesh (``full``, ``finish_coarsen = 1``, as before). Target:
-p50 <= 0.25 s.
+the p50s are compared with the last one's. ``--finishes coarse,coarse-inner,full`` drapes each runtime's pipeline
+once a run per finish: with its own (``coarse``: first on the mesh at ``resolution / finish_coarsen``, then
+``fine_relax`` steps of ``fine_inner`` conjugate-gradient iterations on the full mesh), with the fine steps at the
+coarse pass's ``relax_inner`` (``coarse-inner``, ``fine_inner = 0``) and with the whole finish on the full mesh
+(``full``, ``finish_coarsen = 1``). Target: p50 <= 0.25 s.
 
 ``--preview``: the routes of the app's preview of a local edit (one sample, no relax; a sleeve edit of one full
 drape every run, so each pays for its mesh plan), run by run against the preview as it was before (the plan made
@@ -55,8 +56,9 @@ def main() -> None:
                         help="student,sample: each runtime's drapes with the latent from the pipeline's student and "
                              "sampled, run by run (default: the pipeline's own way)")
     parser.add_argument("--finishes", default="",
-                        help="coarse,full: each runtime's drapes with the pipeline's finish (coarse first, as "
-                             "pipeline.json says) and with the whole finish on the full mesh, run by run")
+                        help="coarse,coarse-inner,full: each runtime's drapes with the pipeline's finish (coarse "
+                             "first, as pipeline.json says), with its fine steps at relax_inner and with the whole "
+                             "finish on the full mesh, run by run")
     parser.add_argument("--preview", action="store_true", help="the routes of the app's preview, against today's")
     parser.add_argument("--error-data", help="with --preview: a drape dataset; each route's error on its test split")
     parser.add_argument("--error-limit", type=int, default=0, help="garments of the test split scored (0: all)")
@@ -86,11 +88,10 @@ def main() -> None:
         pipes = {f"{rt}, {w}": _Way(p, w == "student") for rt, p in pipes.items() for w in ways}
         runtimes = list(pipes)
     finishes = [f.strip() for f in args.finishes.split(",") if f.strip()]
-    if any(f not in ("coarse", "full") for f in finishes):
-        parser.error(f"--finishes {args.finishes!r}: give coarse, full or both")
-    if finishes:  # each pipeline once per finish: a copy of it for the whole finish on the full mesh
-        pipes = {f"{rt}, {f} finish": p if f == "coarse" else _full_finish(p) for rt, p in pipes.items()
-                 for f in finishes}
+    if any(f not in FINISHES for f in finishes):
+        parser.error(f"--finishes {args.finishes!r}: give some of {', '.join(FINISHES)}")
+    if finishes:  # each pipeline once per finish: a copy of it for the other finishes
+        pipes = {f"{rt}, {f} finish": _with_finish(p, **FINISHES[f]) for rt, p in pipes.items() for f in finishes}
         runtimes = list(pipes)
     for pipe in pipes.values():
         pipe(pattern, seed=0, weld=weld)  # warm-up
@@ -193,10 +194,16 @@ def preview_errors(folder, args, routes) -> list[tuple[float, float, float]]:
     return rows
 
 
-def _full_finish(pipe):
-    """A pipeline like ``pipe`` (sharing its networks) whose whole finish runs on the full mesh."""
+# the finishes of --finishes: the pipeline's own, its fine steps at the coarse pass's iterations, the whole finish
+FINISHES = {"coarse": {}, "coarse-inner": {"fine_inner": 0}, "full": {"finish_coarsen": 1}}
+
+
+def _with_finish(pipe, **changes):
+    """``pipe`` itself, or (``changes`` to its config) a pipeline like it, sharing its networks."""
+    if not changes:
+        return pipe
     inner = pipe._pipe if isinstance(pipe, _Way) else pipe
-    full = DrapePipeline(inner.vae, inner.generator, dataclasses.replace(inner.config, finish_coarsen=1))
+    full = DrapePipeline(inner.vae, inner.generator, dataclasses.replace(inner.config, **changes))
     full.runtime, full.preview, full.student, full.body = inner.runtime, inner.preview, inner.student, inner.body
     return _Way(full, pipe._student) if isinstance(pipe, _Way) else full
 
