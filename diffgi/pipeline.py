@@ -376,21 +376,26 @@ class DrapePipeline(_Pipeline):
                now: bool, coarse_first: bool, relax: bool) -> tuple:
         """Start (``now``) the pattern's halves of a drape at ``resolution`` and, with ``coarse_first``, at the coarse
         finish's: ``(ahead, coarse)``, each ``(key, job)`` or ``None``. The coarse one is started first (its finish
-        runs first, while the full-resolution plan is still made); with ``relax`` each job builds its relax too."""
+        runs first, while the full-resolution plan is still made); with ``relax`` each job builds its relax too. A
+        coarse-first drape's fine rounds push out as ``config.fine_push_out`` says (its plan makes the vertices'
+        starts only for a push-out toward them)."""
         if not now:
             return None, None
-        coarse = (self._prepare(pattern, layout, tsdf, chart, weld, resolution // self.config.finish_coarsen, relax)
+        c = self.config
+        coarse = (self._prepare(pattern, layout, tsdf, chart, weld, resolution // c.finish_coarsen, relax)
                   if coarse_first else None)
-        return self._prepare(pattern, layout, tsdf, chart, weld, resolution, relax), coarse
+        fine_starts = (c.fine_push_out or c.push_out) == "start" if coarse_first else None
+        return self._prepare(pattern, layout, tsdf, chart, weld, resolution, relax, fine_starts), coarse
 
     def _prepare(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool,
-                 resolution: int, relax: bool = False) -> tuple[tuple, Future]:
+                 resolution: int, relax: bool = False, starts: bool | None = None) -> tuple[tuple, Future]:
         """Start (or find) the pattern's half of a drape: ``(key, job)`` for :meth:`PlanAhead.result`; with ``relax``
-        a job started now builds the relax's system too (a job already started for the key is taken as it is)."""
+        a job started now builds the relax's system too (a job already started for the key is taken as it is), with
+        ``starts`` the vertices' starts for the push-out toward them (default: ``config.push_out == "start"``)."""
         from diffgi.garment.layout import seams_meta
 
         c = self.config
-        starts = c.push_out == "start"
+        starts = c.push_out == "start" if starts is None else starts
         key = (pattern, layout, weld, resolution, c.relax_anchor, c.relax_inner, starts)
         meta = self._meta(layout, seams_meta(pattern), pattern.name)
         return key, self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,

@@ -62,6 +62,7 @@ class PipelineConfig:
     fine_smooth: int = 0
     fine_inner: int = 0  # conjugate-gradient iterations per fine relax step (0: relax_inner)
     push_out: str = "nearest"  # drape: out of the body to the nearest surface, or back toward the placement ("start")
+    fine_push_out: str = ""  # drape: the push-out of a coarse-first finish's fine rounds ("": push_out)
 
     def __post_init__(self) -> None:
         if self.method not in ("euler", "heun"):
@@ -84,6 +85,9 @@ class PipelineConfig:
                              f"{self.fine_inner} and {self.fine_rounds}")
         if self.push_out not in PUSH_OUT:
             raise ValueError(f"push_out {self.push_out!r}: choose {', '.join(PUSH_OUT)}")
+        if self.fine_push_out and self.fine_push_out not in PUSH_OUT:
+            raise ValueError(f"fine_push_out {self.fine_push_out!r}: choose {', '.join(PUSH_OUT)} (or \"\" for "
+                             f"push_out's)")
         if self.condition not in CONDITIONS:
             raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
         if self.use_student and not self.student:

@@ -271,6 +271,34 @@ def test_push_out_toward_the_placement(drape_pipe, tee):
         PipelineConfig.from_json(json.dumps({**dataclasses.asdict(set_up), "push_out": 3}))
 
 
+def test_a_coarse_first_finish_may_push_out_its_fine_rounds_another_way(drape_pipe, tee):
+    """``fine_push_out``: the coarse rounds push toward the placement, the fine ones to the nearest surface, whose
+    plan then makes no starts; unset, the fine rounds push out as the coarse ones."""
+    from diffgi.pipeline import _with
+
+    _, _, pattern = tee
+    base = dataclasses.replace(drape_pipe.config, relax=4, relax_rounds=2, relax_inner=4, smooth=0, push_out="start",
+                               finish_coarsen=2, fine_relax=2)
+
+    def drape(**kw):
+        pipe = _with(drape_pipe, **{**dataclasses.asdict(base), **kw})
+        pipe.__dict__.pop("_plan_ahead", None)
+        return pipe, pipe(pattern, seed=2)
+
+    mixed, got = drape(fine_push_out="nearest")
+    plans = {k[3]: job.result() for k, job in mixed._plans._jobs.items()}
+    r = base.resolution
+    assert plans[r // 2].starts_v3 is not None and plans[r].starts_v3 is None
+    _, start = drape()
+    _, nearest = drape(push_out="nearest")
+    _, same = drape(fine_push_out="start")
+    np.testing.assert_array_equal(same.mesh.verts_v3, start.mesh.verts_v3)
+    assert not np.allclose(got.mesh.verts_v3, start.mesh.verts_v3)
+    assert not np.allclose(got.mesh.verts_v3, nearest.mesh.verts_v3)
+    with pytest.raises(ValueError, match="fine_push_out 'sideways'"):
+        dataclasses.replace(base, fine_push_out="sideways")
+
+
 def test_a_coarse_finish_is_carried_onto_the_full_mesh_and_finished_there(drape_pipe, tee):
     """``finish_coarsen = 2``: the finish runs on the half-resolution mesh (as a drape meshed there does), its
     displacement is interpolated onto the full mesh, and ``fine_relax`` steps finish that; previews are left as
