@@ -199,13 +199,15 @@ FINISHES = {"coarse": {}, "coarse-inner": {"fine_inner": 0}, "full": {"finish_co
 
 
 def _with_finish(pipe, **changes):
-    """``pipe`` itself, or (``changes`` to its config) a pipeline like it, sharing its networks."""
+    """``pipe`` itself, or (``changes`` to its config) a pipeline like it, sharing its networks and body."""
+    from diffgi.pipeline import _with
+
     if not changes:
         return pipe
     inner = pipe._pipe if isinstance(pipe, _Way) else pipe
-    full = DrapePipeline(inner.vae, inner.generator, dataclasses.replace(inner.config, **changes))
-    full.runtime, full.preview, full.student, full.body = inner.runtime, inner.preview, inner.student, inner.body
-    return _Way(full, pipe._student) if isinstance(pipe, _Way) else full
+    other = _with(inner, **changes)
+    other.__dict__.pop("_plan_ahead", None)  # its own store of plans: a new pattern costs each finish its own
+    return _Way(other, pipe._student) if isinstance(pipe, _Way) else other
 
 
 class _Way:
