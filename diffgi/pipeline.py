@@ -17,14 +17,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
-from dataclasses import dataclass, replace
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from diffgi.charts import Layout
-from diffgi.finish_offset import carried, finish_offset
+from diffgi.drape_mesh import FinishSteps, coarse_moved, finished_mesh
+from diffgi.finish_offset import carried
 from diffgi.free_pipelines import ImagePipeline, LabelPipeline
 from diffgi.geometry_image import GeometryImage
 from diffgi.mesh import UVMesh
@@ -32,7 +33,7 @@ from diffgi.mesh_plan import nearest_chart
 from diffgi.paths import default_weights
 from diffgi.pipeline_base import NO_PREVIEW, NO_STUDENT, _Pipeline, _timed, _with  # noqa: F401 (_with: named here for tests)
 from diffgi.pipeline_config import CONFIG, TASKS, GarmentResult, PipelineConfig
-from diffgi.plan_ahead import PlanAhead, Prepared, downsample, prepare
+from diffgi.plan_ahead import PlanAhead, Prepared, prepare
 from diffgi.runtime import torch_threads
 
 __all__ = ["CONFIG", "TASKS", "DrapeCancelled", "DrapePipeline", "Edit", "GarmentResult", "ImagePipeline",
@@ -134,7 +135,8 @@ class DrapePipeline(_Pipeline):
                  mesh_resolution: int | None = None, keep_for_edits: bool = False,
                  region_decode: bool = False, preview_decode: bool = False,
                  carry_finish: bool = False, student: bool | None = None,
-                 cancel: Callable[[], bool] | None = None) -> GarmentResult:
+                 cancel: Callable[[], bool] | None = None,
+                 on_preview: Callable[[GarmentResult], None] | None = None) -> GarmentResult:
         """Drape a pattern.
 
         Args:
@@ -189,6 +191,13 @@ class DrapePipeline(_Pipeline):
                 sampling. Default ``config.use_student``; ``False`` samples.
             cancel: called at each stage boundary (after the condition, the sampling, the decode, the mesh and
                 each round of the finish); when it returns ``True`` the drape stops with :class:`DrapeCancelled`.
+            on_preview: called once, part way, with a quick preview of this drape: its own latent decoded by the
+                preview decoder and meshed, smoothed and pushed out at that decoder's resolution, an edit's held
+                panels moved as the previous drape's finish moved them (what ``preview_decode=True, relax=0,
+                carry_finish=True`` makes of the same latent). The full decode runs on another thread meanwhile
+                (ONNX Runtime and torch compute without the interpreter lock), so on two cores the preview costs the
+                full drape little; the drape is the same with or without it. Unused without a preview decoder or
+                ``exact_boundary``, and by a ``preview_decode`` or ``region_decode`` drape.
 
         The pattern's half of the drape (the mesh plan and the finish's systems, :mod:`diffgi.plan_ahead`) is made
         on a background thread while the networks run, and kept for the last few patterns.
@@ -222,9 +231,14 @@ class DrapePipeline(_Pipeline):
         if preview_decode:
             r_mesh = self._preview_resolution(mesh_resolution, exact_boundary)
         early = self.plan_ahead
+        quick = on_preview is not None and self.preview is not None and exact_boundary and not preview_decode \
+            and not region_decode  # a preview on the way, from the preview decoder
         # a full-resolution drape with a relax may finish on a coarser mesh first (config.finish_coarsen)
         coarse_first = (c.finish_coarsen > 1 and relax > 0 and exact_boundary and not preview_decode
                         and r_mesh == c.resolution and r_mesh // c.finish_coarsen >= 32)
+        # with a preview on the way, a coarse-first drape plans its full mesh after the preview (needed only after the
+        # coarse finish, it would compete with the preview for the cores and the interpreter lock)
+        later = quick and coarse_first and early
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
         mask = None
@@ -238,13 +252,13 @@ class DrapePipeline(_Pipeline):
                                  f"pattern's panels {pattern.panel_names}")
             cond, tsdf, chart, layout = self.condition(pattern, given)
             ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, early and exact_boundary,
-                                        coarse_first, relax > 0)
+                                        coarse_first, relax > 0, not later)
             t = _timed(timings, "condition", t0)
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
             ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, early and exact_boundary,
-                                        coarse_first, relax > 0)
+                                        coarse_first, relax > 0, not later)
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
@@ -267,15 +281,42 @@ class DrapePipeline(_Pipeline):
         t = _timed(timings, "sampling", t)
         _go_on(cancel, "sampling")
         boxes = self._windows(mask, edit) if region_decode and exact_boundary and not preview_decode else None
-        coarse = None  # (3, r, r) metres at the mesh's resolution, when the decode gives them there
-        if preview_decode:
+        collider = self.collider if collide else None
+        between = None if cancel is None else lambda: _go_on(cancel, "finish round")
+        coarse_steps = FinishSteps(smooth, relax, c.relax_rounds)
+        moved = None  # (R R, 3) what the coarse finish moved each pixel by, once it has run
+        from_preview = coarse_first and c.coarse_decode == "preview" and cahead is not None
+        if (from_preview or quick) and exact_boundary and not preview_decode and boxes is None:
+            # the preview decoder's positions first, the full decode beside what uses them
+            first = self._positions(self._decode_preview(z))
+            decoding = self._beside.submit(self._decode_on, self.network_threads or torch.get_num_threads(), z,
+                                           keep_for_edits)
+            t = _timed(timings, "decode", t)
+            try:
+                if on_preview is not None:
+                    on_preview(self._preview_of(pattern, layout, tsdf, chart, weld, first, z, edit, mask, collider))
+                    t = _timed(timings, "preview", t)
+                if later:
+                    ahead, _ = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first, relax > 0)
+                if from_preview:  # the coarse finish from the preview decoder's positions
+                    cprep = self._plans.result(*cahead)
+                    t = _timed(timings, "dms", t)
+                    moved = coarse_moved(cprep, first, r_mesh, coarse_steps, collider, self.clearance, timings,
+                                         between)
+            except BaseException:
+                decoding.cancel()
+                raise
+            t = time.perf_counter()
+            x = decoding.result()
+            coarse, pos = None, self._positions(x)
+        elif preview_decode:
             x, coarse = None, self._positions(self._decode_preview(z))
             pos = carried(coarse, c.resolution)  # repeated to the geometry image's resolution
         elif boxes is not None:
-            x, pos = None, self._region_positions(z, boxes, edit.previous)
+            x, coarse, pos = None, None, self._region_positions(z, boxes, edit.previous)
         else:
             x = self._decode(z, keep=keep_for_edits)
-            pos = self._positions(x)
+            coarse, pos = None, self._positions(x)
         t = _timed(timings, "decode", t)
         if not exact_boundary:
             tsdf = (x[3].clamp(-1, 1) * self.config.truncation).numpy().astype(np.float32)
@@ -285,56 +326,46 @@ class DrapePipeline(_Pipeline):
         _go_on(cancel, "decode")
         if exact_boundary and ahead is None:  # plan_ahead off: the pattern's half made now, after the decode
             ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first, relax > 0)
-        collider = self.collider if collide else None
-        between = None if cancel is None else lambda: _go_on(cancel, "finish round")
-        if coarse_first:  # the finish on the coarser mesh first, while the full-resolution plan is still made
+        if coarse_first and moved is None:  # the finish on the coarser mesh first, while the full plan is made
             cprep = self._plans.result(*cahead)
             t = _timed(timings, "dms", t)
-            moved = self._coarse_finish(cprep, gi.position, r_mesh, smooth, relax, collider, timings, between)
+            moved = coarse_moved(cprep, gi.position, r_mesh, coarse_steps, collider, self.clearance, timings,
+                                 between)
             t = time.perf_counter()
         if ahead is not None:
             prep = self._plans.result(*ahead)
         else:
             prep = prepare(pattern, layout, gi.meta, gi.tsdf, gi.chart, weld, c.relax_anchor, c.relax_inner,
                            collide and c.push_out == "start")
-        plan, finish, starts = prep.plan, prep.finish, prep.starts_v3 if collide else None
-        t = _timed(timings, "dms", t)
-        coarse = downsample(gi.position, prep.resolution) if coarse is None else coarse
-        flat = coarse.reshape(3, -1).T.astype(np.float64)  # (r r, 3)
-        if carry_finish and mask is not None and edit.previous.finish_offset is not None:
-            flat = flat + carried(edit.previous.finish_offset, prep.resolution).reshape(3, -1).T
-        mesh = replace(plan.mesh, verts_v3=np.asarray(plan.blend @ flat))
-        gap = plan.weld.gaps(np.asarray(plan.dms_blend @ flat)) if plan.weld is not None else np.zeros((0, 2))
-        t = _timed(timings, "weld", t)
-        _go_on(cancel, "mesh")
-        decoded_v3 = mesh.verts_v3
-        if coarse_first:  # the coarse finish carried onto this mesh, then a few fine rounds
-            flat = flat + moved
-            mesh = replace(mesh, verts_v3=np.asarray(plan.blend @ flat))
-            smooth, relax, rounds, inner = c.fine_smooth, c.fine_relax, c.fine_rounds, c.fine_inner or None
-        else:
-            rounds, inner = c.relax_rounds, None
-        verts, moved_any = finish(mesh.verts_v3, smooth, relax, rounds, collider, self.clearance, timings, starts,
-                                  between, inner)
-        offset = finish_offset(plan.blend, decoded_v3, verts, prep.resolution) if keep_for_edits else None
-        mesh = replace(mesh, verts_v3=verts)
-        pushed = int(moved_any.sum())
+        _timed(timings, "dms", t)
+        carry = edit.previous.finish_offset if carry_finish and mask is not None else None
+        fine = FinishSteps(c.fine_smooth, c.fine_relax, c.fine_rounds, c.fine_inner or None) if coarse_first \
+            else FinishSteps(smooth, relax, c.relax_rounds)
+        done = finished_mesh(prep, gi.position if coarse is None else coarse, fine, collider, self.clearance,
+                             timings, between, carry, moved, keep_for_edits, lambda: _go_on(cancel, "mesh"))
         timings["total"] = time.perf_counter() - t0
-        return GarmentResult(mesh, gi, z, layout, timings, gap[:, 1] if len(gap) else np.zeros(0), pushed, offset)
+        return GarmentResult(done.mesh, gi, z, layout, timings, done.seam_gap, done.pushed, done.offset)
 
-    def _coarse_finish(self, cprep: Prepared, position_3rr: np.ndarray, resolution: int, smooth: int, relax: int,
-                       collider, timings: dict[str, float], between) -> np.ndarray:
-        """``(r r, 3)`` metres: what the finish moves each pixel of a ``resolution``-pixel position map by when it
-        runs on the coarser mesh of ``cprep`` (its smoothing, ``relax`` steps in ``config.relax_rounds`` rounds and
-        push-outs), interpolated bilinearly between the coarse pixels (:func:`~diffgi.finish_offset.upsampled`)."""
-        from diffgi.finish_offset import upsampled
+    def _preview_of(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool,
+                    first_3rr: np.ndarray, z: torch.Tensor, edit: Edit | None, mask: torch.Tensor | None,
+                    collider) -> GarmentResult:
+        """The quick preview of a drape from its latent ``z`` and ``(3, r, r)`` preview decoder's positions: what a
+        drape with ``preview_decode``, ``relax=0`` and ``carry_finish`` makes of the same latent (its own timings)."""
+        from diffgi.garment.layout import seams_meta
 
-        r_c = cprep.resolution
-        before = np.asarray(cprep.plan.blend @ downsample(position_3rr, r_c).reshape(3, -1).T.astype(np.float64))
-        after, _ = cprep.finish(before, smooth, relax, self.config.relax_rounds, collider, self.clearance, timings,
-                                cprep.starts_v3 if collider is not None else None, between)
-        moved = finish_offset(cprep.plan.blend, before, after, r_c)
-        return upsampled(moved, resolution).reshape(3, -1).T.astype(np.float64)
+        c = self.config
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {}
+        prep = self._plans.result(*self._prepare(pattern, layout, tsdf, chart, weld, first_3rr.shape[-1]))
+        t = _timed(timings, "dms", t0)
+        gi = GeometryImage(carried(first_3rr, c.resolution), tsdf.astype(np.float32), chart,
+                           self._meta(layout, seams_meta(pattern), pattern.name))
+        t = _timed(timings, "decode", t)
+        carry = edit.previous.finish_offset if mask is not None else None
+        done = finished_mesh(prep, first_3rr, FinishSteps(c.smooth, 0, c.relax_rounds), collider, self.clearance,
+                             timings, carry_3rr=carry)
+        timings["total"] = time.perf_counter() - t0
+        return GarmentResult(done.mesh, gi, z, layout, timings, done.seam_gap, done.pushed, None)
 
     clearance: float = 0.003  # metres between the body and a pushed-out vertex
     # make the pattern's half of a drape on the background thread while the networks run (False: after the decode,
@@ -365,6 +396,13 @@ class DrapePipeline(_Pipeline):
         return self.__dict__["_collider"]
 
     @property
+    def _beside(self) -> ThreadPoolExecutor:
+        """The thread the full decode runs on beside a coarse finish (``config.coarse_decode == "preview"``)."""
+        if "_beside_pool" not in self.__dict__:
+            self.__dict__["_beside_pool"] = ThreadPoolExecutor(1, thread_name_prefix="diffgi-decode")
+        return self.__dict__["_beside_pool"]
+
+    @property
     def _plans(self) -> PlanAhead[Prepared]:
         """The pattern halves of drapes (:mod:`diffgi.plan_ahead`), made ahead and kept for the last 8 (a pattern
         may have two: at the full resolution and at a preview's or a coarse finish's)."""
@@ -373,17 +411,19 @@ class DrapePipeline(_Pipeline):
         return self.__dict__["_plan_ahead"]
 
     def _start(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool, resolution: int,
-               now: bool, coarse_first: bool, relax: bool) -> tuple:
-        """Start (``now``) the pattern's halves of a drape at ``resolution`` and, with ``coarse_first``, at the coarse
-        finish's: ``(ahead, coarse)``, each ``(key, job)`` or ``None``. The coarse one is started first (its finish
-        runs first, while the full-resolution plan is still made); with ``relax`` each job builds its relax too. A
-        coarse-first drape's fine rounds push out as ``config.fine_push_out`` says (its plan makes the vertices'
-        starts only for a push-out toward them)."""
+               now: bool, coarse_first: bool, relax: bool, full: bool = True) -> tuple:
+        """Start (``now``) the pattern's halves of a drape at ``resolution`` (unless not ``full``) and, with
+        ``coarse_first``, at the coarse finish's: ``(ahead, coarse)``, each ``(key, job)`` or ``None``. The coarse one
+        is started first (its finish runs first, while the full-resolution plan is still made); with ``relax`` each
+        job builds its relax too. A coarse-first drape's fine rounds push out as ``config.fine_push_out`` says (its
+        plan makes the vertices' starts only for a push-out toward them)."""
         if not now:
             return None, None
         c = self.config
         coarse = (self._prepare(pattern, layout, tsdf, chart, weld, resolution // c.finish_coarsen, relax)
                   if coarse_first else None)
+        if not full:
+            return None, coarse
         fine_starts = (c.fine_push_out or c.push_out) == "start" if coarse_first else None
         return self._prepare(pattern, layout, tsdf, chart, weld, resolution, relax, fine_starts), coarse
 
@@ -400,6 +440,12 @@ class DrapePipeline(_Pipeline):
         meta = self._meta(layout, seams_meta(pattern), pattern.name)
         return key, self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,
                                                            c.relax_inner, starts, resolution, relax))
+
+    def _decode_on(self, threads: int, z: torch.Tensor, keep: bool) -> torch.Tensor:
+        """:meth:`_decode` on another thread, with ``threads`` intra-op threads (a thread's own count is not the
+        caller's: OpenMP keeps one per thread), so the decode is the same as on the calling thread."""
+        with torch_threads(threads):
+            return self._decode(z, keep)
 
     def _decode(self, z: torch.Tensor, keep: bool = False) -> torch.Tensor:
         """The decoded ``(C, R, R)`` image of a normalised latent; with ``keep``, its GroupNorm statistics kept for

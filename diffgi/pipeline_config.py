@@ -22,6 +22,7 @@ CONFIG = "pipeline.json"
 TASKS = ("occupancy", "label", "image")
 CONDITIONS = ("tsdf", "occupancy", "tsdf+placement")  # the drape UNet's pattern maps (diffgi.models.conditioning)
 PUSH_OUT = ("nearest", "start")  # diffgi.finish: BodyCollider.push_out, BodyCollider.push_out_toward the placement
+COARSE_DECODE = ("full", "preview")  # a coarse-first finish starts from the decode averaged down, or the preview decode
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,9 @@ class PipelineConfig:
     fine_inner: int = 0  # conjugate-gradient iterations per fine relax step (0: relax_inner)
     push_out: str = "nearest"  # drape: out of the body to the nearest surface, or back toward the placement ("start")
     fine_push_out: str = ""  # drape: the push-out of a coarse-first finish's fine rounds ("": push_out)
+    # drape: the positions a coarse-first finish starts from: the full decode averaged down to its mesh ("full"), or
+    # the preview decoder's ("preview", needs ``preview``), the full decode then running beside the coarse finish
+    coarse_decode: str = "full"
 
     def __post_init__(self) -> None:
         if self.method not in ("euler", "heun"):
@@ -88,6 +92,10 @@ class PipelineConfig:
         if self.fine_push_out and self.fine_push_out not in PUSH_OUT:
             raise ValueError(f"fine_push_out {self.fine_push_out!r}: choose {', '.join(PUSH_OUT)} (or \"\" for "
                              f"push_out's)")
+        if self.coarse_decode not in COARSE_DECODE:
+            raise ValueError(f"coarse_decode {self.coarse_decode!r}: choose {', '.join(COARSE_DECODE)}")
+        if self.coarse_decode == "preview" and not self.preview:
+            raise ValueError("coarse_decode \"preview\" needs a preview decoder folder (\"preview\")")
         if self.condition not in CONDITIONS:
             raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
         if self.use_student and not self.student:

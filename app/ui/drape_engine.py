@@ -11,6 +11,7 @@ holds up the event loop. This module imports no Qt, so the drape process does no
 
 Messages on the pipe, GUI side to process: ``("load",)``, ``("drape", request)``, ``("stop",)``;
 process to GUI side: ``("loaded", description, made now)``, ``("load_failed", message)``,
+``("previewed", request, preview)`` (a full drape's own preview, part way: :func:`previews_on_the_way`),
 ``("done", request, result)``, ``("failed", request, message)``.
 """
 
@@ -79,6 +80,15 @@ def preview_settings(pipeline) -> dict:
     if _takes(pipeline, "carry_finish"):  # the held panels where the last full drape's finish put them
         quick["carry_finish"] = True
     return quick
+
+
+def previews_on_the_way(pipeline) -> bool:
+    """Whether ``pipeline``'s full drape can hand out its own preview part way (``on_preview``) instead of a preview
+    drape made before it: its latent is the student's, as a preview's is (so the preview is the same), and it has a
+    preview decoder (which the preview is decoded by, the full decode running beside it)."""
+    quick = preview_settings(pipeline)
+    return (_takes(pipeline, "on_preview") and quick.get("student", False) and quick.get("preview_decode", False)
+            and bool(getattr(getattr(pipeline, "config", None), "use_student", False)))
 
 
 def full_settings(pipeline) -> dict:
@@ -271,7 +281,8 @@ class DrapeEngine:
         """The last full drape (the one local edits are held to); ``None`` before the first. Never a preview."""
         return self._last_result
 
-    def drape(self, request: DrapeRequest, cancel: Callable[[], bool] | None = None) -> tuple[DrapeRequest, object]:
+    def drape(self, request: DrapeRequest, cancel: Callable[[], bool] | None = None,
+              on_preview: Callable[[DrapeRequest, object], None] | None = None) -> tuple[DrapeRequest, object]:
         """Make ``request``'s garment; returns the request as it ran and the :class:`~diffgi.pipeline.GarmentResult`.
 
         In the returned request ``edit_panels`` is the panels that were re-draped (``None``: a full
@@ -279,6 +290,11 @@ class DrapeEngine:
         ``preview`` whether the garment is a preview (see :class:`DrapeRequest`). A preview is held to
         the last full drape like any local edit and does not replace it, so the full drape that follows
         re-drapes the same panels. ``cancel`` goes to a pipeline that takes it (checked at its stage boundaries).
+
+        Given ``on_preview``, a preview request of a pipeline whose full drape hands out its own preview
+        (:func:`previews_on_the_way`) is draped in full at once: ``on_preview(request as previewed, preview)`` is
+        called part way, and the full drape is returned (one drape instead of a preview drape and a full one: the
+        full drape is shown about a preview's time sooner). Otherwise a preview request makes the preview only.
 
         Raises:
             DrapeCancelled: ``cancel`` said so (nothing is kept).
@@ -305,13 +321,18 @@ class DrapeEngine:
         if panels is not None and self._last_result is not None:
             edit = Edit(self._last_result, tuple(panels))
         preview = request.preview and previews(pipeline)
+        ran = replace(request, edit_panels=None if edit is None else tuple(panels), preview=preview)
+        on_the_way = preview and on_preview is not None and previews_on_the_way(pipeline)
+        preview = preview and not on_the_way
         quick = preview_settings(pipeline) if preview else full_settings(pipeline)
+        if on_the_way:
+            quick["on_preview"] = lambda made: on_preview(ran, made)
         if cancel is not None and not preview and _takes(pipeline, "cancel"):  # a preview is over too soon to stop
             quick["cancel"] = cancel
         result = pipeline(pattern, seed=request.seed, edit=edit, collide=request.collide, **quick)
         if not preview:
             self._last_result, self._last_key = result, (pattern, request.seed, request.collide)
-        return replace(request, edit_panels=None if edit is None else tuple(panels), preview=preview), result
+        return replace(ran, preview=preview), result
 
     def check(self, cancel: Callable[[], bool] | None = None):
         """The plausibility report of the last full drape, made here where the drape was made (so that the GUI
@@ -402,7 +423,8 @@ def serve(conn, factory: Callable[[], object], torch_threads: int, cancel=None) 
                 send(conn, ("loaded", describe(pipeline), made))
         if kind == "drape":
             try:
-                request, result = engine.drape(msg[1], None if cancel is None else cancel.is_set)
+                request, result = engine.drape(msg[1], None if cancel is None else cancel.is_set,
+                                               lambda ran, made: send(conn, ("previewed", ran, made)))
             except DrapeCancelled:
                 send(conn, ("cancelled", msg[1]))
             except Exception as exc:  # noqa: BLE001 (any failure is reported; the process lives on)

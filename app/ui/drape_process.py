@@ -35,12 +35,18 @@ class ThreadEngine:
         if made:
             on_loaded(describe(pipeline))
 
-    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
+    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None],
+              on_preview: Callable[[DrapeRequest, object], None] | None = None):
+        """``(request as it ran, result)`` (:meth:`~app.ui.drape_engine.DrapeEngine.drape`, ``on_preview`` too).
+
+        Raises:
+            Superseded: :attr:`stop` was set while it ran.
+        """
         from diffgi.pipeline import DrapeCancelled
 
         self.load(on_loaded)
         try:
-            return self.engine.drape(request, self.stop.is_set)
+            return self.engine.drape(request, self.stop.is_set, on_preview)
         except DrapeCancelled as exc:
             raise Superseded(str(exc)) from exc
 
@@ -96,8 +102,9 @@ class ProcessEngine:
             theirs.close()
             self._proc, self._conn = proc, mine
 
-    def _exchange(self, msg: tuple, on_loaded: Callable[[str], None]) -> tuple:
-        """Send ``msg``; relay ``loaded``; return the answer that ends it."""
+    def _exchange(self, msg: tuple, on_loaded: Callable[[str], None],
+                  on_preview: Callable[[DrapeRequest, object], None] | None = None) -> tuple:
+        """Send ``msg``; relay ``loaded`` (and ``previewed`` to ``on_preview``); return the answer that ends it."""
         self._ensure()
         conn, proc = self._conn, self._proc
         try:
@@ -107,6 +114,10 @@ class ProcessEngine:
                     if not proc.is_alive():
                         raise EOFError("the drape process ended")
                 reply = receive(conn)
+                if reply[0] == "previewed":  # a full drape's own preview, on its way
+                    if on_preview is not None:
+                        on_preview(reply[1], reply[2])
+                    continue
                 if reply[0] != "loaded":
                     return reply
                 if reply[2]:
@@ -128,8 +139,16 @@ class ProcessEngine:
         if reply[0] == "load_failed":
             raise RuntimeError(reply[1])
 
-    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None]):
-        reply = self._exchange(("drape", request), on_loaded)
+    def drape(self, request: DrapeRequest, on_loaded: Callable[[str], None],
+              on_preview: Callable[[DrapeRequest, object], None] | None = None):
+        """``(request as it ran, result)``, made in the drape process; a full drape's own preview goes to
+        ``on_preview`` on the way.
+
+        Raises:
+            Superseded: :attr:`stop` was set while it ran.
+            RuntimeError: the drape failed, or the drape process stopped.
+        """
+        reply = self._exchange(("drape", request), on_loaded, on_preview)
         if reply[0] == "failed":
             raise RuntimeError(reply[2])  # already a message
         if reply[0] == "cancelled":

@@ -24,7 +24,9 @@ Progressive drapes (``preview``, on by default): when the pipeline averages seve
 unless a newer request is pending by then (it supersedes the full drape, which is not made) or arrives
 while it runs (it stops it), the full-quality drape of the same request follows by
 :attr:`~DrapeService.finished`. A preview is never the
-last result that local edits are held to. A pipeline of one sample is draped once, without a preview.
+last result that local edits are held to. A pipeline of one sample is draped once, without a preview. A pipeline
+whose full drape hands out its own preview part way (:func:`~app.ui.drape_engine.previews_on_the_way`: the shipped
+one) is draped once too, and the preview is emitted on the way; a newer request then stops the rest of the drape.
 
 Each full drape is checked for plausibility where it was made, after it is emitted: the designer sees the drape
 first and its report (:attr:`~DrapeService.checked`) a moment later. A newer request stops the check between its
@@ -308,7 +310,7 @@ class DrapeService(QObject):
                     self._running = None
                 continue
             self._began.emit(request)
-            made = self._drape(request)
+            made = self._drape(request, self._previewing if request.preview else None)
             if made is not None and made[0].preview:
                 with self._cond:
                     self._previews += 1
@@ -321,8 +323,8 @@ class DrapeService(QObject):
                         self._finishing = True
                 self._previewed.emit(*made)
                 made = self._drape(replace(request, preview=False)) if go_on else None
-                with self._cond:
-                    self._finishing = False
+            with self._cond:
+                self._finishing = False
             if made is not None:
                 with self._cond:
                     self._completed += 1
@@ -355,10 +357,24 @@ class DrapeService(QObject):
             result.report = report
         self._checked.emit(request, report)
 
-    def _drape(self, request: DrapeRequest) -> tuple[DrapeRequest, object] | None:
-        """``(request as it ran, result)``; ``None`` after a failure (counted and reported: it ends the request)."""
+    def _previewing(self, request: DrapeRequest, result) -> None:
+        """A full drape's own preview, handed out on its way (:func:`~app.ui.drape_engine.previews_on_the_way`):
+        emitted by ``previewed``; the rest of the drape is then stopped by a newer request (at once if one is
+        waiting), as a previewed request's full drape is."""
+        with self._cond:
+            self._previews += 1
+            if self._pending is not None or self._stopping:
+                self._engine.stop.set()
+            else:
+                self._finishing = True
+        self._previewed.emit(request, result)
+
+    def _drape(self, request: DrapeRequest,
+               on_preview: Callable[[DrapeRequest, object], None] | None = None) -> tuple[DrapeRequest, object] | None:
+        """``(request as it ran, result)``; ``None`` after a failure (counted and reported: it ends the request).
+        A full drape that hands out its own preview gives it to ``on_preview`` on the way."""
         try:
-            return self._engine.drape(request, self._loaded.emit)
+            return self._engine.drape(request, self._loaded.emit, on_preview)
         except Superseded:  # a newer request stopped its full drape: counted as superseded, nothing reported
             with self._cond:
                 self._superseded += 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 
 import numpy as np
@@ -106,3 +107,65 @@ def test_a_folder_keeps_its_preview_decoder_and_runs_it_by_onnx(drape_pipe, tee,
     _copy(drape_pipe).save_pretrained(tmp_path / "plain")
     assert json.loads((tmp_path / "plain" / "pipeline.json").read_text())["preview"] == ""
     assert DrapePipeline.from_pretrained(tmp_path / "plain", runtime="torch").preview is None
+
+
+def _finishing(drape_pipe, **kw) -> DrapePipeline:
+    """The tiny pipeline with a finish that relaxes and pushes out (coarse first) and the averaged preview decoder."""
+    config = dataclasses.replace(drape_pipe.config, relax=4, relax_rounds=2, relax_inner=4, smooth=2, finish_coarsen=2,
+                                 fine_relax=2, push_out="start", fine_push_out="nearest", preview="preview",
+                                 frame_scale=0.1, **kw)
+    pipe = DrapePipeline(drape_pipe.vae, drape_pipe.generator, config)
+    pipe.preview = AveragedDecoder(pipe.vae)
+    pipe.body = drape_pipe.body
+    return pipe
+
+
+def test_a_drape_hands_out_its_preview_on_the_way_as_a_preview_drape_makes_it(drape_pipe, tee):
+    """``on_preview``: an edit's preview (its held panels carried by the last drape's finish) is, bit for bit, what a
+    preview drape makes of the same latent, and the drape is the same with or without it."""
+    from diffgi.pipeline import Edit
+
+    pipe = _finishing(drape_pipe)
+    design = templates.Design()
+    shorter = templates.make("tee", design=dataclasses.replace(design, sleeve_length=design.sleeve_length - 4))
+    sleeves = tuple(n for n in tee.panel_names if "sleeve" in n)
+    first = pipe(tee, seed=4, keep_for_edits=True)
+    edit = Edit(first, sleeves)
+    got = []
+    full = pipe(shorter, seed=4, edit=edit, keep_for_edits=True, on_preview=got.append)
+    assert len(got) == 1 and "preview" in full.timings
+    alone = pipe(shorter, seed=4, edit=edit, relax=0, preview_decode=True, carry_finish=True)
+    assert torch.equal(got[0].latent, alone.latent) and torch.equal(got[0].latent, full.latent)
+    np.testing.assert_array_equal(got[0].mesh.verts_v3, alone.mesh.verts_v3)
+    np.testing.assert_array_equal(got[0].gi.position, alone.gi.position)
+    assert got[0].pushed_out == alone.pushed_out > 0
+    plain = pipe(shorter, seed=4, edit=edit, keep_for_edits=True)
+    np.testing.assert_array_equal(full.mesh.verts_v3, plain.mesh.verts_v3)
+    np.testing.assert_array_equal(full.finish_offset, plain.finish_offset)
+    uncarried = pipe(shorter, seed=4, edit=edit, relax=0, preview_decode=True)
+    assert not np.allclose(got[0].mesh.verts_v3, uncarried.mesh.verts_v3)  # the held panels were carried
+    seen = []
+    drape_pipe(tee, seed=4, on_preview=seen.append)  # no preview decoder: no preview, a drape all the same
+    pipe(tee, seed=4, preview_decode=True, relax=0, on_preview=seen.append)  # a preview itself: none either
+    assert seen == []
+
+
+def test_a_coarse_finish_may_start_from_the_preview_decoders_positions(drape_pipe, tee):
+    """``coarse_decode = "preview"``: the coarse finish starts from the preview decoder's positions while the full
+    decode runs beside it; with a preview decoder that is the decode averaged down, the drape is the usual one."""
+    full = _finishing(drape_pipe)(tee, seed=6)
+    early = _finishing(drape_pipe, coarse_decode="preview")
+    # the averages are summed in another order (a float32 ulp apart at a few pixels), which the push-outs may carry
+    # to a few hundredths of a millimetre
+    np.testing.assert_allclose(early(tee, seed=6).mesh.verts_v3, full.mesh.verts_v3, atol=1e-4)
+
+    class Shifted(AveragedDecoder):
+        def forward(self, z):
+            return super().forward(z) + 0.02
+
+    early.preview = Shifted(early.vae)
+    assert not np.allclose(early(tee, seed=6).mesh.verts_v3, full.mesh.verts_v3, atol=1e-3)
+    with pytest.raises(ValueError, match="coarse_decode 'half'"):
+        dataclasses.replace(early.config, coarse_decode="half")
+    with pytest.raises(ValueError, match="needs a preview decoder"):
+        dataclasses.replace(early.config, coarse_decode="preview", preview="")

@@ -19,6 +19,7 @@ from app.ui.drape_engine import (
     network_threads,
     preview_settings,
     previews,
+    previews_on_the_way,
     worker_threads,
 )
 from diffgi.garment import templates
@@ -149,6 +150,43 @@ def test_a_pipeline_with_a_student_previews_by_it(three, tees):
     with torch.no_grad():
         own = pipe.student(torch.zeros_like(first.latent), torch.zeros(1), occupancy=cond)
     torch.testing.assert_close(quick.latent, torch.where(mask == 0, first.latent, own), atol=1e-6, rtol=0)
+
+
+def test_a_full_drape_by_the_student_hands_out_its_preview_on_the_way(three, tees, monkeypatch):
+    """A pipeline whose full drape is the student's with a preview decoder drapes a preview request once: the
+    preview (the same as a preview drape's) goes to ``on_preview`` part way, and the full drape is kept."""
+    import copy
+
+    from diffgi.models.preview_decoder import PreviewDecoder
+    from diffgi.models.unet import UNetTiny
+    from diffgi.pipeline import DrapePipeline
+
+    tee, shorter, sleeves = tees
+    pipe = _with(three, use_student=True, student="student", preview="preview", relax=2, smooth=1)
+    torch.manual_seed(5)
+    pipe.student = UNetTiny(**three.generator.config).eval()
+    pipe.preview = PreviewDecoder([8, 8, 16], groups=4).eval()
+    sampled = copy.copy(pipe)
+    sampled.config = dataclasses.replace(pipe.config, use_student=False)
+    assert previews_on_the_way(pipe) and not previews_on_the_way(sampled) and not previews_on_the_way(three)
+    engine, alone = DrapeEngine(lambda: pipe), DrapeEngine(lambda: pipe)
+    _, first = engine.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
+    alone.drape(DrapeRequest(1, tee, 5, collide=False, local=True))
+    latents = []  # one student evaluation per drape made
+    student = DrapePipeline._sample_student
+    monkeypatch.setattr(DrapePipeline, "_sample_student", lambda self, *a: latents.append(1) or student(self, *a))
+    got = []
+    ran, full = engine.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True),
+                             on_preview=lambda r, res: got.append((r, res)))
+    assert len(latents) == 1 and len(got) == 1  # one drape: the preview came on its way
+    assert not ran.preview and ran.edit_panels == sleeves and engine.last_result is full and "relax" in full.timings
+    (seen, quick), = got
+    assert seen.preview and seen.edit_panels == sleeves and seen.id == 2 and torch.equal(quick.latent, full.latent)
+    ran_alone, reference = alone.drape(DrapeRequest(2, shorter, 5, collide=False, local=True, preview=True))
+    assert ran_alone.preview and np.array_equal(quick.mesh.verts_v3, reference.mesh.verts_v3)  # a preview drape's
+    _, again = alone.drape(DrapeRequest(2, shorter, 5, collide=False, local=True))
+    np.testing.assert_array_equal(full.mesh.verts_v3, again.mesh.verts_v3)
+    assert len(latents) == 3
 
 
 def test_a_one_sample_pipeline_gives_its_full_drape_for_a_preview(one, tees):

@@ -264,3 +264,71 @@ def test_a_drape_stops_at_the_stage_its_cancel_says(tiny, skirt):
     calls.clear()
     tiny(skirt, seed=0, collide=False, relax=2, cancel=after(99))
     assert len(calls) == 5  # every boundary asked once (one finish round)
+
+
+class OnTheWay:
+    """A pipeline stand-in (picklable by reference) whose full drape hands out its own preview on the way, as the
+    shipped pipeline's does (a student, a preview decoder, ``on_preview``): answers ``(kind, pattern name, process
+    id)``, its preview ``("on the way", pattern name, process id)``. Before its preview, a drape of a pattern named ``gate`` waits until the file ``OnTheWay.gate`` exists;
+    after it, a drape of one named ``hold`` waits until ``cancel()`` says stop (at most 30 s)."""
+
+    config = SimpleNamespace(ensemble=3, use_student=True, resolution=256)
+    student = preview = "a stand-in"
+    gate = ""
+
+    def __call__(self, pattern: Pattern, student=None, preview_decode=False, cancel=None, on_preview=None,
+                 **kwargs):
+        from diffgi.pipeline import DrapeCancelled
+
+        kind = "preview" if preview_decode else "full"
+        if pattern.name == "gate":
+            end = time.monotonic() + 30
+            while not Path(self.gate).exists() and time.monotonic() < end:
+                time.sleep(0.01)
+        if on_preview is not None:
+            on_preview(("on the way", pattern.name, os.getpid()))
+        end = time.monotonic() + (30 if pattern.name == "hold" else 0)
+        while True:
+            if cancel is not None and cancel():
+                raise DrapeCancelled("stopped")
+            if time.monotonic() >= end:
+                return kind, pattern.name, os.getpid()
+            time.sleep(0.01)
+
+
+@pytest.mark.parametrize("isolate", [False, True], ids=["thread", "process"])
+def test_a_drape_that_previews_on_the_way_is_made_once(qtbot, make_service, skirt, isolate):
+    """The preview comes from the full drape itself (no preview drape before it); a newer request stops the rest
+    of that drape, as it stops a previewed request's full drape."""
+    service = make_service(OnTheWay, isolate=isolate)
+    got = _events(service)
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+        service.submit(skirt, seed=1)
+    assert [(kind, r.id, r.preview, res[0]) for kind, r, res in got] == [("preview", 1, True, "on the way"),
+                                                                         ("full", 1, False, "full")]
+    assert _counts(service) == (1, 1, 0, 0, 1)
+    with qtbot.waitSignal(service.previewed, timeout=TIMEOUT):
+        service.submit(Pattern("hold", skirt.panels, skirt.seams))
+    qtbot.waitUntil(lambda: service._finishing, timeout=TIMEOUT)  # the rest of the drape of "hold" runs
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+        service.submit(skirt, seed=2)
+    assert [(kind, r.id, res[1]) for kind, r, res in got[2:]] == [("preview", 2, "hold"), ("preview", 3, "skirt"),
+                                                                  ("full", 3, "skirt")]
+    assert _counts(service) == (3, 2, 1, 0, 3) and service.cancelled == 1
+    assert (got[-1][2][2] != os.getpid()) == isolate
+
+
+def test_a_request_waiting_when_the_preview_comes_stops_the_rest_of_the_drape(qtbot, make_service, skirt, tmp_path,
+                                                                               monkeypatch):
+    monkeypatch.setattr(OnTheWay, "gate", str(tmp_path / "gate"))
+    service = make_service(OnTheWay)
+    got = _events(service)
+    with qtbot.waitSignal(service.started, timeout=TIMEOUT):
+        service.submit(Pattern("gate", skirt.panels, skirt.seams))
+    service.submit(skirt, seed=1)  # waiting when the drape of "gate" hands out its preview
+    with qtbot.waitSignal(service.finished, timeout=TIMEOUT):
+        (tmp_path / "gate").touch()
+    assert [(kind, r.id, res[:2]) for kind, r, res in got] == [("preview", 1, ("on the way", "gate")),
+                                                               ("preview", 2, ("on the way", "skirt")),
+                                                               ("full", 2, ("full", "skirt"))]
+    assert _counts(service) == (2, 1, 1, 0, 2) and service.cancelled == 1
