@@ -1,7 +1,7 @@
 """End-to-end DrapePipeline latency on this machine's CPU: p50/p95 and the time of each stage.
 
     python benchmarks/bench_pipeline.py [--runs 20] [--weights DIR] [--family tee] [--runtimes onnx,torch]
-        [--threads N] [--latents student,sample] [--finishes coarse,coarse-inner,full] [--preview]
+        [--threads N] [--latents student,sample] [--finishes coarse,coarse-inner,coarse-preview,full] [--preview]
         [--error-data DIR [--error-limit N]]
 
 Drapes a template pattern ``--runs`` times (seeds 0..runs-1) with the default
@@ -15,8 +15,9 @@ same run. Each runtime of ``--runtimes`` (diffgi.runtime: ONNX Runtime, torch) d
 the p50s are compared with the last one's. ``--finishes coarse,coarse-inner,full`` drapes each runtime's pipeline
 once a run per finish: with its own (``coarse``: first on the mesh at ``resolution / finish_coarsen``, then
 ``fine_relax`` steps of ``fine_inner`` conjugate-gradient iterations on the full mesh), with the fine steps at the
-coarse pass's ``relax_inner`` (``coarse-inner``, ``fine_inner = 0``) and with the whole finish on the full mesh
-(``full``, ``finish_coarsen = 1``). Target: p50 <= 0.25 s.
+coarse pass's ``relax_inner`` (``coarse-inner``, ``fine_inner = 0``), with the coarse pass from the preview
+decoder's positions while the full decode runs beside it (``coarse-preview``, ``coarse_decode = "preview"``) and with
+the whole finish on the full mesh (``full``, ``finish_coarsen = 1``). Target: p50 <= 0.25 s.
 
 ``--preview``: the routes of the app's preview of a local edit (one sample, no relax; a sleeve edit of one full
 drape every run, so each pays for its mesh plan), run by run against the preview as it was before (the plan made
@@ -56,9 +57,10 @@ def main() -> None:
                         help="student,sample: each runtime's drapes with the latent from the pipeline's student and "
                              "sampled, run by run (default: the pipeline's own way)")
     parser.add_argument("--finishes", default="",
-                        help="coarse,coarse-inner,full: each runtime's drapes with the pipeline's finish (coarse "
-                             "first, as pipeline.json says), with its fine steps at relax_inner and with the whole "
-                             "finish on the full mesh, run by run")
+                        help="coarse,coarse-inner,coarse-preview,full: each runtime's drapes with the pipeline's "
+                             "finish (coarse first, as pipeline.json says), with its fine steps at relax_inner, with "
+                             "the coarse pass from the preview decoder's positions and with the whole finish on the "
+                             "full mesh, run by run")
     parser.add_argument("--preview", action="store_true", help="the routes of the app's preview, against today's")
     parser.add_argument("--error-data", help="with --preview: a drape dataset; each route's error on its test split")
     parser.add_argument("--error-limit", type=int, default=0, help="garments of the test split scored (0: all)")
@@ -195,7 +197,8 @@ def preview_errors(folder, args, routes) -> list[tuple[float, float, float]]:
 
 
 # the finishes of --finishes: the pipeline's own, its fine steps at the coarse pass's iterations, the whole finish
-FINISHES = {"coarse": {}, "coarse-inner": {"fine_inner": 0}, "full": {"finish_coarsen": 1}}
+FINISHES = {"coarse": {}, "coarse-inner": {"fine_inner": 0}, "coarse-preview": {"coarse_decode": "preview"},
+            "full": {"finish_coarsen": 1}}
 
 
 def _with_finish(pipe, **changes):

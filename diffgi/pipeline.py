@@ -430,16 +430,20 @@ class DrapePipeline(_Pipeline):
     def _prepare(self, pattern, layout: Layout, tsdf: np.ndarray, chart: np.ndarray, weld: bool,
                  resolution: int, relax: bool = False, starts: bool | None = None) -> tuple[tuple, Future]:
         """Start (or find) the pattern's half of a drape: ``(key, job)`` for :meth:`PlanAhead.result`; with ``relax``
-        a job started now builds the relax's system too (a job already started for the key is taken as it is), with
-        ``starts`` the vertices' starts for the push-out toward them (default: ``config.push_out == "start"``)."""
+        the relax's system is built after it on the same thread (the job is done without it: a preview that shares
+        the plan need not wait for it), with ``starts`` the vertices' starts for the push-out toward them (default:
+        ``config.push_out == "start"``)."""
         from diffgi.garment.layout import seams_meta
 
         c = self.config
         starts = c.push_out == "start" if starts is None else starts
         key = (pattern, layout, weld, resolution, c.relax_anchor, c.relax_inner, starts)
         meta = self._meta(layout, seams_meta(pattern), pattern.name)
-        return key, self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,
-                                                           c.relax_inner, starts, resolution, relax))
+        job = self._plans.start(key, lambda: prepare(pattern, layout, meta, tsdf, chart, weld, c.relax_anchor,
+                                                     c.relax_inner, starts, resolution))
+        if relax:
+            self._plans.then(job, lambda made: made.finish.relaxer)
+        return key, job
 
     def _decode_on(self, threads: int, z: torch.Tensor, keep: bool) -> torch.Tensor:
         """:meth:`_decode` on another thread, with ``threads`` intra-op threads (a thread's own count is not the

@@ -61,6 +61,18 @@ class PlanAhead(Generic[T]):
                 self._jobs.move_to_end(key)
             return job
 
+    def then(self, job: Future[T], more: Callable[[T], object]) -> None:
+        """Run ``more(result)`` on the background thread after the jobs started so far, once ``job`` (one of them)
+        is done; nothing if it failed (its error is raised where its result is asked for)."""
+        def run() -> None:
+            if job.exception() is None:
+                more(job.result())
+
+        with self._lock:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="diffgi-plan")
+            self._pool.submit(run)
+
     def result(self, key: Hashable, job: Future[T]) -> T:
         """Wait for ``job`` (started for ``key``) and give its result; a job that failed is forgotten and its
         error raised here."""

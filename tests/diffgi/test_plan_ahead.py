@@ -55,6 +55,23 @@ def test_a_key_is_made_once_and_a_failure_is_not_kept():
     assert calls == ["a", "b", "b again", "c", "a made anew"]
 
 
+def test_more_work_on_a_job_runs_after_the_jobs_started_before_it():
+    ahead: PlanAhead[str] = PlanAhead()
+    gate, done = threading.Event(), []
+    first = ahead.start("a", lambda: gate.wait(5) and "a")
+    ahead.then(first, lambda made: done.append(f"after {made}"))
+    second = ahead.start("b", lambda: done.append("b") or "b")
+    bad = ahead.start("c", lambda: 1 / 0)
+    ahead.then(bad, lambda made: done.append("never"))  # a failed job gets nothing more
+    ahead.then(second, lambda made: done.append(f"after {made}"))
+    gate.set()
+    assert ahead.result("b", second) == "b"
+    with pytest.raises(ZeroDivisionError):
+        ahead.result("c", bad)
+    ahead.result("d", ahead.start("d", lambda: "d"))  # the jobs run in order: the last then is done by now
+    assert done == ["after a", "b", "after b"]
+
+
 def test_the_plan_made_ahead_is_the_plan_of_the_decoded_image(drape_pipe, tee):
     """The plan reads the TSDF and the chart map alone, so made before the decode it is the same plan."""
     r = drape_pipe(tee, seed=1)
@@ -72,7 +89,7 @@ def test_the_plan_made_ahead_is_the_plan_of_the_decoded_image(drape_pipe, tee):
 
 def test_a_coarse_first_drape_plans_its_coarse_mesh_first(drape_pipe, tee):
     """The coarse finish runs first, so its plan is started first and the full-resolution one after it, each
-    with its relax built on the background thread."""
+    with its relax built (on the background thread after the plan, unless the finish needs it sooner)."""
     from diffgi.pipeline import _with
 
     pipe = _with(drape_pipe, finish_coarsen=2, fine_relax=2)
