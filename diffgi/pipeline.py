@@ -194,10 +194,10 @@ class DrapePipeline(_Pipeline):
             on_preview: called once, part way, with a quick preview of this drape: its own latent decoded by the
                 preview decoder and meshed, smoothed and pushed out at that decoder's resolution, an edit's held
                 panels moved as the previous drape's finish moved them (what ``preview_decode=True, relax=0,
-                carry_finish=True`` makes of the same latent). The full decode runs on another thread meanwhile
-                (ONNX Runtime and torch compute without the interpreter lock), so on two cores the preview costs the
-                full drape little; the drape is the same with or without it. Unused without a preview decoder or
-                ``exact_boundary``, and by a ``preview_decode`` or ``region_decode`` drape.
+                carry_finish=True`` makes of the same latent), before the full decode: the preview and the drape
+                share the condition, the latent and the coarse plan. The drape is the same with or without it.
+                Unused without a preview decoder or ``exact_boundary``, and by a ``preview_decode`` or
+                ``region_decode`` drape.
 
         The pattern's half of the drape (the mesh plan and the finish's systems, :mod:`diffgi.plan_ahead`) is made
         on a background thread while the networks run, and kept for the last few patterns.
@@ -236,8 +236,9 @@ class DrapePipeline(_Pipeline):
         # a full-resolution drape with a relax may finish on a coarser mesh first (config.finish_coarsen)
         coarse_first = (c.finish_coarsen > 1 and relax > 0 and exact_boundary and not preview_decode
                         and r_mesh == c.resolution and r_mesh // c.finish_coarsen >= 32)
-        # with a preview on the way, a coarse-first drape plans its full mesh after the preview (needed only after the
-        # coarse finish, it would compete with the preview for the cores and the interpreter lock)
+        # with a preview on the way, a coarse-first drape plans its full mesh and builds its relax's systems after the
+        # preview (needed only for the finish, they would compete with the preview for the cores and the
+        # interpreter lock)
         later = quick and coarse_first and early
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
@@ -252,13 +253,13 @@ class DrapePipeline(_Pipeline):
                                  f"pattern's panels {pattern.panel_names}")
             cond, tsdf, chart, layout = self.condition(pattern, given)
             ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, early and exact_boundary,
-                                        coarse_first, relax > 0, not later)
+                                        coarse_first, relax > 0 and not later, not later)
             t = _timed(timings, "condition", t0)
         else:
             kept = keep_layout(edit.previous.layout, pattern) if edit is not None and edit.previous.layout else None
             cond, tsdf, chart, layout = self.condition(pattern, kept)
             ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, early and exact_boundary,
-                                        coarse_first, relax > 0, not later)
+                                        coarse_first, relax > 0 and not later, not later)
             noise = self._noise(seed, k)
             mask = reference = None
             if kept is not None:  # the edit fits in the previous layout: hold everything but the edited panels
@@ -287,27 +288,29 @@ class DrapePipeline(_Pipeline):
         moved = None  # (R R, 3) what the coarse finish moved each pixel by, once it has run
         from_preview = coarse_first and c.coarse_decode == "preview" and cahead is not None
         if (from_preview or quick) and exact_boundary and not preview_decode and boxes is None:
-            # the preview decoder's positions first, the full decode beside what uses them
-            first = self._positions(self._decode_preview(z))
-            decoding = self._beside.submit(self._decode_on, self.network_threads or torch.get_num_threads(), z,
-                                           keep_for_edits)
+            first = self._positions(self._decode_preview(z))  # the preview decoder's positions first
             t = _timed(timings, "decode", t)
-            try:
-                if on_preview is not None:
-                    on_preview(self._preview_of(pattern, layout, tsdf, chart, weld, first, z, edit, mask, collider))
-                    t = _timed(timings, "preview", t)
-                if later:
-                    ahead, _ = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first, relax > 0)
-                if from_preview:  # the coarse finish from the preview decoder's positions
+            if quick:
+                on_preview(self._preview_of(pattern, layout, tsdf, chart, weld, first, z, edit, mask, collider))
+                t = _timed(timings, "preview", t)
+                if later:  # what the preview did not need: the full-resolution plan and the relax's systems
+                    ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first,
+                                                relax > 0)
+            if from_preview:  # the coarse finish from the preview decoder's positions, the full decode beside it
+                decoding = self._beside.submit(self._decode_on, self.network_threads or torch.get_num_threads(), z,
+                                               keep_for_edits)
+                try:
                     cprep = self._plans.result(*cahead)
                     t = _timed(timings, "dms", t)
                     moved = coarse_moved(cprep, first, r_mesh, coarse_steps, collider, self.clearance, timings,
                                          between)
-            except BaseException:
-                decoding.cancel()
-                raise
-            t = time.perf_counter()
-            x = decoding.result()
+                except BaseException:
+                    decoding.cancel()
+                    raise
+                t = time.perf_counter()
+                x = decoding.result()
+            else:
+                x = self._decode(z, keep=keep_for_edits)
             coarse, pos = None, self._positions(x)
         elif preview_decode:
             x, coarse = None, self._positions(self._decode_preview(z))
