@@ -38,10 +38,10 @@ def test_keeping_a_result_for_edits_changes_no_drape(drape_pipe, tees):
 def test_a_region_decode_holds_the_rest_and_decodes_the_window(drape_pipe, tees, monkeypatch):
     """The tiny random decoder sees about 8.5 latent cells around a pixel: with a halo that wide the window is its
     whole decode but for the GroupNorm statistics of the cells outside it."""
-    import diffgi.pipeline
+    import diffgi.region_edit
 
-    monkeypatch.setattr(diffgi.pipeline, "REGION_HALO", 9)
-    monkeypatch.setattr(diffgi.pipeline, "REGION_SHARE", 1.0)
+    monkeypatch.setattr(diffgi.region_edit, "REGION_HALO", 9)
+    monkeypatch.setattr(diffgi.region_edit, "REGION_SHARE", 1.0)
     tee, shorter, sleeves = tees
     first = drape_pipe(tee, seed=5, keep_for_edits=True, collide=False)
     quick = drape_pipe(shorter, seed=5, edit=Edit(first, sleeves), ensemble=1, relax=0, collide=False,

@@ -269,8 +269,9 @@ def test_a_drape_stops_at_the_stage_its_cancel_says(tiny, skirt):
 class OnTheWay:
     """A pipeline stand-in (picklable by reference) whose full drape hands out its own preview on the way, as the
     shipped pipeline's does (a student, a preview decoder, ``on_preview``): answers ``(kind, pattern name, process
-    id)``, its preview ``("on the way", pattern name, process id)``. Before its preview, a drape of a pattern named ``gate`` waits until the file ``OnTheWay.gate`` exists;
-    after it, a drape of one named ``hold`` waits until ``cancel()`` says stop (at most 30 s)."""
+    id)``, its preview ``("on the way", pattern name, process id)``. Before its preview, a drape of a pattern named
+    ``gate`` waits until the file ``OnTheWay.gate`` exists; after it, a drape of one named ``hold`` waits until
+    ``cancel()`` says stop (at most 30 s)."""
 
     config = SimpleNamespace(ensemble=3, use_student=True, resolution=256)
     student = preview = "a stand-in"
