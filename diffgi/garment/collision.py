@@ -221,8 +221,10 @@ class BodyCollider:
         from it to its start first reaches ``clearance`` outside (``steps`` samples of the segment, then
         ``bisect`` halvings). That keeps each point on its start's side of a limb; the nearest surface
         (:meth:`push_out`) puts a trouser leg that overlaps the body's leg past its middle on the far side, and
-        the leg is stretched around it. Every other point too close, and a point whose whole segment stays inside
-        (its start inside the body too), gets :meth:`push_out`.
+        the leg is stretched around it. Every other point too close gets :meth:`push_out`: among them a point whose
+        start is itself inside the body (or within ``clearance`` of it; a placement can put an underarm into the
+        torso), which is no place the cloth came from, and a point whose whole segment stays inside. (Such starts are
+        about 400 of the tee's 11,944 coarse vertices; walking their ways in vain was most of its walk.)
 
         Args:
             points_p3: ``(P, 3)`` points (metres).
@@ -252,6 +254,9 @@ class BodyCollider:
         normal_p3[seen], depth_p[seen] = normal_k3, depth_k
         close = depth_p < clearance
         away = close & (np.einsum("pi,pi->p", starts_p3 - points_p3, normal_p3) < 0)
+        if away.any():  # a start inside the body (or within clearance of it) shows no way out: the nearest surface
+            ways = np.nonzero(away)[0]
+            away[ways[self.signed_distance(starts_p3[ways]) < clearance]] = False
         near = np.nonzero(close & ~away)[0]
         if len(near):  # push_out's first pass from the query above, then its other two passes
             points_p3[near] += (clearance - depth_p[near])[:, None] * normal_p3[near]

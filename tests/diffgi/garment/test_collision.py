@@ -95,6 +95,22 @@ def test_push_out_toward_the_start_keeps_each_point_on_its_starts_side():
         collider.push_out_toward(points, starts, steps=0)
 
 
+def test_a_start_inside_the_body_shows_no_way_out():
+    """A point past the middle of one ball whose start lies inside another ball: the way to it leaves the first
+    ball in front, but a start inside the body is no place the cloth came from, so the point goes to the nearest
+    surface (behind), as a point with no way out does."""
+    one, two = trimesh.creation.icosphere(subdivisions=4), trimesh.creation.icosphere(subdivisions=4)
+    two.apply_translation([0.0, 0.0, 3.0])
+    balls = trimesh.util.concatenate([one, two])
+    collider = BodyCollider(UVMesh(verts_v3=balls.vertices, faces_f3=balls.faces), samples=50_000)
+    point = np.array([[0.0, 0.0, -0.5]])
+    got, moved = collider.push_out_toward(point, np.array([[0.0, 0.0, 3.0]]), clearance=0.01)
+    near, _ = collider.push_out(point, clearance=0.01)
+    assert moved.all() and np.array_equal(got, near) and got[0, 2] < -1.0
+    ahead, _ = collider.push_out_toward(point, np.array([[0.0, 0.0, 1.8]]), clearance=0.01)  # a start between them
+    assert 1.0 < ahead[0, 2] < 1.05
+
+
 def test_a_band_looks_again_only_at_points_that_may_have_come_near_and_pushes_the_same():
     """Points around the mannequin, pushed out, moved a little (and some a lot, into the body) and pushed again:
     with a band the second push-out looks up a fraction of them and gives the very same points."""
