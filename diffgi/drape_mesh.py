@@ -10,6 +10,7 @@ full mesh's positions before a few fine rounds. A preview meshes the preview dec
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -84,8 +85,6 @@ def finished_mesh(prep: Prepared, position_3rr: np.ndarray, steps: FinishSteps, 
         keep_offset: measure what the finish (with ``moved_p3``) moved each pixel by (:attr:`Meshed.offset`).
         meshed: called once the mesh is made, before the finish (a drape's cancellation check).
     """
-    import time
-
     t = time.perf_counter()
     plan = prep.plan
     flat = downsample(position_3rr, prep.resolution).reshape(3, -1).T.astype(np.float64)  # (r r, 3)

@@ -275,31 +275,27 @@ class DrapePipeline(RegionDecoding, _Pipeline):
         between = None if cancel is None else lambda: _go_on(cancel, "finish round")
         coarse_steps = FinishSteps(smooth, relax, c.relax_rounds)
         moved = None  # (R R, 3) what the coarse finish moved each pixel by, once it has run
-        from_preview = coarse_first and c.coarse_decode == "preview" and cahead is not None
-        if (from_preview or quick) and exact_boundary and not preview_decode and boxes is None:
-            first = self._positions(self._decode_preview(z))  # the preview decoder's positions first
+        from_preview = coarse_first and c.coarse_decode == "preview" and cahead is not None and boxes is None
+        if quick or from_preview:  # the preview decoder's (3, r, r) positions first
+            first = self._positions(self._decode_preview(z))
             t = _timed(timings, "decode", t)
-            if quick:
-                on_preview(self._preview_of(pattern, layout, tsdf, chart, weld, first, z, edit, mask, collider))
-                t = _timed(timings, "preview", t)
-                if later:  # what the preview did not need: the full-resolution plan and the relax's systems
-                    ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first,
-                                                relax > 0)
-            if from_preview:  # the coarse finish from the preview decoder's positions, the full decode beside it
-                decoding = self._beside.submit(self._decode_on, self.network_threads or torch.get_num_threads(), z,
-                                               keep_for_edits)
-                try:
-                    cprep = self._plans.result(*cahead)
-                    t = _timed(timings, "dms", t)
-                    moved = coarse_moved(cprep, first, r_mesh, coarse_steps, collider, self.clearance, timings,
-                                         between)
-                except BaseException:
-                    decoding.cancel()
-                    raise
-                t = time.perf_counter()
-                x = decoding.result()
-            else:
-                x = self._decode(z, keep=keep_for_edits)
+        if quick:
+            on_preview(self._preview_of(pattern, layout, tsdf, chart, weld, first, z, edit, mask, collider))
+            t = _timed(timings, "preview", t)
+            if later:  # what the preview did not need: the full-resolution plan and the relax's systems
+                ahead, cahead = self._start(pattern, layout, tsdf, chart, weld, r_mesh, True, coarse_first, relax > 0)
+        if from_preview:  # the coarse finish from the preview decoder's positions, the full decode beside it
+            decoding = self._beside.submit(self._decode_on, self.network_threads or torch.get_num_threads(), z,
+                                           keep_for_edits)
+            try:
+                cprep = self._plans.result(*cahead)
+                t = _timed(timings, "dms", t)
+                moved = coarse_moved(cprep, first, r_mesh, coarse_steps, collider, self.clearance, timings, between)
+            except BaseException:
+                decoding.cancel()
+                raise
+            t = time.perf_counter()
+            x = decoding.result()
             coarse, pos = None, self._positions(x)
         elif preview_decode:
             x, coarse = None, self._positions(self._decode_preview(z))

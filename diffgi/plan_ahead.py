@@ -52,9 +52,7 @@ class PlanAhead(Generic[T]):
         with self._lock:
             job = self._jobs.get(key)
             if job is None:
-                if self._pool is None:
-                    self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="diffgi-plan")
-                job = self._jobs[key] = self._pool.submit(make)
+                job = self._jobs[key] = self._thread().submit(make)
                 while len(self._jobs) > self.size:
                     self._jobs.popitem(last=False)
             else:
@@ -69,9 +67,13 @@ class PlanAhead(Generic[T]):
                 more(job.result())
 
         with self._lock:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="diffgi-plan")
-            self._pool.submit(run)
+            self._thread().submit(run)
+
+    def _thread(self) -> ThreadPoolExecutor:
+        """The background thread, started on first use (call with the lock held)."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="diffgi-plan")
+        return self._pool
 
     def result(self, key: Hashable, job: Future[T]) -> T:
         """Wait for ``job`` (started for ``key``) and give its result; a job that failed is forgotten and its

@@ -85,7 +85,7 @@ def preview_settings(pipeline) -> dict:
 def previews_on_the_way(pipeline) -> bool:
     """Whether ``pipeline``'s full drape can hand out its own preview part way (``on_preview``) instead of a preview
     drape made before it: its latent is the student's, as a preview's is (so the preview is the same), and it has a
-    preview decoder (which the preview is decoded by, the full decode running beside it)."""
+    preview decoder (which the preview is decoded by)."""
     quick = preview_settings(pipeline)
     return (_takes(pipeline, "on_preview") and quick.get("student", False) and quick.get("preview_decode", False)
             and bool(getattr(getattr(pipeline, "config", None), "use_student", False)))
