@@ -6,7 +6,7 @@
     diffgi drape PATTERN OUT.obj [--weights DIR] [--sample [--steps N] [--seed S]] [--gi OUT.exr]
     diffgi drape PATTERN OUT.obj --physics [--reset]        (Newton cloth from the arrangement, a progress bar)
     diffgi arrange PATTERN OUT.json [--reset]               (a placement on the body for every panel)
-    diffgi generate --label NAME OUT.obj   |   diffgi generate --image NORMALS.png OUT.obj
+    diffgi generate --label NAME OUT.obj   |   diffgi generate --image FRONT.png OUT.obj
     diffgi info PATTERN [--json] [--size S]                 (what a pattern file holds; no model is loaded)
 
 ``drape`` reads a native pattern, a GarmentCode specification or a DXF-AAMA
@@ -16,7 +16,7 @@ arrangement on the mannequin (GarmentCode and NeurIPS'21 specifications on
 GarmentCode's average body, which they were drafted on); either way it prints
 the drape's plausibility report. ``arrange`` writes the pattern with a placement for every panel
 (panels placed in the file keep theirs unless ``--reset``); ``generate`` makes a garment from a family name or a
-front-view normal map.
+front view (a normal map or a shaded render), its OBJ groups named after the panels of the garment's class.
 
 Errors are one line on stderr and exit code 2; no partial output is left.
 """
@@ -79,8 +79,9 @@ def _build_parser() -> argparse.ArgumentParser:
     arr.add_argument("--size", help="the size to read from a graded DXF file (default: its sample size)")
     gen = sub.add_parser("generate", help="generate a garment from a family name or a front-view normal map")
     what = gen.add_mutually_exclusive_group(required=True)
-    what.add_argument("--label", help="a garment family (tee, shirt, dress, skirt, trousers)")
-    what.add_argument("--image", type=Path, help="a front-view normal map (RGB PNG)")
+    what.add_argument("--label", help="a garment family (shipped: dress, hoodie, jumpsuit, skirt, top, trousers)")
+    what.add_argument("--image", type=Path, help="a front view in the project's camera: a normal map or a shaded "
+                      "render (RGB PNG; see resources/examples/images)")
     gen.add_argument("out", type=Path, help="output OBJ")
     gen.add_argument("--weights", type=Path, help="a pipeline folder (default: the shipped weights)")
     gen.add_argument("--steps", type=int)

@@ -1,10 +1,11 @@
 """Pipelines of garments that have no sewing pattern: a family name or a front image -> a garment.
 
 - :class:`LabelPipeline`: a garment family name -> a garment (label DiT, classifier-free guidance).
-- :class:`ImagePipeline`: a front-view normal map -> a garment (image DiT on DINOv2 tokens).
+- :class:`ImagePipeline`: a front view -> a garment (image DiT on its own encoder's tokens, or a DINOv2's).
 
-Their charts are the decoded TSDF's connected components (:func:`_free_garment`); edges that meet are
-welded by proximity.
+Their charts are the decoded TSDF's connected components (:func:`_free_garment`), named after the panels of the
+garment's class where the folder has a panel atlas (:mod:`diffgi.panel_names`); edges that meet are welded by
+proximity. How whole a sample is: :mod:`diffgi.wholeness`.
 """
 
 from __future__ import annotations
@@ -19,13 +20,38 @@ import torch
 from diffgi.dms import extract
 from diffgi.geometry_image import GeometryImage
 from diffgi.models.vae import DiffGIVAE
+from diffgi.panel_names import ATLAS, PanelAtlas
+from diffgi.paths import default_weights
 from diffgi.pipeline_base import _Pipeline, _timed, _with
 from diffgi.pipeline_config import GarmentResult, PipelineConfig
 
+SPECK_SHARE = 0.01  # charts of fewer pixels than this share are specks (diffgi.wholeness), never named as panels
 
-def _free_garment(pipe: _Pipeline, z: torch.Tensor, timings: dict[str, float], t0: float,
-                  weld_tolerance: float, source: str) -> GarmentResult:
-    """Decode the latent of a garment that has no pattern: its charts are the TSDF's connected components.
+
+def _chart_names(pipe: _FreePipeline, positions_3rr: np.ndarray, chart_rr: np.ndarray, count: int,
+                 label: str | None) -> tuple[list[str], str | None]:
+    """Names of the ``count`` charts (:mod:`diffgi.panel_names`: the panels of ``label``'s class, or of the class
+    that fits best when ``label`` is ``None``; specks, charts of under 1% of the pixels, keep plain names) and that
+    class (``None`` without an atlas)."""
+    from diffgi.panel_names import chart_centers
+
+    names = [f"chart_{k}" for k in range(count)]
+    if pipe.atlas is None or count == 0:
+        return names, None
+    centers, shares = chart_centers(positions_3rr, chart_rr, count)
+    big = np.nonzero(shares >= SPECK_SHARE)[0]
+    label = label if label is not None else pipe.atlas.best_class(centers[big], shares[big])
+    if label is None:
+        return names, None
+    for k, name in zip(big, pipe.atlas.names(label, centers[big]), strict=True):
+        names[k] = name if not name.startswith("chart_") else f"chart_{k}"
+    return names, label
+
+
+def _free_garment(pipe: _FreePipeline, z: torch.Tensor, timings: dict[str, float], t0: float,
+                  weld_tolerance: float, source: str, label: str | None = None) -> GarmentResult:
+    """Decode the latent of a garment that has no pattern: its charts are the TSDF's connected components, named
+    after the panels of ``label``'s class (or the best-fitting class) where the pipeline has a panel atlas.
 
     ``t0`` is when the whole call started (for ``timings["total"]``).
     """
@@ -38,9 +64,13 @@ def _free_garment(pipe: _Pipeline, z: torch.Tensor, timings: dict[str, float], t
     t = _timed(timings, "decode", t)
     tsdf = (x[3].clamp(-1, 1) * pipe.config.truncation).numpy().astype(np.float32)
     comp, n = ndimage.label(tsdf > 0)
-    charts = tuple(ChartPlacement(f"chart_{k}", (0.0, 0.0), (1.0, 1.0), 0, (0.0, 0.0)) for k in range(n))
+    positions = pipe._positions(x)
+    names, found = _chart_names(pipe, positions, comp - 1, n, label)
+    if label is None and found is not None:
+        source = f"{source} (panels of {found})"
+    charts = tuple(ChartPlacement(name, (0.0, 0.0), (1.0, 1.0), 0, (0.0, 0.0)) for name in names)
     meta = replace(pipe._meta(None, (), source), charts=charts)
-    gi = GeometryImage(pipe._positions(x), tsdf, (comp - 1).astype(np.int32), meta)
+    gi = GeometryImage(positions, tsdf, (comp - 1).astype(np.int32), meta)
     dms = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
     if len(dms.faces_f3) == 0:
         raise ValueError("the generated garment has no surface; try another seed or more steps")
@@ -55,7 +85,31 @@ def _free_garment(pipe: _Pipeline, z: torch.Tensor, timings: dict[str, float], t
     return GarmentResult(mesh, gi, z, None, timings)
 
 
-class LabelPipeline(_Pipeline):
+class _FreePipeline(_Pipeline):
+    """A pipeline of garments without a pattern: the panel atlas (``panels.json``) that names their charts."""
+
+    atlas: PanelAtlas | None = None
+
+    def _save_extra(self, folder: Path) -> None:
+        if self.atlas is not None:
+            from diffgi.atomic import write_text_atomic
+
+            write_text_atomic(folder / ATLAS, self.atlas.to_json())
+
+    @classmethod
+    def from_pretrained(cls, folder=None, runtime: str | None = None):
+        """As :meth:`_Pipeline.from_pretrained`, with the folder's panel atlas when it has one.
+
+        Raises:
+            FileNotFoundError: a missing folder or part of it.
+            ValueError: a folder of another pipeline, parts that do not fit together, or a bad ``panels.json``.
+        """
+        pipe = super().from_pretrained(folder, runtime)
+        pipe.atlas = PanelAtlas.load(Path(folder) if folder is not None else default_weights() / cls.default_folder)
+        return pipe
+
+
+class LabelPipeline(_FreePipeline):
     """A garment family name -> a garment, with classifier-free guidance."""
 
     default_folder = "label"
@@ -71,10 +125,11 @@ class LabelPipeline(_Pipeline):
         """Generate one garment of class ``label``.
 
         Raises:
-            ValueError: a label the model does not know (the message lists the known ones).
+            ValueError: a label the model does not know or was not trained on (the message lists the known ones).
         """
         from diffgi.models.conditioning import LabelVocabulary
 
+        self.config.check_label(label)
         vocab = LabelVocabulary(self.config.labels)
         index = vocab.index(label)
         t0 = time.perf_counter()
@@ -84,16 +139,31 @@ class LabelPipeline(_Pipeline):
         pipe = self if guidance is None else _with(self, guidance=guidance)
         z = pipe._sample(self._noise(seed), cond, uncond if pipe.config.guidance != 1.0 else None, steps)
         _timed(timings, "sampling", t0)
-        return _free_garment(self, z, timings, t0, weld_tolerance, f"label:{label}")
+        return _free_garment(self, z, timings, t0, weld_tolerance, f"label:{label}", label)
 
 
-class ImagePipeline(_Pipeline):
-    """A front-view normal map (``(H, W, 3)`` uint8) -> a garment, through DINOv2 tokens."""
+class ImagePipeline(_FreePipeline):
+    """A front view (``(H, W, 3)`` uint8: a normal map, or a photo-like render in the same view) -> a garment.
+
+    The image DiT's condition tokens come from its own image encoder (:class:`~diffgi.models.image_encoder.
+    ConvImageEncoder`, trained with it; the shipped weights) or from a frozen DINOv2 kept in the folder's ``dino/``
+    (``encoder``).
+    """
 
     default_folder = "image"
 
-    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig, encoder) -> None:
+    def __init__(self, vae: DiffGIVAE, generator: torch.nn.Module, config: PipelineConfig, encoder=None) -> None:
+        """``encoder``: a :class:`~diffgi.models.conditioning.DinoEncoder`, or ``None`` for a generator with its
+        own image encoder.
+
+        Raises:
+            ValueError: neither (or both) an encoder and a generator with its own.
+        """
         super().__init__(vae, generator, config)
+        own = getattr(generator, "encoder", None) is not None
+        if own == (encoder is not None):
+            raise ValueError("an image pipeline needs either a DINOv2 encoder or a generator with its own image "
+                             "encoder, not both or neither")
         self.encoder = encoder
 
     @staticmethod
@@ -103,13 +173,24 @@ class ImagePipeline(_Pipeline):
         return ImageDiT
 
     def _save_extra(self, folder: Path) -> None:
-        self.encoder.model.save_pretrained(str(folder / "dino"), safe_serialization=True)
+        super()._save_extra(folder)
+        if self.encoder is not None:
+            self.encoder.model.save_pretrained(str(folder / "dino"), safe_serialization=True)
 
     @classmethod
     def _assemble(cls, folder: Path, vae, generator, config):
+        if generator.encoder is not None:
+            return cls(vae, generator, config)
         from diffgi.models.conditioning import DinoEncoder
 
         return cls(vae, generator, config, DinoEncoder.from_pretrained(folder / "dino"))
+
+    def tokens(self, image: np.ndarray) -> torch.Tensor:
+        """The condition tokens ``(1, N, C)`` of one ``(H, W, 3)`` uint8 front view."""
+        with torch.no_grad():
+            if self.encoder is not None:
+                return self.encoder.encode(image[None])
+            return self.generator.encode_images(image[None])
 
     def __call__(self, image: np.ndarray, seed: int = 0, steps: int | None = None, guidance: float | None = None,
                  weld_tolerance: float = 0.004) -> GarmentResult:
@@ -120,11 +201,10 @@ class ImagePipeline(_Pipeline):
         """
         image = np.asarray(image)
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-            raise ValueError(f"expected an (H, W, 3) uint8 RGB normal map, got {image.shape} {image.dtype}")
+            raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {image.shape} {image.dtype}")
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
-        with torch.no_grad():
-            tokens = self.encoder.encode(image[None])
+        tokens = self.tokens(image)
         pipe = self if guidance is None else _with(self, guidance=guidance)
         uncond = {"tokens": torch.zeros_like(tokens)} if pipe.config.guidance != 1.0 else None
         z = pipe._sample(self._noise(seed), {"tokens": tokens}, uncond, steps)

@@ -54,20 +54,23 @@ class _Pipeline:
         self.student: torch.nn.Module | None = None
 
     # -- folders ---------------------------------------------------------------------------------------------
-    def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None) -> None:
+    def save_pretrained(self, folder: str | os.PathLike[str], shared_vae: str | os.PathLike[str] | None = None,
+                        generator_dtype: torch.dtype | None = None) -> None:
         """Write ``pipeline.json``, ``vae/`` and ``generator/``.
 
         Args:
             folder: the pipeline folder.
             shared_vae: write the VAE to this folder instead (e.g. one VAE beside several
                 pipelines); ``pipeline.json`` records it relative to ``folder``.
+            generator_dtype: store the generator's weights in this type (``torch.float16``: half the file; loading
+                casts them back to float32).
         """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         vae_dir = Path(shared_vae) if shared_vae is not None else folder / "vae"
         self.vae.save_pretrained(vae_dir)
         self.config = replace(self.config, vae=Path(os.path.relpath(vae_dir, folder)).as_posix())
-        self.generator.save_pretrained(folder / "generator")
+        self.generator.save_pretrained(folder / "generator", dtype=generator_dtype)
         if self.preview is not None:
             self.preview.save_pretrained(folder / "preview")
         has = self.student is not None

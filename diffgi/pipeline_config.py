@@ -37,6 +37,7 @@ class PipelineConfig:
     latent_shift: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     latent_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
     labels: tuple[str, ...] = ()
+    untrained: tuple[str, ...] = ()  # label: classes of ``labels`` the generator never saw in training (refused)
     resolution: int = 256
     base_resolution: int = 1024
     truncation: float = 15.0
@@ -100,6 +101,8 @@ class PipelineConfig:
             raise ValueError(f"condition {self.condition!r}: choose {', '.join(CONDITIONS)}")
         if self.use_student and not self.student:
             raise ValueError("use_student needs a student folder (\"student\")")
+        if not set(self.untrained) <= set(self.labels):
+            raise ValueError(f"untrained labels {sorted(set(self.untrained) - set(self.labels))} are not in labels")
 
     @classmethod
     def from_json(cls, text: str, source: str = "pipeline.json") -> PipelineConfig:
@@ -128,8 +131,12 @@ class PipelineConfig:
 
     def check_label(self, name: str) -> None:
         """ValueError naming the known labels if ``name`` is not one of this pipeline's classes."""
+        known = [x for x in self.labels if x not in self.untrained]
+        if name in self.untrained:
+            raise ValueError(f"the label model was not trained on {name!r} (held out); choose one of "
+                             f"{', '.join(known)}")
         if name not in self.labels:
-            raise ValueError(f"unknown label {name!r}; known labels: {', '.join(self.labels)}")
+            raise ValueError(f"unknown label {name!r}; known labels: {', '.join(known)}")
 
 
 def read_config(folder: str | os.PathLike[str], kind: str) -> PipelineConfig:
@@ -187,9 +194,9 @@ def _checked(key: str, v):
         if not isinstance(v, bool):
             raise ValueError(f"use_student must be true or false, got {str(v)[:40]}")
         return v
-    if key == "labels":
+    if key in ("labels", "untrained"):
         if not isinstance(v, list) or len(v) > 10_000 or not all(isinstance(x, str) for x in v):
-            raise ValueError(f"labels must be a list of names, got {str(v)[:40]}")
+            raise ValueError(f"{key} must be a list of names, got {str(v)[:40]}")
         return tuple(v)
     if key in ("vae", "preview", "student"):
         if key != "vae" and v == "":

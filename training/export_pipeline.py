@@ -9,7 +9,7 @@ that already holds another VAE is an error, never overwritten.
 
 The generator run (or checkpoint) names its VAE and the latent statistics;
 the EMA weights are exported. The folder gets ``pipeline.json``, ``vae/`` and
-``generator/`` (and ``dino/`` for the image task), written beside the target
+``generator/`` (and ``dino/`` for an image generator on DINOv2 tokens), written beside the target
 and renamed into place, so a failed export leaves the previous one intact.
 """
 
@@ -33,7 +33,8 @@ PIPELINES = {"occupancy": DrapePipeline, "label": LabelPipeline, "image": ImageP
 def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int = 4, method: str = "euler",
            guidance: float = 1.0, vae: str | os.PathLike[str] | None = None,
            shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1, relax: int = 0,
-           smooth: int = 0, relax_rounds: int = 1, relax_inner: int = 10, relax_anchor: float = 1e-3) -> Path:
+           smooth: int = 0, relax_rounds: int = 1, relax_inner: int = 10, relax_anchor: float = 1e-3,
+           half: bool = False) -> Path:
     """Write the pipeline of a generator run to ``out``; returns ``out``.
 
     ``ensemble``: a drape pipeline's samples averaged per drape (``PipelineConfig.ensemble``);
@@ -42,6 +43,8 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
     ``smooth``: its Taubin smoothing iterations before the relax (``PipelineConfig.smooth``).
 
     ``shared_vae``: a VAE folder outside ``out`` that the pipeline records relative to itself.
+
+    ``half``: store the generator's weights in float16 (half the file).
 
     Raises:
         FileNotFoundError: no generator checkpoint or VAE.
@@ -59,6 +62,7 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
                             latent_shift=tuple(gen.shift.flatten().tolist()),
                             latent_scale=tuple(gen.scale.flatten().tolist()), labels=tuple(gen.labels.names),
                             resolution=int(gen.info["resolution"]), frame_center=tuple(center), frame_scale=scale,
+                            untrained=untrained_labels(gen) if gen.task == "label" else (),
                             ensemble=ensemble, relax=relax, smooth=smooth, relax_rounds=relax_rounds,
                             relax_inner=relax_inner, relax_anchor=relax_anchor)
     cls = PIPELINES[gen.task]
@@ -71,9 +75,24 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
         _check_same_vae(shared_vae, gen.vae)
         shared_vae.parent.mkdir(parents=True, exist_ok=True)
     with atomic_dir(out) as tmp:
-        pipe.save_pretrained(tmp, shared_vae=shared_vae)
+        pipe.save_pretrained(tmp, shared_vae=shared_vae, generator_dtype=torch.float16 if half else None)
         cls.from_pretrained(tmp)  # it loads back
     return out
+
+
+def untrained_labels(gen) -> tuple[str, ...]:
+    """The classes of a label generator's vocabulary that no row of its latent cache has (held out, or absent from
+    the split): the pipeline refuses them. ``()`` when the cache is gone (nothing is known)."""
+    from safetensors import safe_open
+
+    from training.latents import TENSORS
+
+    path = Path(gen.info.get("cache", "")) / TENSORS
+    if not gen.info.get("cache") or not path.is_file():
+        return ()
+    with safe_open(str(path), framework="pt") as f:
+        counts = torch.bincount(f.get_tensor("label"), minlength=gen.labels.num_classes)
+    return tuple(name for name, n in zip(gen.labels.names, counts.tolist(), strict=False) if n == 0)
 
 
 def _check_same_vae(folder: Path, vae: torch.nn.Module) -> None:
@@ -111,10 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--relax-anchor", type=float, default=1e-3, help="drape: the relax's pull toward the decoded "
                         "positions")
     parser.add_argument("--smooth", type=int, default=0, help="drape: Taubin smoothing iterations before the relax")
+    parser.add_argument("--half", action="store_true", help="store the generator's weights in float16 (half the file)")
     args = parser.parse_args(argv)
     try:
         out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae,
-                     args.ensemble, args.relax, args.smooth, args.relax_rounds, args.relax_inner, args.relax_anchor)
+                     args.ensemble, args.relax, args.smooth, args.relax_rounds, args.relax_inner, args.relax_anchor,
+                     args.half)
     except (ValueError, FileNotFoundError) as exc:
         print(f"export_pipeline: error: {exc}", file=sys.stderr)
         return 2

@@ -9,7 +9,10 @@ Tasks: ``label`` (LabelDiT, the family as class, label dropout ``train.cond_drop
 classifier-free guidance; the image task drops its tokens likewise, the occupancy task never
 drops its condition), ``image`` (ImageDiT over the tokens of a frozen local DINOv2,
 ``model.dino_path``, of the garment's front normal map; ``model.dino_tiny = true`` makes a tiny
-random one, saved into the run, for tests) and ``occupancy`` (UNet-Tiny over the pattern's TSDF
+random one, saved into the run, for tests; or, with ``model.encoder = "conv"``, over the tokens of
+its own small ConvNet, :class:`~diffgi.models.image_encoder.ConvImageEncoder` with
+``model.encoder_widths``, trained with it on the normal map or, with probability ``train.photo``,
+its photo-like render, :mod:`training.common.image_augment`) and ``occupancy`` (UNet-Tiny over the pattern's TSDF
 map, or its ``+-1`` occupancy with ``data.condition = "occupancy"``, or the TSDF and the panels'
 placement on the body with ``data.condition = "tsdf+placement"``).
 
@@ -68,17 +71,19 @@ from training.common.generation import (
     read_extras,
     tiny_dino_config,
 )
+from training.common.image_augment import augment
 from training.train_vae import learning_rate
 
 DEFAULTS: dict = {
     "run": {"task": "", "out": "runs/gen", "device": "auto", "seed": 0},
     "data": {"cache": "", "vae": "", "root": "data/synthetic", "split": "train", "variants": 1, "seed": 0,
              "limit": 0, "image_size": 224, "condition": "tsdf", "cache_tokens": False, "held_out": []},
-    "model": {"preset": "", "hidden_size": 0, "depth": 0, "num_heads": 0, "patch_size": 0, "dino_path": "",
-              "dino_tiny": False, "dino_size": 224},
+    "model": {"preset": "", "hidden_size": 0, "depth": 0, "num_heads": 0, "patch_size": 0, "mlp_ratio": 0.0,
+              "encoder": "dino", "encoder_widths": [24, 48, 96, 128], "dino_path": "", "dino_tiny": False,
+              "dino_size": 224},
     "train": {"steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500, "grad_clip": 1.0,
               "ema_decay": 0.9999, "stop_at": 0, "cond_drop": 0.1, "time_mean": 0.0, "time_std": 1.0,
-              "init_from": ""},
+              "init_from": "", "photo": 0.5},
     "log": {"every": 50, "image_every": 1000, "ckpt_every": 1000, "keep": 3, "samples": 4, "sample_steps": 32,
             "guidance": 1.5, "render_size": 128},
 }
@@ -122,6 +127,13 @@ def prepare_cache(cfg: dict, ctx: distributed.Context) -> latents.LatentCache:
     return cache
 
 
+def check_encoder(name: str) -> str:
+    """``model.encoder`` if it names one: ``dino`` (a frozen DINOv2) or ``conv`` (the DiT's own ConvNet)."""
+    if name not in ("dino", "conv"):
+        raise ValueError(f"model.encoder = {name!r}: choose 'dino' (a local DINOv2) or 'conv' (trained with the DiT)")
+    return name
+
+
 def prepare_dino(cfg: dict, ctx: distributed.Context) -> tuple[DinoEncoder, Path]:
     """The frozen DINOv2 of the image task and its folder (a tiny random one is made once per run)."""
     m = cfg["model"]
@@ -149,6 +161,7 @@ class Conditions:
                  device: torch.device) -> None:
         self.task, self.cache, self.net, self.dino, self.device = cfg["run"]["task"], cache, net, dino, device
         self.drop, self.mode = cfg["train"]["cond_drop"], cfg["data"]["condition"]
+        self.photo = cfg["train"]["photo"]
         self.placement = cache.tensors.get("placement") if self.mode == "tsdf+placement" else None
         if self.mode == "tsdf+placement" and (self.placement is None or cache.meta.get("placement_missing", 0)):
             raise ValueError(f"data.condition = 'tsdf+placement' needs a latent cache with the panels' placement "
@@ -171,6 +184,9 @@ class Conditions:
         if self.task == "occupancy":
             placement = self.placement[idx].to(self.device) if self.placement is not None else None
             return {"occupancy": pattern_condition(t["cond"][idx].to(self.device), self.mode, placement)}
+        if self.dino is None:  # the network's own encoder: the images go in, the gradient reaches it
+            images = augment(t["image"][idx].to(self.device), generator, self.photo)
+            return {"images": images, "keep": self.net.keep_mask(len(idx), self.drop, self.device, generator)}
         tokens = self.tokens[idx].to(self.device).float() if self.tokens is not None else self._encode(t["image"][idx])
         return {"tokens": self.net.drop_tokens(tokens, self.drop, generator)}
 
@@ -234,13 +250,15 @@ def train(cfg: dict, resume: bool = False) -> Path:
     t_cfg, log = cfg["train"], cfg["log"]
     try:
         cache = prepare_cache(cfg, ctx)
-        dino, dino_dir = prepare_dino(cfg, ctx) if task == "image" else (None, None)
+        own = task == "image" and check_encoder(cfg["model"]["encoder"]) == "conv"
+        dino, dino_dir = prepare_dino(cfg, ctx) if task == "image" and not own else (None, None)
         meta = cache.meta
         torch.manual_seed(cfg["run"]["seed"])  # the initial weights (DDP broadcasts rank 0's anyway)
-        sizes = {k: cfg["model"][k] for k in ("hidden_size", "depth", "num_heads", "patch_size")}
+        sizes = {k: cfg["model"][k] for k in ("hidden_size", "depth", "num_heads", "patch_size", "mlp_ratio")}
+        encoder = {"image_size": meta["image_size"], "widths": list(cfg["model"]["encoder_widths"])} if own else None
         net = build_generator(task, cfg["model"]["preset"], meta["latent_size"], meta["resolution"],
                               len(cache.labels), dino.hidden_size if dino is not None else 0, sizes,
-                              cfg["data"]["condition"])
+                              cfg["data"]["condition"], encoder)
         if t_cfg["init_from"]:
             with torch.no_grad():
                 widened = init_from(net, t_cfg["init_from"])
@@ -257,6 +275,7 @@ def train(cfg: dict, resume: bool = False) -> Path:
             start = int(load_checkpoint(found, net, opt, ema, restore_rng=ctx.world == 1)["step"])
         info = {"task": task, "condition": cfg["data"]["condition"], "vae": meta["vae"]["folder"],
                 "vae_sha256": meta["vae"]["sha256"], "dino": str(dino_dir.resolve()) if dino_dir else None,
+                "encoder": "conv" if own else "dino",
                 "dino_size": cfg["model"]["dino_size"], "image_size": meta["image_size"],
                 "resolution": meta["resolution"], "latent_size": meta["latent_size"], "cache": meta["folder"],
                 "frame": meta.get("frame", "garment")}

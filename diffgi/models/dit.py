@@ -3,7 +3,8 @@
 - :class:`LabelDiT`: AdaLN-Zero DiT conditioned on a class label (the paper's DiT-B/2).
 - :class:`ImageDiT`: the same trunk with a cross-attention layer per block attending to
   condition tokens ``(B, N, C_cond)`` (DINOv2-Large tokens, the paper's DiT-L/2); the mean
-  token joins the time embedding in the AdaLN conditioning.
+  token joins the time embedding in the AdaLN conditioning. Its tokens come from a frozen DINOv2 or
+  from its own small image encoder (:mod:`diffgi.models.image_encoder`), trained with it.
 
 The contract is ``model(x, t, labels=...)`` / ``model(x, t, tokens=...)`` with latents ``x``
 ``(B, 4, 32, 32)`` and flow times ``t`` ``(B,)`` in ``[0, 1]``; both return a velocity shaped
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -245,9 +247,17 @@ class LabelDiT(_DiT):
 class ImageDiT(_DiT):
     """DiT with cross-attention to condition tokens; all-zero tokens are the null condition.
 
+    The tokens come from outside (a frozen DINOv2, :class:`~diffgi.models.conditioning.DinoEncoder`) or from the
+    network's own image encoder (``encoder``: the arguments of a
+    :class:`~diffgi.models.image_encoder.ConvImageEncoder`, trained with it; its width is then ``cond_dim``).
+
     Args:
         cond_dim: token width ``C_cond`` (1024 for DINOv2-Large).
         input_size, patch_size, in_channels, hidden_size, depth, num_heads, mlp_ratio: as :class:`LabelDiT`.
+        encoder: the built-in image encoder's arguments (``None``: tokens come from outside).
+
+    Raises:
+        ValueError: an ``encoder`` whose token width is not ``cond_dim``.
     """
 
     def __init__(
@@ -260,14 +270,23 @@ class ImageDiT(_DiT):
         depth: int = 24,
         num_heads: int = 16,
         mlp_ratio: float = 4.0,
+        encoder: dict | None = None,
     ) -> None:
         super().__init__(input_size, patch_size, in_channels, hidden_size, depth, num_heads, mlp_ratio, cross=True)
         self.cond_dim = cond_dim
+        self.encoder = None
+        if encoder is not None:
+            from diffgi.models.image_encoder import ConvImageEncoder
+
+            self.encoder = ConvImageEncoder(**encoder)
+            if self.encoder.hidden_size != cond_dim:
+                raise ValueError(f"the image encoder makes {self.encoder.hidden_size}-wide tokens, but cond_dim is "
+                                 f"{cond_dim}")
         self.token_proj = nn.Sequential(
             nn.Linear(cond_dim, hidden_size), nn.GELU(approximate="tanh"), nn.Linear(hidden_size, hidden_size)
         )
         self.pool_proj = nn.Sequential(nn.Linear(cond_dim, hidden_size), nn.SiLU(), nn.Linear(hidden_size, hidden_size))
-        self._init_weights()
+        self._init_weights()  # the encoder has no linear layers: it keeps its own initialisation
         self.register_config(
             cond_dim=cond_dim,
             input_size=input_size,
@@ -277,7 +296,20 @@ class ImageDiT(_DiT):
             depth=depth,
             num_heads=num_heads,
             mlp_ratio=mlp_ratio,
+            encoder=None if self.encoder is None else {"image_size": self.encoder.image_size,
+                                                       "widths": list(self.encoder.widths)},
         )
+
+    def encode_images(self, images: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Condition tokens ``(B, N, cond_dim)`` of front views (uint8 ``(B, H, W, 3)`` or float ``(B, 3, H, W)`` in
+        ``[0, 1]``) by the built-in encoder.
+
+        Raises:
+            ValueError: a network without a built-in encoder (its tokens come from a DINOv2), or bad images.
+        """
+        if self.encoder is None:
+            raise ValueError("this image DiT has no image encoder of its own; its tokens come from a DINOv2")
+        return self.encoder.encode(images)
 
     @staticmethod
     def null_tokens(tokens: torch.Tensor) -> torch.Tensor:
@@ -285,25 +317,47 @@ class ImageDiT(_DiT):
         return torch.zeros_like(tokens)
 
     @staticmethod
+    def keep_mask(batch: int, prob: float, device: torch.device | str,
+                  generator: torch.Generator | None = None) -> torch.Tensor:
+        """``(B,)`` bool: which samples keep their condition when each is dropped with probability ``prob``
+        (``forward``'s ``keep``, for a network that encodes its own images)."""
+        return ~_drop_mask(batch, prob, torch.device(device), generator)
+
+    @staticmethod
     def drop_tokens(tokens: torch.Tensor, prob: float, generator: torch.Generator | None = None) -> torch.Tensor:
         """``(B, N, C)`` tokens with each sample's set zeroed with probability ``prob`` (training)."""
         keep = ~_drop_mask(tokens.shape[0], prob, tokens.device, generator)  # (B,)
         return tokens * keep.to(tokens.dtype)[:, None, None]  # (B, N, C)
 
-    def forward(self, x: torch.Tensor, t: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, t: torch.Tensor, tokens: torch.Tensor | None = None,
+                images: torch.Tensor | None = None, keep: torch.Tensor | None = None) -> torch.Tensor:
         """Velocity ``(B, C, H, W)``.
 
         Args:
             x: latents ``(B, C, H, W)``.
             t: flow times ``(B,)`` in ``[0, 1]`` (a scalar is broadcast).
             tokens: condition tokens ``(B, N, cond_dim)``, e.g. :class:`~diffgi.models.conditioning.DinoEncoder`'s.
+            images: instead of ``tokens``, ``(B, 3, S, S)`` front views in ``[0, 1]`` for the built-in encoder
+                (training: the gradient reaches it).
+            keep: ``(B,)`` which samples keep their condition (the others get the null tokens: guidance dropout).
+
+        Raises:
+            ValueError: neither or both of ``tokens`` and ``images``, or inputs of the wrong shape.
         """
         self._check_x(x)
         b = x.shape[0]
         t = check_timesteps(t, b, x.device)  # (B,)
+        if (tokens is None) == (images is None):
+            raise ValueError("give the image DiT either tokens or images")
+        if images is not None:
+            tokens = self.encode_images(images)  # (B, N, C_cond)
         if tokens.dim() != 3 or tokens.shape[0] != b or tokens.shape[2] != self.cond_dim or tokens.shape[1] == 0:
             raise ValueError(f"tokens must be ({b}, N, {self.cond_dim}) with N >= 1, got {tuple(tokens.shape)}")
         tokens = tokens.to(self.pos_embed.dtype)  # (B, M, C_cond)
+        if keep is not None:
+            if keep.shape != (b,):
+                raise ValueError(f"keep must be ({b},), got {tuple(keep.shape)}")
+            tokens = tokens * keep.to(tokens.dtype)[:, None, None]
         c = self.t_embedder(t) + self.pool_proj(tokens.mean(dim=1))  # (B, D)
         context = self.token_proj(tokens)  # (B, M, D)
         return self._trunk(x, c, context)  # (B, C, H, W)

@@ -12,7 +12,6 @@ from helpers import perturbed, tiny_drape_pipeline
 
 from diffgi.garment import templates
 from diffgi.garment.layout import keep_layout, pattern_layout
-from diffgi.models.dit import LabelDiT
 from diffgi.models.vae import DiffGIVAE
 from diffgi.pipeline import DrapePipeline, Edit, LabelPipeline, PipelineConfig
 
@@ -151,20 +150,6 @@ def test_layout_kept_only_when_the_edit_fits(tee):
     assert keep_layout(layout, pattern).charts == layout.charts
     huge = templates.make("tee", body, dataclasses.replace(design, sleeve_length=design.sleeve_length + 40))
     assert keep_layout(layout, huge) is None
-
-
-def test_label_pipeline(tmp_path):
-    torch.manual_seed(0)
-    labels = ("dress", "skirt", "tee")
-    gen = perturbed(LabelDiT(num_classes=3, hidden_size=32, depth=1, num_heads=2), std=0.05)
-    pipe = LabelPipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="label", steps=2, guidance=2.0, labels=labels))
-    a = pipe("skirt", seed=1, weld_tolerance=0.0)
-    pipe.save_pretrained(tmp_path / "l")
-    b = LabelPipeline.from_pretrained(tmp_path / "l")("skirt", seed=1, weld_tolerance=0.0)
-    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
-    assert not torch.equal(a.latent, pipe("tee", seed=1, weld_tolerance=0.0).latent)
-    with pytest.raises(ValueError, match="unknown label 'coat'"):
-        pipe("coat")
 
 
 def test_bad_input(drape_pipe, tmp_path):
@@ -347,32 +332,6 @@ def test_a_coarse_finish_is_carried_onto_the_full_mesh_and_finished_there(drape_
                 {"fine_smooth": -2}, {"fine_inner": -1}):
         with pytest.raises(ValueError, match="finish_coarsen must be a power of two"):
             dataclasses.replace(base, **bad)
-
-
-def test_image_pipeline(tmp_path):
-    pytest.importorskip("transformers")
-    from diffgi.models.conditioning import DinoEncoder
-    from diffgi.models.dit import ImageDiT
-    from diffgi.pipeline import ImagePipeline
-
-    torch.manual_seed(0)
-    dino = DinoEncoder.from_config({"hidden_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2,
-                                    "intermediate_size": 64, "patch_size": 8, "image_size": 32})
-    gen = perturbed(ImageDiT(cond_dim=32, hidden_size=32, depth=1, num_heads=2), std=0.05)
-    pipe = ImagePipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="image", steps=2, guidance=1.5), dino)
-    rng = np.random.default_rng(0)
-    image = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
-    a = pipe(image, seed=2, weld_tolerance=0.0)
-    pipe.save_pretrained(tmp_path / "i")
-    assert sorted(p.name for p in (tmp_path / "i").iterdir()) == ["dino", "generator", "pipeline.json", "vae"]
-    b = ImagePipeline.from_pretrained(tmp_path / "i")(image, seed=2, weld_tolerance=0.0)
-    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
-    other = pipe(255 - image, seed=2, weld_tolerance=0.0)
-    assert not torch.equal(a.latent, other.latent)  # the image conditions the garment
-    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
-        pipe(image[..., :1])
-    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
-        pipe(image.astype(np.float32))
 
 
 def test_placement_condition_tells_the_generator_where_each_panel_goes(tee, tmp_path):

@@ -236,6 +236,8 @@ def test_bad_inputs_exit_2(runs, tmp_path, capsys):
     _one_line_error(capsys, "data.condition 'sdf'")
     assert train_generator.main(_args("image", data, tmp_path / "r", cache, "model.dino_tiny=false")) == 2
     _one_line_error(capsys, "needs model.dino_path")
+    assert train_generator.main(_args("image", data, tmp_path / "r", cache, "model.encoder='vit'")) == 2
+    _one_line_error(capsys, "model.encoder = 'vit': choose 'dino'")
     assert train_generator.main(_args("label", data, tmp_path / "r", cache, "model.hidden_size=30")) == 2
     _one_line_error(capsys, "hidden_size 30 must divide by num_heads 2")
     assert train_generator.main(_args("occupancy", data, tmp_path / "r", cache, "model.depth=3")) == 2

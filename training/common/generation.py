@@ -40,7 +40,8 @@ def check_task(task: str) -> str:
 
 
 def build_generator(task: str, preset: str, latent_size: int, resolution: int, num_classes: int,
-                    cond_dim: int = 0, sizes: dict[str, int] | None = None, condition: str = "tsdf") -> nn.Module:
+                    cond_dim: int = 0, sizes: dict[str, int] | None = None, condition: str = "tsdf",
+                    encoder: dict | None = None) -> nn.Module:
     """A new velocity network for ``task`` (``preset`` empty: :data:`DEFAULT_PRESETS`).
 
     Args:
@@ -48,9 +49,11 @@ def build_generator(task: str, preset: str, latent_size: int, resolution: int, n
         resolution: geometry-image side ``R`` (the occupancy UNet's condition size).
         num_classes: real classes of the label DiT.
         cond_dim: token width of the image DiT (the DINOv2 hidden size).
-        sizes: DiT ``hidden_size``, ``depth``, ``num_heads``, ``patch_size`` that replace the
-            preset's (0 keeps it), e.g. ``{"patch_size": 4}`` turns DiT-S/2 into DiT-S/4.
+        sizes: DiT ``hidden_size``, ``depth``, ``num_heads``, ``patch_size``, ``mlp_ratio`` that replace
+            the preset's (0 keeps it), e.g. ``{"patch_size": 4}`` turns DiT-S/2 into DiT-S/4.
         condition: the occupancy UNet's pattern map (:data:`~diffgi.models.conditioning.CONDITIONS`).
+        encoder: the image DiT's own image encoder (:class:`~diffgi.models.image_encoder.ConvImageEncoder`
+            arguments; its last width becomes ``cond_dim``), ``None`` for tokens from a DINOv2.
 
     Raises:
         ValueError: an unknown preset, a UNet preset for a DiT task, sizes for the UNet, or sizes
@@ -69,6 +72,10 @@ def build_generator(task: str, preset: str, latent_size: int, resolution: int, n
         raise ValueError(f"model.preset {preset!r} is a UNet; the {task} task takes a DiT preset (e.g. DiT-B/2)")
     cls = LabelDiT if task == "label" else ImageDiT
     extra = {"num_classes": num_classes} if task == "label" else {"cond_dim": cond_dim}
+    if encoder is not None:
+        if task != "image":
+            raise ValueError(f"an image encoder belongs to the image task, not {task}")
+        extra = {"cond_dim": int(list(encoder.get("widths", (32, 64, 128, 192)))[-1]), "encoder": dict(encoder)}
     if not sizes:
         return dit_from_preset(preset, cls, input_size=latent_size, **extra)
     with torch.device("meta"):  # only its config is needed
@@ -142,7 +149,8 @@ def tiny_dino_config(image_size: int) -> dict:
 class Generator:
     """A trained generator with everything needed to turn a condition into a geometry image.
 
-    ``shift`` and ``scale`` are ``(1, C, 1, 1)``; ``dino`` is set for the image task; ``info`` is
+    ``shift`` and ``scale`` are ``(1, C, 1, 1)``; ``dino`` is set for the image task on DINOv2 tokens (an image
+    DiT with its own encoder has none); ``info`` is
     the checkpoint's ``generator.json`` (sizes, folders) when loaded from one.
     """
 
@@ -185,7 +193,8 @@ class Generator:
             return {"occupancy": pattern_condition(cond_b1rr.to(dev), self.condition, placement_b3rr)}, None
         if images_b3ss is None:
             raise ValueError("the image generator needs front normal maps")
-        tokens = self.dino.encode(images_b3ss.to(dev).float() / 255.0)  # (B, N, C)
+        unit = images_b3ss.to(dev).float() / 255.0
+        tokens = self.dino.encode(unit) if self.dino is not None else self.model.encode_images(unit)  # (B, N, C)
         return {"tokens": tokens}, {"tokens": ImageDiT.null_tokens(tokens)}
 
     @torch.no_grad()
@@ -256,7 +265,7 @@ def load_generator(path: str | os.PathLike[str], vae: str | os.PathLike[str] | N
         raise ValueError(f"{vae_dir}: not the VAE the generator's latents were encoded with ({info['vae']}), nor one "
                          f"with its encoder (a decoder trained on with train.freeze = 'encoder')")
     enc = None
-    if info["task"] == "image":
+    if info["task"] == "image" and info.get("encoder", "dino") == "dino":
         enc = load_dino(dino or info["dino"], info["dino_size"], device)
     shift = torch.tensor(stats["shift"], device=device).view(1, -1, 1, 1)
     scale = torch.tensor(stats["scale"], device=device).view(1, -1, 1, 1)

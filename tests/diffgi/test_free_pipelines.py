@@ -1,0 +1,122 @@
+"""The pipelines of garments without a pattern (label, image) on tiny random models: determinism, folders, the
+image DiT's own encoder, labels the model never trained on, and charts named after the panels of the class."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from helpers import perturbed
+
+from diffgi.models.dit import ImageDiT, LabelDiT
+from diffgi.models.vae import DiffGIVAE
+from diffgi.panel_names import PanelAtlas, PanelPlace
+from diffgi.pipeline import ImagePipeline, LabelPipeline, PipelineConfig
+
+LABELS = ("dress", "skirt", "tee")
+
+
+def _label_pipe(**config) -> LabelPipeline:
+    torch.manual_seed(0)
+    gen = perturbed(LabelDiT(num_classes=3, hidden_size=32, depth=1, num_heads=2), std=0.05)
+    return LabelPipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="label", steps=2, guidance=2.0, labels=LABELS,
+                                                                **config))
+
+
+def _own_image_pipe() -> ImagePipeline:
+    torch.manual_seed(0)
+    gen = perturbed(ImageDiT(cond_dim=16, hidden_size=32, depth=1, num_heads=2,
+                             encoder={"image_size": 32, "widths": [4, 8, 8, 16]}), std=0.05)
+    return ImagePipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="image", steps=2, guidance=1.5))
+
+
+def test_label_pipeline(tmp_path):
+    pipe = _label_pipe()
+    a = pipe("skirt", seed=1, weld_tolerance=0.0)
+    pipe.save_pretrained(tmp_path / "l")
+    b = LabelPipeline.from_pretrained(tmp_path / "l")("skirt", seed=1, weld_tolerance=0.0)
+    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
+    assert not torch.equal(a.latent, pipe("tee", seed=1, weld_tolerance=0.0).latent)
+    with pytest.raises(ValueError, match="unknown label 'coat'"):
+        pipe("coat")
+
+
+def test_a_label_the_model_never_trained_on_is_refused(tmp_path):
+    pipe = _label_pipe(untrained=("dress",))
+    with pytest.raises(ValueError, match=r"not trained on 'dress' \(held out\); choose one of skirt, tee"):
+        pipe("dress")
+    with pytest.raises(ValueError, match="known labels: skirt, tee$"):
+        pipe("coat")
+    pipe.save_pretrained(tmp_path / "l")
+    assert LabelPipeline.from_pretrained(tmp_path / "l").config.untrained == ("dress",)
+    with pytest.raises(ValueError, match="not in labels"):
+        PipelineConfig(task="label", labels=LABELS, untrained=("coat",))
+
+
+def test_charts_are_named_after_the_panels_of_the_class(tmp_path):
+    pipe = _label_pipe()
+    plain = pipe("skirt", seed=1, weld_tolerance=0.0)
+    assert all(name.startswith("chart_") for name in plain.mesh.group_names)
+    # an atlas whose skirt panels sit where the two largest charts of this sample are
+    from scipy import ndimage
+
+    from diffgi.panel_names import chart_centers
+
+    gi = plain.gi
+    centers, shares = chart_centers(gi.position, gi.chart, len(gi.meta.charts))
+    first, second = np.argsort(shares)[::-1][:2]
+    places = (PanelPlace("front", tuple(centers[first]), 0.5, 1.0),
+              PanelPlace("back", tuple(centers[second]), 0.5, 1.0))
+    pipe.atlas = PanelAtlas({"skirt": places})
+    named = pipe("skirt", seed=1, weld_tolerance=0.0)
+    assert np.array_equal(named.mesh.verts_v3, plain.mesh.verts_v3)  # the same garment, named
+    assert named.gi.meta.charts[first].name == "front" and named.gi.meta.charts[second].name == "back"
+    assert {"front", "back"} <= set(named.mesh.group_names)
+    assert ndimage.label(gi.tsdf > 0)[1] == len(named.gi.meta.charts)
+    pipe.save_pretrained(tmp_path / "l")
+    assert (tmp_path / "l" / "panels.json").is_file()
+    back = LabelPipeline.from_pretrained(tmp_path / "l")
+    assert back.atlas == PanelAtlas.from_json(pipe.atlas.to_json())  # centres kept to 0.1 mm
+    assert back("skirt", seed=1, weld_tolerance=0.0).gi.meta.charts[first].name == "front"
+
+
+def test_image_pipeline_on_dino_tokens(tmp_path):
+    pytest.importorskip("transformers")
+    from diffgi.models.conditioning import DinoEncoder
+
+    torch.manual_seed(0)
+    dino = DinoEncoder.from_config({"hidden_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2,
+                                    "intermediate_size": 64, "patch_size": 8, "image_size": 32})
+    gen = perturbed(ImageDiT(cond_dim=32, hidden_size=32, depth=1, num_heads=2), std=0.05)
+    pipe = ImagePipeline(DiffGIVAE("tiny"), gen, PipelineConfig(task="image", steps=2, guidance=1.5), dino)
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
+    a = pipe(image, seed=2, weld_tolerance=0.0)
+    pipe.save_pretrained(tmp_path / "i")
+    assert sorted(p.name for p in (tmp_path / "i").iterdir()) == ["dino", "generator", "pipeline.json", "vae"]
+    b = ImagePipeline.from_pretrained(tmp_path / "i")(image, seed=2, weld_tolerance=0.0)
+    assert torch.equal(a.latent, b.latent) and np.array_equal(a.mesh.verts_v3, b.mesh.verts_v3)
+    other = pipe(255 - image, seed=2, weld_tolerance=0.0)
+    assert not torch.equal(a.latent, other.latent)  # the image conditions the garment
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
+        pipe(image[..., :1])
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
+        pipe(image.astype(np.float32))
+    with pytest.raises(ValueError, match="not both or neither"):
+        ImagePipeline(DiffGIVAE("tiny"), gen, pipe.config)
+
+
+def test_image_pipeline_with_its_own_encoder_ships_without_dino(tmp_path):
+    pipe = _own_image_pipe()
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
+    a = pipe(image, seed=2, weld_tolerance=0.0)
+    pipe.save_pretrained(tmp_path / "i", generator_dtype=torch.float16)
+    assert sorted(p.name for p in (tmp_path / "i").iterdir()) == ["generator", "pipeline.json", "vae"]
+    back = ImagePipeline.from_pretrained(tmp_path / "i")
+    assert back.encoder is None and back.generator.encoder.pos.dtype == torch.float32
+    b = back(image, seed=2, weld_tolerance=0.0)
+    assert torch.allclose(a.latent, b.latent, atol=0.05)  # float16 weights
+    assert not torch.equal(a.latent, pipe(255 - image, seed=2, weld_tolerance=0.0).latent)
+    with pytest.raises(ValueError, match="not both or neither"):
+        ImagePipeline(DiffGIVAE("tiny"), pipe.generator, pipe.config, object())

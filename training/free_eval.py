@@ -1,0 +1,256 @@
+"""Score the pipelines of garments without a pattern: image to 3D (the paper's Table 4 form) and label samples.
+
+    python -m training.free_eval image resources/weights/image --data data/designs --split test --held-out outfit
+    python -m training.free_eval label resources/weights/label --data data/designs --per-class 8
+
+``image``: every garment of ``--split`` (never trained on), and those of the ``--held-out`` families (never seen as
+a class), is rendered to its front normal map at the pipeline's image size, as training rendered them
+(:func:`training.latents.front_normals`), or with ``--photo`` to its photo-like render
+(:mod:`training.common.image_augment`, a look seeded by the garment); the pipeline generates a garment from it
+(seed ``--seed`` plus the garment's position), and its DMS mesh is scored against the DMS mesh of the garment's
+geometry image: CD (x1e-3), F1 (at 0.01), HD and BCD, normalised by the reference (:func:`diffgi.metrics.
+compare_meshes`), per family and for all, with how whole the samples are (:mod:`diffgi.wholeness`) beside the
+ground truth's own wholeness.
+
+``label``: ``--per-class`` samples of every class the model trained on (seeds ``0..``), each scored against its
+nearest garment of ``--split`` (least CD) with the same metrics, how often that garment is of the sampled class,
+and wholeness.
+
+``--out FILE`` also writes the Markdown (atomically); ``--json FILE`` the per-garment rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from diffgi import metrics
+from diffgi.atomic import write_text_atomic
+from diffgi.dms import extract
+from diffgi.geometry_image import GeometryImage
+from diffgi.wholeness import wholeness_of_dms
+from training.data import garment_folder, in_split, split_tags
+
+COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", "whole", "pieces", "stray")
+LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", "whole", "pieces", "stray")
+
+
+def _dms(gi: GeometryImage):
+    """The DMS mesh of a geometry image (metres), its charts kept apart."""
+    return extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
+
+
+def _scores(pred, ref, samples: int) -> dict[str, float]:
+    """CD, F1, HD and BCD of one DMS mesh against another (NaN for an empty one)."""
+    if len(pred.faces_f3) == 0:
+        return {"CD (1e-3)": math.nan, "F1": math.nan, "HD": math.nan, "BCD": math.nan}
+    s = metrics.compare_meshes(pred.verts_v3.detach().double().numpy(), pred.faces_f3.numpy(),
+                               ref.verts_v3.detach().double().numpy(), ref.faces_f3.numpy(), n=samples,
+                               with_emd=False).as_row()
+    return {k: float(s[k]) for k in ("CD (1e-3)", "F1", "HD", "BCD")}
+
+
+def _whole(mesh) -> dict[str, float]:
+    if len(mesh.faces_f3) == 0:
+        return {"whole": 0.0, "pieces": math.nan, "stray": math.nan}
+    w = wholeness_of_dms(mesh)
+    return {"whole": float(w.whole), "pieces": float(w.pieces), "stray": w.stray_share}
+
+
+def _garments(data: Path, split: str, held_out: tuple[str, ...], only_held_out: bool = False) -> list[dict]:
+    """The finished garments of ``split`` without the ``held_out`` tags, or (``only_held_out``) every finished
+    garment with one of them, whatever its split; each entry with its ``position`` in the manifest."""
+    manifest = data / "manifest.json"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"{data}: no manifest.json; give the dataset folder")
+    out = []
+    for pos, e in enumerate(json.loads(manifest.read_text())["garments"]):
+        if e.get("status") != "done":
+            continue
+        if in_split(e, "held_out" if only_held_out else split, held_out):
+            out.append({**e, "position": pos})
+    return out
+
+
+def _mean_rows(rows: list[dict[str, float]], columns: tuple[str, ...]) -> dict[str, float]:
+    """Means over rows, NaNs left out (``garments``/``samples``: the count)."""
+    out = {}
+    for c in columns:
+        if c in ("garments", "samples"):
+            out[c] = float(len(rows))
+            continue
+        vals = [r[c] for r in rows if c in r and not math.isnan(r[c])]
+        out[c] = float(np.mean(vals)) if vals else math.nan
+    return out
+
+
+def markdown(table: list[tuple[str, dict[str, float]]], columns: tuple[str, ...], first: str) -> str:
+    """A Markdown table, one row per ``(name, values)``."""
+    lines = [f"| {first} | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    for name, v in table:
+        cells = []
+        for c in columns:
+            x = v.get(c, math.nan)
+            cells.append("-" if math.isnan(x) else f"{int(x)}" if c in ("garments", "samples") else
+                         f"{x:.0%}" if c in ("whole", "NN same class") else f"{x:.3f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def front_view(gi: GeometryImage, size: int, photo: bool, seed: int) -> np.ndarray:
+    """``(S, S, 3)`` uint8: a geometry image's front normal map as training rendered it, or its photo-like render
+    in a look drawn from ``seed``."""
+    from diffgi.models.gi_tensor import to_tensor
+    from training.common.image_augment import photo_like, random_looks
+    from training.latents import front_normals
+
+    normals = front_normals(to_tensor(gi, "body"), size)  # (3, S, S): the shipped VAE's frame, as the cache had it
+    if not photo:
+        return normals.permute(1, 2, 0).numpy()
+    colour, light, backdrop = random_looks(1, torch.Generator().manual_seed(seed))
+    shaded = photo_like(normals[None], colour, light, backdrop)[0]
+    return (shaded * 255.0 + 0.5).clamp(0, 255).to(torch.uint8).permute(1, 2, 0).numpy()
+
+
+def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", held_out: tuple[str, ...] = (),
+                   seed: int = 0, steps: int | None = None, guidance: float | None = None, samples: int = 20_000,
+                   photo: bool = False, limit: int = 0,
+                   progress: bool = True) -> tuple[list[tuple[str, dict[str, float]]], list[dict]]:
+    """Image-to-3D scores per family (see the module docstring): ``(table, per-garment rows)``.
+
+    Raises:
+        FileNotFoundError: no pipeline or dataset there.
+        ValueError: an empty selection.
+    """
+    from diffgi.pipeline import ImagePipeline
+
+    data = Path(data)
+    pipe = ImagePipeline.from_pretrained(folder)
+    size = pipe.generator.encoder.image_size if pipe.generator.encoder is not None else pipe.encoder.image_size
+    chosen = [("split", e) for e in _garments(data, split, held_out)]
+    chosen += [("held out", e) for e in _garments(data, split, held_out, only_held_out=True)] if held_out else []
+    chosen = chosen[:limit] if limit > 0 else chosen
+    if not chosen:
+        raise ValueError(f"{data}: no finished garments in the {split!r} split")
+    rows = []
+    for group, e in tqdm(chosen, desc=f"image to 3D ({split})", unit="garment", disable=not progress):
+        gi = GeometryImage.load(garment_folder(data, e) / "gi.exr")
+        image = front_view(gi, size, photo, e["position"])
+        result = pipe(image, seed=seed + e["position"], steps=steps, guidance=guidance)
+        pred, ref = _dms(result.gi), _dms(gi)
+        rows.append({"garment": e["position"], "family": e.get("family", ""), "group": group,
+                     **_scores(pred, ref, samples), **_whole(pred),
+                     **{f"truth {k}": v for k, v in _whole(ref).items()}})
+    table = []
+    for family in sorted({r["family"] for r in rows if r["group"] == "split"}):
+        table.append((family, _mean_rows([r for r in rows if r["family"] == family and r["group"] == "split"],
+                                         COLUMNS)))
+    split_rows = [r for r in rows if r["group"] == "split"]
+    if split_rows:
+        table.append((f"all ({split})", _mean_rows(split_rows, COLUMNS)))
+    held = [r for r in rows if r["group"] == "held out"]
+    if held:
+        table.append((f"held out ({', '.join(held_out)})", _mean_rows(held, COLUMNS)))
+    truth = [{"whole": r["truth whole"], "pieces": r["truth pieces"], "stray": r["truth stray"]} for r in rows]
+    table.append(("ground truth (DMS of the geometry image)", _mean_rows(truth, ("whole", "pieces", "stray"))))
+    return table, rows
+
+
+def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", per_class: int = 8, seed: int = 0,
+                   steps: int | None = None, guidance: float | None = None, samples: int = 20_000,
+                   progress: bool = True) -> tuple[list[tuple[str, dict[str, float]]], list[dict]]:
+    """Label sample scores per class against the nearest garment of ``split`` (see the module docstring).
+
+    Raises:
+        FileNotFoundError: no pipeline or dataset there.
+        ValueError: ``per_class < 1`` or an empty split.
+    """
+    from diffgi.pipeline import LabelPipeline
+
+    if per_class < 1:
+        raise ValueError(f"--per-class must be at least 1, got {per_class}")
+    data = Path(data)
+    pipe = LabelPipeline.from_pretrained(folder)
+    refs = [(e.get("family", ""), _dms(GeometryImage.load(garment_folder(data, e) / "gi.exr")))
+            for e in _garments(data, split, ())]
+    if not refs:
+        raise ValueError(f"{data}: no finished garments in the {split!r} split")
+    pools = []  # each reference's surface samples and its normalisation, for the nearest-garment search
+    for _, ref in refs:
+        v, f = ref.verts_v3.detach().double().numpy(), ref.faces_f3.numpy()
+        norm = metrics.Normalisation.of(v)
+        pools.append((norm, norm(metrics.sample_surface(v, f, samples // 4, 1))))
+    labels = [x for x in pipe.config.labels if x not in pipe.config.untrained]
+    rows = []
+    cells = [(name, k) for name in labels for k in range(per_class)]
+    for name, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
+        result = pipe(name, seed=seed + k, steps=steps, guidance=guidance)
+        pred = _dms(result.gi)
+        row = {"label": name, "seed": seed + k, **_whole(pred)}
+        if len(pred.faces_f3):
+            v, f = pred.verts_v3.detach().double().numpy(), pred.faces_f3.numpy()
+            pts = metrics.sample_surface(v, f, samples // 4, 0)
+            cds = [metrics.chamfer(norm(pts), r) for norm, r in pools]
+            j = int(np.argmin(cds))
+            row.update(_scores(pred, refs[j][1], samples))
+            row["CD-NN (1e-3)"] = row.pop("CD (1e-3)")
+            row["NN same class"] = float(refs[j][0] == name)
+            row["nearest"] = j
+        rows.append(row)
+    table = [(name, _mean_rows([r for r in rows if r["label"] == name], LABEL_COLUMNS)) for name in labels]
+    table.append(("all", _mean_rows(rows, LABEL_COLUMNS)))
+    return table, rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit code."""
+    parser = argparse.ArgumentParser(prog="free_eval", description=__doc__.splitlines()[0])
+    parser.add_argument("task", choices=["image", "label"])
+    parser.add_argument("folder", type=Path, help="an ImagePipeline or LabelPipeline folder")
+    parser.add_argument("--data", type=Path, required=True, help="the dataset folder (with manifest.json)")
+    parser.add_argument("--split", default="test", choices=["train", "val", "test"])
+    parser.add_argument("--held-out", default="", metavar="TAGS", help="image: also score these held-out families")
+    parser.add_argument("--per-class", type=int, default=8, help="label: samples per class")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, help="sampler steps (default: the pipeline's)")
+    parser.add_argument("--guidance", type=float, help="classifier-free guidance (default: the pipeline's)")
+    parser.add_argument("--samples", type=int, default=20_000, help="surface samples per mesh for the metrics")
+    parser.add_argument("--photo", action="store_true", help="image: photo-like renders instead of normal maps")
+    parser.add_argument("--limit", type=int, default=0, help="image: at most this many garments (0: all)")
+    parser.add_argument("--out", type=Path, help="also write the Markdown table here")
+    parser.add_argument("--json", type=Path, help="write the per-garment rows here")
+    args = parser.parse_args(argv)
+    try:
+        if args.task == "image":
+            table, rows = evaluate_image(args.folder, args.data, args.split, split_tags(args.held_out), args.seed,
+                                         args.steps, args.guidance, args.samples, args.photo, args.limit)
+            text = markdown(table, COLUMNS, "Garments")
+            text += (f"\n\n{'Photo-like renders' if args.photo else 'Front normal maps'} of the garments' own "
+                     f"geometry images; CD x1e-3, F1 at 0.01, HD and BCD normalised by the reference; whole: one "
+                     f"piece, at most 2% of the area outside it (diffgi.wholeness).")
+        else:
+            table, rows = evaluate_label(args.folder, args.data, args.split, args.per_class, args.seed, args.steps,
+                                         args.guidance, args.samples)
+            text = markdown(table, LABEL_COLUMNS, "Class")
+            text += (f"\n\nEach sample against its nearest {args.split} garment (least CD); CD x1e-3, F1 at 0.01, "
+                     f"HD and BCD normalised by that garment; whole: one piece, at most 2% of the area outside it.")
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"free_eval: error: {exc}", file=sys.stderr)
+        return 2
+    print(text)
+    if args.out:
+        write_text_atomic(args.out, text + "\n")
+    if args.json:
+        write_text_atomic(args.json, json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
