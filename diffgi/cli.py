@@ -262,7 +262,9 @@ def _generate(args: argparse.Namespace) -> int:
     with _Stage(f"generating from the {kind}"):
         result = pipe(args.label if kind == "label" else image, args.seed, args.steps, args.guidance)
     write_obj(args.out, result.mesh, comment=f"diffgi generate {what} seed {args.seed}")
-    print(f"{what}: " + _report(result, args.out))
+    source = result.gi.meta.source
+    named = source[source.index("(panels of"):] if "(panels of" in source else ""  # an image's best-fitting class
+    print(f"{what}{' ' + named if named else ''}: " + _report(result, args.out))
     return 0
 
 

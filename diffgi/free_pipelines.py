@@ -185,6 +185,11 @@ class ImagePipeline(_FreePipeline):
 
         return cls(vae, generator, config, DinoEncoder.from_pretrained(folder / "dino"))
 
+    @property
+    def image_size(self) -> int:
+        """The side (pixels) its encoder resizes images to: the size it was trained on."""
+        return int(self.encoder.image_size if self.encoder is not None else self.generator.encoder.image_size)
+
     def tokens(self, image: np.ndarray) -> torch.Tensor:
         """The condition tokens ``(1, N, C)`` of one ``(H, W, 3)`` uint8 front view."""
         with torch.no_grad():

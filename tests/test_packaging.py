@@ -66,6 +66,8 @@ def test_the_wheel_installs_and_drapes_with_the_shipped_weights(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     for part in ("resources/weights/vae/model.safetensors", "resources/weights/drape/pipeline.json",
                  "resources/weights/label/generator/model.safetensors", "resources/examples/patterns/tee.json",
+                 "resources/weights/image/generator/model.safetensors", "resources/weights/image/panels.json",
+                 "resources/examples/images/dress_normals.png",
                  "resources/body/default_body.obj", "resources/body/mean_all.npz",
                  "applications/diffgi-studio.desktop"):
         assert any(n.endswith(part) for n in names), part
@@ -86,6 +88,11 @@ def test_the_wheel_installs_and_drapes_with_the_shipped_weights(tmp_path):
                        cwd=tmp_path, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "skirt.obj").read_text().count("\ng ") == 2
+    image = os.path.join(resources, "examples", "images", "dress_normals.png")
+    r = subprocess.run([str(venv / "bin" / "diffgi"), "generate", "--image", image, "dress.obj"], capture_output=True,
+                       text=True, cwd=tmp_path, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "\ng " in (tmp_path / "dress.obj").read_text()
 
 
 def test_the_pins_lie_within_the_bounds_of_pyproject():

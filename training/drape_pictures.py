@@ -77,6 +77,17 @@ def render(mesh, body, panel_names: list[str], size: tuple[int, int] = (COL_W, R
         plotter.close()
 
 
+def save_png(fig, out: str | Path, dpi: int = DPI) -> Path:
+    """Write a matplotlib figure to ``out`` as PNG, atomically (the folder made if needed); returns ``out``."""
+    from diffgi.atomic import atomic_path
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    return out
+
+
 def draw_pattern(ax, pattern, layout) -> None:
     """The panels on the pipeline's canvas (pixels, y down), one colour each, sewn stretches thick."""
     from diffgi.garment.curves import resample
@@ -110,7 +121,6 @@ def make_pictures(pipeline: str | Path, data: str | Path, out: str | Path, split
     from matplotlib.figure import Figure
     from tqdm import tqdm
 
-    from diffgi.atomic import atomic_path
     from diffgi.garment.io.native import load_pattern
     from diffgi.obj_io import read_obj
     from diffgi.pipeline import DrapePipeline
@@ -141,10 +151,7 @@ def make_pictures(pipeline: str | Path, data: str | Path, out: str | Path, split
             ax.set_axis_off()
             ax.set_title(title, fontsize=8)
         axes[0].set_title("pattern", fontsize=8)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=DPI, format="png")
+    save_png(fig, out)
     return errors
 
 

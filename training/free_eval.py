@@ -39,6 +39,7 @@ from diffgi.wholeness import wholeness_of_dms
 from training.data import garment_folder, in_split, split_tags
 
 COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", "whole", "pieces", "stray")
+SPREAD = ("CD (1e-3)", "CD-NN (1e-3)", "F1", "HD", "BCD")  # printed as mean ± standard deviation, as the paper
 LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", "whole", "pieces", "stray")
 
 
@@ -88,6 +89,8 @@ def _mean_rows(rows: list[dict[str, float]], columns: tuple[str, ...]) -> dict[s
             continue
         vals = [r[c] for r in rows if c in r and not math.isnan(r[c])]
         out[c] = float(np.mean(vals)) if vals else math.nan
+        if c in SPREAD:
+            out[f"{c} std"] = float(np.std(vals)) if len(vals) > 1 else math.nan
     return out
 
 
@@ -98,8 +101,10 @@ def markdown(table: list[tuple[str, dict[str, float]]], columns: tuple[str, ...]
         cells = []
         for c in columns:
             x = v.get(c, math.nan)
+            spread = v.get(f"{c} std", math.nan)
             cells.append("-" if math.isnan(x) else f"{int(x)}" if c in ("garments", "samples") else
-                         f"{x:.0%}" if c in ("whole", "NN same class") else f"{x:.3f}")
+                         f"{x:.0%}" if c in ("whole", "NN same class") else
+                         f"{x:.3f}" if math.isnan(spread) else f"{x:.3f} ± {spread:.3f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -133,7 +138,7 @@ def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", he
 
     data = Path(data)
     pipe = ImagePipeline.from_pretrained(folder)
-    size = pipe.generator.encoder.image_size if pipe.generator.encoder is not None else pipe.encoder.image_size
+    size = pipe.image_size
     chosen = [("split", e) for e in _garments(data, split, held_out)]
     chosen += [("held out", e) for e in _garments(data, split, held_out, only_held_out=True)] if held_out else []
     chosen = chosen[:limit] if limit > 0 else chosen

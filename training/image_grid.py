@@ -48,18 +48,17 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
     from matplotlib.figure import Figure
     from tqdm import tqdm
 
-    from diffgi.atomic import atomic_path
     from diffgi.garment.io.native import load_pattern
     from diffgi.geometry_image import GeometryImage
     from diffgi.pipeline import ImagePipeline
     from diffgi.wholeness import wholeness_of_dms
     from training.data import garment_folder
-    from training.drape_pictures import _body, render
+    from training.drape_pictures import _body, render, save_png
     from training.free_eval import _dms, _garments, _scores, front_view
 
     data = Path(data)
     pipe = ImagePipeline.from_pretrained(pipeline)
-    size = pipe.generator.encoder.image_size if pipe.generator.encoder is not None else pipe.encoder.image_size
+    size = pipe.image_size
     rows = _pick(_garments(data, split, held_out), count)
     if held_out:
         rows += _pick(_garments(data, split, held_out, only_held_out=True), held_out_count)
@@ -94,11 +93,7 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
             ax.imshow(np.asarray(picture))
             ax.set_axis_off()
             ax.set_title(f"{titles[k]}: {text}" if text != "input" else titles[k], fontsize=6)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=DPI, format="png")
-    return out
+    return save_png(fig, out, DPI)
 
 
 def main(argv: list[str] | None = None) -> int:

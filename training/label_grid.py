@@ -32,12 +32,11 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
     from matplotlib.figure import Figure
     from tqdm import tqdm
 
-    from diffgi.atomic import atomic_path
     from diffgi.dms import extract
     from diffgi.garment.body import mannequin
     from diffgi.pipeline import LabelPipeline
     from diffgi.wholeness import wholeness_of_dms
-    from training.drape_pictures import render
+    from training.drape_pictures import render, save_png
 
     if per_class < 1:
         raise ValueError(f"--per-class must be at least 1, got {per_class}")
@@ -63,11 +62,7 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
         ax.set_axis_off()
         state = "whole" if whole.whole else f"{whole.pieces} pieces, {whole.stray_share:.0%} astray"
         ax.set_title(f"{labels[r]} (seed {seed + k}): {state}", fontsize=7)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=DPI, format="png")
-    return out
+    return save_png(fig, out, DPI)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from diffgi.models.image_encoder import images_to_unit
 from diffgi.pipeline_config import CONDITIONS
 
 if TYPE_CHECKING:
@@ -308,25 +309,7 @@ class DinoEncoder(nn.Module):
         Raises:
             ValueError: another shape, dtype or value range.
         """
-        x = torch.as_tensor(images)
-        if x.dtype == torch.uint8:
-            if x.dim() != 4 or x.shape[-1] != 3:
-                raise ValueError(f"uint8 images must be (B, H, W, 3) RGB, got {tuple(x.shape)}")
-            x = x.permute(0, 3, 1, 2).float() / 255.0  # (B, 3, H, W)
-        elif x.is_floating_point():
-            if x.dim() != 4 or x.shape[1] != 3:
-                raise ValueError(f"float images must be (B, 3, H, W), got {tuple(x.shape)}")
-            x = x.float()
-            if not bool(torch.isfinite(x).all()) or float(x.min()) < -1e-3 or float(x.max()) > 1 + 1e-3:
-                raise ValueError("float images must be finite and in [0, 1]; map normals with n * 0.5 + 0.5")
-        else:
-            raise ValueError(f"images must be uint8 (B, H, W, 3) or float (B, 3, H, W), got dtype {x.dtype}")
-        if x.shape[0] == 0 or min(x.shape[2:]) == 0:
-            raise ValueError(f"empty image batch {tuple(x.shape)}")
-        x = x.to(self.mean.device)
-        size = (self.image_size, self.image_size)
-        if tuple(x.shape[2:]) != size:
-            x = F.interpolate(x, size=size, mode="bicubic", align_corners=False, antialias=True).clamp(0, 1)
+        x = images_to_unit(images, self.image_size, "bicubic").to(self.mean.device)
         return (x - self.mean) / self.std  # (B, 3, S, S)
 
     @torch.no_grad()

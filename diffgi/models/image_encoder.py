@@ -43,8 +43,9 @@ class _Residual(nn.Module):
         return x + self.body(x)
 
 
-def images_to_unit(images: torch.Tensor | np.ndarray, size: int) -> torch.Tensor:
-    """``(B, 3, size, size)`` float32 in ``[0, 1]`` of uint8 ``(B, H, W, 3)`` or float ``(B, 3, H, W)`` images.
+def images_to_unit(images: torch.Tensor | np.ndarray, size: int, mode: str = "bilinear") -> torch.Tensor:
+    """``(B, 3, size, size)`` float32 in ``[0, 1]`` of uint8 ``(B, H, W, 3)`` or float ``(B, 3, H, W)`` images, resized
+    (antialiased ``mode`` interpolation) where they are of another size.
 
     Raises:
         ValueError: another shape, dtype or value range, or an empty batch.
@@ -65,7 +66,7 @@ def images_to_unit(images: torch.Tensor | np.ndarray, size: int) -> torch.Tensor
     if x.shape[0] == 0 or min(x.shape[2:]) == 0:
         raise ValueError(f"empty image batch {tuple(x.shape)}")
     if tuple(x.shape[2:]) != (size, size):
-        x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False, antialias=True).clamp(0, 1)
+        x = F.interpolate(x, size=(size, size), mode=mode, align_corners=False, antialias=True).clamp(0, 1)
     return x
 
 

@@ -82,3 +82,9 @@ def tiny_drape_pipeline(factory, resolution: int = 64) -> Path:
         return folder / "pipe"
 
     return _memo(factory, f"drape_pipe_{resolution}", make)
+
+
+def gen_args(task: str, data, run, cache, *extra: str) -> list[str]:
+    """train_generator's arguments for a tiny ``task`` run (``training/configs/gen_TASK_tiny.toml``) on ``data``."""
+    return ["--config", f"training/configs/gen_{task}_tiny.toml", f"data.root='{data}'", f"run.out='{run}'",
+            f"data.cache='{cache}'", *extra]

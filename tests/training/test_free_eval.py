@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from gen_fixtures import pattern_dataset, tiny_vae
+from gen_fixtures import gen_args, pattern_dataset, tiny_vae
 from safetensors import safe_open
 
 from training import example_images, export_pipeline, free_eval, panel_atlas, train_generator
@@ -18,18 +18,13 @@ CONV = ["model.encoder='conv'", "model.encoder_widths=[4, 8, 8, 16]", "model.din
         "train.photo=0.5"]
 
 
-def _args(task, data, run, cache, *extra):
-    return ["--config", f"training/configs/gen_{task}_tiny.toml", f"data.root='{data}'", f"run.out='{run}'",
-            f"data.cache='{cache}'", *extra]
-
-
 @pytest.fixture(scope="module")
 def pipelines(tmp_path_factory):
     data, vae = pattern_dataset(tmp_path_factory), tiny_vae(tmp_path_factory)
     root = tmp_path_factory.mktemp("free_runs")
     cache = root / "cache"
-    assert train_generator.main(_args("label", data, root / "label", cache, f"data.vae='{vae}'")) == 0
-    assert train_generator.main(_args("image", data, root / "image", cache, *CONV)) == 0
+    assert train_generator.main(gen_args("label", data, root / "label", cache, f"data.vae='{vae}'")) == 0
+    assert train_generator.main(gen_args("image", data, root / "image", cache, *CONV)) == 0
     out = {}
     for task in ("label", "image"):
         assert export_pipeline.main([str(root / task), str(root / "p" / task), "--steps", "2", "--guidance", "1.5",

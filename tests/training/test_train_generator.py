@@ -11,7 +11,7 @@ import sys
 
 import pytest
 import torch
-from gen_fixtures import pattern_dataset, tiny_vae
+from gen_fixtures import gen_args, pattern_dataset, tiny_vae
 
 from diffgi.models.dit import ImageDiT, LabelDiT, dit_from_preset
 from diffgi.models.unet import UNetTiny
@@ -33,11 +33,6 @@ def _read(file, tag):
     return acc.Scalars(tag)
 
 
-def _args(task, data, run, cache, *extra):
-    return ["--config", f"training/configs/gen_{task}_tiny.toml", f"data.root='{data}'", f"run.out='{run}'",
-            f"data.cache='{cache}'", *extra]
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """One two-step run per task; the first builds the shared cache from the VAE (data.vae)."""
@@ -47,7 +42,7 @@ def runs(tmp_path_factory):
     out = {}
     for task in ("label", "image", "occupancy"):
         extra = [f"data.vae='{vae}'"] if task == "label" else []
-        assert train_generator.main(_args(task, data, root / task, cache, *extra)) == 0
+        assert train_generator.main(gen_args(task, data, root / task, cache, *extra)) == 0
         out[task] = root / task
     return data, vae, cache, out
 
@@ -130,7 +125,7 @@ def test_placement_generator_starts_from_a_tsdf_one(runs, tmp_path, capsys):
         got = net.eval()(x, t, occupancy=pattern_condition(cond_map, "tsdf+placement", place))
     assert torch.allclose(got, want, atol=1e-6)
     run = tmp_path / "place"
-    assert train_generator.main(_args("occupancy", data, run, cache_dir, "data.condition='tsdf+placement'",
+    assert train_generator.main(gen_args("occupancy", data, run, cache_dir, "data.condition='tsdf+placement'",
                                       f"train.init_from='{out['occupancy']}'")) == 0
     assert "widened: occ_encoder.stem.0.weight" in capsys.readouterr().err
     gen = load_generator(run)
@@ -167,10 +162,10 @@ def test_resume_continues_bit_for_bit(runs, tmp_path):
     data, _, cache, _ = runs
     straight, split = tmp_path / "straight", tmp_path / "split"
     more = ("train.steps=4", "log.image_every=100")
-    assert train_generator.main(_args("image", data, straight, cache, *more)) == 0
-    assert train_generator.main(_args("image", data, split, cache, *more, "train.stop_at=2")) == 0
+    assert train_generator.main(gen_args("image", data, straight, cache, *more)) == 0
+    assert train_generator.main(gen_args("image", data, split, cache, *more, "train.stop_at=2")) == 0
     assert latest_checkpoint(split).name == "step-0000002"
-    assert train_generator.main(_args("image", data, split, cache, *more) + ["--resume"]) == 0
+    assert train_generator.main(gen_args("image", data, split, cache, *more) + ["--resume"]) == 0
     a = ImageDiT.from_pretrained(latest_checkpoint(straight) / "ema").state_dict()
     b = ImageDiT.from_pretrained(latest_checkpoint(split) / "ema").state_dict()
     assert latest_checkpoint(split).name == "step-0000004"
@@ -184,7 +179,7 @@ def test_resume_continues_bit_for_bit(runs, tmp_path):
 
 def test_cached_tokens_train_like_tokens_on_the_fly(runs, tmp_path):
     data, _, cache, out = runs
-    assert train_generator.main(_args("image", data, tmp_path / "r", cache, "data.cache_tokens=true")) == 0
+    assert train_generator.main(gen_args("image", data, tmp_path / "r", cache, "data.cache_tokens=true")) == 0
     a = [e.value for e in read_events(out["image"]).Scalars("train/loss")]
     b = [e.value for e in read_events(tmp_path / "r").Scalars("train/loss")]
     assert a[0] == b[0] and a[1] == pytest.approx(b[1], rel=1e-4)  # float16 tokens: not bitwise the same
@@ -224,23 +219,23 @@ def test_bad_inputs_exit_2(runs, tmp_path, capsys):
     capsys.readouterr()
     assert train_generator.main(["--task", "dress", "run.out='x'"]) == 2
     _one_line_error(capsys, "unknown task 'dress'; choose one of label, image, occupancy")
-    assert train_generator.main(_args("label", data, tmp_path / "r", tmp_path / "none")) == 2
+    assert train_generator.main(gen_args("label", data, tmp_path / "r", tmp_path / "none")) == 2
     _one_line_error(capsys, "holds no latent cache; give data.vae=")
-    assert train_generator.main(["--task", "image"] + _args("label", data, tmp_path / "r", cache)) == 2
+    assert train_generator.main(["--task", "image"] + gen_args("label", data, tmp_path / "r", cache)) == 2
     _one_line_error(capsys, "--task image, but")
-    assert train_generator.main(_args("label", data, tmp_path / "r", cache, "data.variants=3")) == 2
+    assert train_generator.main(gen_args("label", data, tmp_path / "r", cache, "data.variants=3")) == 2
     _one_line_error(capsys, "data.variants = 3 (cache: 2)")
-    assert train_generator.main(_args("label", data, tmp_path / "r", cache, 'data.held_out=["tee"]')) == 2
+    assert train_generator.main(gen_args("label", data, tmp_path / "r", cache, 'data.held_out=["tee"]')) == 2
     _one_line_error(capsys, "data.held_out = ['tee'] (cache: [])")
-    assert train_generator.main(_args("occupancy", data, tmp_path / "r", cache, "data.condition='sdf'")) == 2
+    assert train_generator.main(gen_args("occupancy", data, tmp_path / "r", cache, "data.condition='sdf'")) == 2
     _one_line_error(capsys, "data.condition 'sdf'")
-    assert train_generator.main(_args("image", data, tmp_path / "r", cache, "model.dino_tiny=false")) == 2
+    assert train_generator.main(gen_args("image", data, tmp_path / "r", cache, "model.dino_tiny=false")) == 2
     _one_line_error(capsys, "needs model.dino_path")
-    assert train_generator.main(_args("image", data, tmp_path / "r", cache, "model.encoder='vit'")) == 2
+    assert train_generator.main(gen_args("image", data, tmp_path / "r", cache, "model.encoder='vit'")) == 2
     _one_line_error(capsys, "model.encoder = 'vit': choose 'dino'")
-    assert train_generator.main(_args("label", data, tmp_path / "r", cache, "model.hidden_size=30")) == 2
+    assert train_generator.main(gen_args("label", data, tmp_path / "r", cache, "model.hidden_size=30")) == 2
     _one_line_error(capsys, "hidden_size 30 must divide by num_heads 2")
-    assert train_generator.main(_args("occupancy", data, tmp_path / "r", cache, "model.depth=3")) == 2
+    assert train_generator.main(gen_args("occupancy", data, tmp_path / "r", cache, "model.depth=3")) == 2
     _one_line_error(capsys, "model.depth: DiT sizes")
     # resuming with a cache of another vocabulary
     other = tmp_path / "other"
@@ -250,7 +245,7 @@ def test_bad_inputs_exit_2(runs, tmp_path, capsys):
     (other / "cache.json").write_text(json.dumps(meta))
     run = tmp_path / "label"
     shutil.copytree(out["label"], run)
-    assert train_generator.main(_args("label", data, run, other, "train.steps=3") + ["--resume"]) == 2
+    assert train_generator.main(gen_args("label", data, run, other, "train.steps=3") + ["--resume"]) == 2
     _one_line_error(capsys, "label vocabulary mismatch")
     # a checkpoint extra may not replace the checkpoint's own files
     with pytest.raises(ValueError, match="plain file name"):
@@ -262,7 +257,7 @@ def test_torchrun_two_processes_build_the_cache_once(runs, tmp_path):
     run = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-           "-m", "training.train_generator", *_args("occupancy", data, run, tmp_path / "cache", f"data.vae='{vae}'")]
+           "-m", "training.train_generator", *gen_args("occupancy", data, run, tmp_path / "cache", f"data.vae='{vae}'")]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "2 process(es)" in proc.stderr and latents.has_cache(tmp_path / "cache")
@@ -295,7 +290,7 @@ def test_export_pipelines(runs, tmp_path, capsys):
     shutil.copytree(vae, body_vae)
     (body_vae / "training.json").write_text('{"data": {"frame": "body"}}')
     run = tmp_path / "occ_body"
-    assert train_generator.main(_args("occupancy", data, run, tmp_path / "cache_body", f"data.vae='{body_vae}'",
+    assert train_generator.main(gen_args("occupancy", data, run, tmp_path / "cache_body", f"data.vae='{body_vae}'",
                                       "train.steps=1")) == 0
     assert latents.load_cache(tmp_path / "cache_body").meta["frame"] == "body"
     assert export_pipeline.main([str(run), str(tmp_path / "drape"), "--steps", "1", "--relax", "3", "--smooth", "2",
