@@ -5,7 +5,8 @@
 
 Their charts are the decoded TSDF's connected components (:func:`_free_garment`), named after the panels of the
 garment's class where the folder has a panel atlas (:mod:`diffgi.panel_names`); edges that meet are welded by
-proximity. How whole a sample is: :mod:`diffgi.wholeness`.
+proximity; with ``smooth`` and ``relax`` in ``pipeline.json`` the mesh is then smoothed and relaxed toward its
+canvas's edge lengths (:mod:`diffgi.free_finish`). How whole a sample is: :mod:`diffgi.wholeness`.
 """
 
 from __future__ import annotations
@@ -81,6 +82,11 @@ def _free_garment(pipe: _FreePipeline, z: torch.Tensor, timings: dict[str, float
 
         mesh, _ = weld_by_proximity(mesh, weld_tolerance)
     _timed(timings, "weld", t)
+    c = pipe.config
+    if c.smooth > 0 or c.relax > 0:  # the canvas's texel density as the rest shape (diffgi.free_finish)
+        from diffgi.free_finish import finish_free
+
+        mesh = finish_free(mesh, c.smooth, c.relax, c.relax_anchor, c.relax_inner, timings)
     timings["total"] = time.perf_counter() - t0
     return GarmentResult(mesh, gi, z, None, timings)
 

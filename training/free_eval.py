@@ -7,10 +7,10 @@
 a class), is rendered to its front normal map at the pipeline's image size, as training rendered them
 (:func:`training.latents.front_normals`), or with ``--photo`` to its photo-like render
 (:mod:`training.common.image_augment`, a look seeded by the garment); the pipeline generates a garment from it
-(seed ``--seed`` plus the garment's position), and its DMS mesh is scored against the DMS mesh of the garment's
-geometry image: CD (x1e-3), F1 (at 0.01), HD and BCD, normalised by the reference (:func:`diffgi.metrics.
-compare_meshes`), per family and for all, with how whole the samples are (:mod:`diffgi.wholeness`) beside the
-ground truth's own wholeness.
+(seed ``--seed`` plus the garment's position), and its mesh (welded and finished, as ``diffgi generate`` writes it)
+is scored against the DMS mesh of the garment's geometry image: CD (x1e-3), F1 (at 0.01), HD and BCD, normalised by
+the reference (:func:`diffgi.metrics.compare_meshes`), mean and standard deviation per family and for all, with how
+whole the samples are (:mod:`diffgi.wholeness`) beside the ground truth's own wholeness.
 
 ``label``: ``--per-class`` samples of every class the model trained on (seeds ``0..``), each scored against its
 nearest garment of ``--split`` (least CD) with the same metrics, how often that garment is of the sampled class,
@@ -35,12 +35,14 @@ from diffgi import metrics
 from diffgi.atomic import write_text_atomic
 from diffgi.dms import extract
 from diffgi.geometry_image import GeometryImage
-from diffgi.wholeness import wholeness_of_dms
+from diffgi.mesh import UVMesh
+from diffgi.wholeness import wholeness_of
 from training.data import garment_folder, in_split, split_tags
 
-COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", "whole", "pieces", "stray")
+WHOLE_COLUMNS = ("whole", "pieces", "stray", "folds", "spread")
+COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", *WHOLE_COLUMNS)
 SPREAD = ("CD (1e-3)", "CD-NN (1e-3)", "F1", "HD", "BCD")  # printed as mean ± standard deviation, as the paper
-LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", "whole", "pieces", "stray")
+LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", *WHOLE_COLUMNS)
 
 
 def _dms(gi: GeometryImage):
@@ -48,21 +50,28 @@ def _dms(gi: GeometryImage):
     return extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
 
 
+def _arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(V, 3)`` float64 positions and ``(F, 3)`` faces of a :class:`~diffgi.mesh.UVMesh` or a DMS mesh."""
+    if isinstance(mesh, UVMesh):
+        return np.asarray(mesh.verts_v3, dtype=np.float64), np.asarray(mesh.faces_f3)
+    return mesh.verts_v3.detach().double().numpy(), mesh.faces_f3.numpy()
+
+
 def _scores(pred, ref, samples: int) -> dict[str, float]:
-    """CD, F1, HD and BCD of one DMS mesh against another (NaN for an empty one)."""
-    if len(pred.faces_f3) == 0:
+    """CD, F1, HD and BCD of one mesh against another (NaN for an empty one)."""
+    (pv, pf), (rv, rf) = _arrays(pred), _arrays(ref)
+    if len(pf) == 0:
         return {"CD (1e-3)": math.nan, "F1": math.nan, "HD": math.nan, "BCD": math.nan}
-    s = metrics.compare_meshes(pred.verts_v3.detach().double().numpy(), pred.faces_f3.numpy(),
-                               ref.verts_v3.detach().double().numpy(), ref.faces_f3.numpy(), n=samples,
-                               with_emd=False).as_row()
+    s = metrics.compare_meshes(pv, pf, rv, rf, n=samples, with_emd=False).as_row()
     return {k: float(s[k]) for k in ("CD (1e-3)", "F1", "HD", "BCD")}
 
 
 def _whole(mesh) -> dict[str, float]:
     if len(mesh.faces_f3) == 0:
-        return {"whole": 0.0, "pieces": math.nan, "stray": math.nan}
-    w = wholeness_of_dms(mesh)
-    return {"whole": float(w.whole), "pieces": float(w.pieces), "stray": w.stray_share}
+        return {"whole": 0.0, "pieces": math.nan, "stray": math.nan, "folds": math.nan, "spread": math.nan}
+    w = wholeness_of(mesh)
+    return {"whole": float(w.whole), "pieces": float(w.pieces), "stray": w.stray_share, "folds": w.folds,
+            "spread": w.spread}
 
 
 def _garments(data: Path, split: str, held_out: tuple[str, ...], only_held_out: bool = False) -> list[dict]:
@@ -149,7 +158,7 @@ def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", he
         gi = GeometryImage.load(garment_folder(data, e) / "gi.exr")
         image = front_view(gi, size, photo, e["position"])
         result = pipe(image, seed=seed + e["position"], steps=steps, guidance=guidance)
-        pred, ref = _dms(result.gi), _dms(gi)
+        pred, ref = result.mesh, _dms(gi)  # what the pipeline gives (welded, finished), against the ground truth
         rows.append({"garment": e["position"], "family": e.get("family", ""), "group": group,
                      **_scores(pred, ref, samples), **_whole(pred),
                      **{f"truth {k}": v for k, v in _whole(ref).items()}})
@@ -163,8 +172,8 @@ def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", he
     held = [r for r in rows if r["group"] == "held out"]
     if held:
         table.append((f"held out ({', '.join(held_out)})", _mean_rows(held, COLUMNS)))
-    truth = [{"whole": r["truth whole"], "pieces": r["truth pieces"], "stray": r["truth stray"]} for r in rows]
-    table.append(("ground truth (DMS of the geometry image)", _mean_rows(truth, ("whole", "pieces", "stray"))))
+    truth = [{k: r[f"truth {k}"] for k in WHOLE_COLUMNS} for r in rows]
+    table.append(("ground truth (DMS of the geometry image)", _mean_rows(truth, WHOLE_COLUMNS)))
     return table, rows
 
 
@@ -189,7 +198,7 @@ def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", pe
         raise ValueError(f"{data}: no finished garments in the {split!r} split")
     pools = []  # each reference's surface samples and its normalisation, for the nearest-garment search
     for _, ref in refs:
-        v, f = ref.verts_v3.detach().double().numpy(), ref.faces_f3.numpy()
+        v, f = _arrays(ref)
         norm = metrics.Normalisation.of(v)
         pools.append((norm, norm(metrics.sample_surface(v, f, samples // 4, 1))))
     labels = [x for x in pipe.config.labels if x not in pipe.config.untrained]
@@ -197,10 +206,10 @@ def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", pe
     cells = [(name, k) for name in labels for k in range(per_class)]
     for name, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
         result = pipe(name, seed=seed + k, steps=steps, guidance=guidance)
-        pred = _dms(result.gi)
+        pred = result.mesh
         row = {"label": name, "seed": seed + k, **_whole(pred)}
         if len(pred.faces_f3):
-            v, f = pred.verts_v3.detach().double().numpy(), pred.faces_f3.numpy()
+            v, f = _arrays(pred)
             pts = metrics.sample_surface(v, f, samples // 4, 0)
             cds = [metrics.chamfer(norm(pts), r) for norm, r in pools]
             j = int(np.argmin(cds))

@@ -51,7 +51,7 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
     from diffgi.garment.io.native import load_pattern
     from diffgi.geometry_image import GeometryImage
     from diffgi.pipeline import ImagePipeline
-    from diffgi.wholeness import wholeness_of_dms
+    from diffgi.wholeness import wholeness_of
     from training.data import garment_folder
     from training.drape_pictures import _body, render, save_png
     from training.free_eval import _dms, _garments, _scores, front_view
@@ -79,9 +79,8 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
         for photo in (False, True):
             image = front_view(gi, size, photo, e["position"])
             result = pipe(image, seed=seed + e["position"])
-            sample = _dms(result.gi)
-            whole = wholeness_of_dms(sample) if len(sample.faces_f3) else None
-            cd = _scores(sample, truth, 20_000)["CD (1e-3)"]
+            whole = wholeness_of(result.mesh) if len(result.mesh.faces_f3) else None
+            cd = _scores(result.mesh, truth, 20_000)["CD (1e-3)"]
             label = ("whole" if whole is not None and whole.whole else
                      f"{whole.pieces} pieces" if whole is not None else "empty") + f", CD {cd:.1f}"
             cells += [(image, "input"), (render(result.mesh, body, names, (CELL_W, CELL_H)), label)]

@@ -28,14 +28,12 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
         FileNotFoundError: no pipeline folder there.
         ValueError: ``per_class < 1``, an unknown label, or a folder of another pipeline.
     """
-    import torch
     from matplotlib.figure import Figure
     from tqdm import tqdm
 
-    from diffgi.dms import extract
     from diffgi.garment.body import mannequin
     from diffgi.pipeline import LabelPipeline
-    from diffgi.wholeness import wholeness_of_dms
+    from diffgi.wholeness import wholeness_of
     from training.drape_pictures import render, save_png
 
     if per_class < 1:
@@ -54,8 +52,7 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
     cells = [(r, k) for r in range(len(labels)) for k in range(per_class)]
     for r, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
         result = pipe(labels[r], seed=seed + k, steps=steps, guidance=guidance)
-        whole = wholeness_of_dms(extract(torch.from_numpy(result.gi.tsdf), torch.from_numpy(result.gi.position),
-                                         torch.from_numpy(result.gi.chart)))
+        whole = wholeness_of(result.mesh)
         ax = axes[r, k]
         extra = [n for n in result.mesh.group_names if n not in names]
         ax.imshow(render(result.mesh, body, names + extra, size=(CELL_W, CELL_H)))

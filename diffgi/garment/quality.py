@@ -94,7 +94,7 @@ def _areas(tri_f33: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(tri_f33[:, 1] - tri_f33[:, 0], tri_f33[:, 2] - tri_f33[:, 0]), axis=1)
 
 
-def _fold_share(verts_v3: np.ndarray, faces_f3: np.ndarray) -> float:
+def fold_share(verts_v3: np.ndarray, faces_f3: np.ndarray) -> float:
     """Share of interior edges (two faces) whose face normals differ by more than :data:`SHARP_DEG`."""
     tri = verts_v3[faces_f3]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -183,7 +183,7 @@ def plausibility(mesh: UVMesh, body: UVMesh | None = None, seam_gap_m: np.ndarra
     s = l3[keep] / l2[keep]
     stretch = {f"p{q}": float(np.percentile(s, q)) for q in (50, 95, 99)}
     go_on()
-    folds = _fold_share(mesh.verts_v3, mesh.faces_f3)
+    folds = fold_share(mesh.verts_v3, mesh.faces_f3)
     go_on()
     layered = _layered_share(mesh)
     go_on()

@@ -120,3 +120,16 @@ def test_image_pipeline_with_its_own_encoder_ships_without_dino(tmp_path):
     assert not torch.equal(a.latent, pipe(255 - image, seed=2, weld_tolerance=0.0).latent)
     with pytest.raises(ValueError, match="not both or neither"):
         ImagePipeline(DiffGIVAE("tiny"), pipe.generator, pipe.config, object())
+
+
+def test_a_free_garment_is_finished_toward_its_canvas_lengths():
+    from diffgi.wholeness import folds_and_spread
+
+    plain = _label_pipe()("skirt", seed=1)
+    done = _label_pipe(smooth=10, relax=10)("skirt", seed=1)
+    assert np.array_equal(done.gi.position, plain.gi.position)  # the decoded geometry image is the model's own
+    assert np.array_equal(done.mesh.faces_f3, plain.mesh.faces_f3) and done.mesh.group_names == plain.mesh.group_names
+    assert not np.allclose(done.mesh.verts_v3, plain.mesh.verts_v3)
+    assert folds_and_spread(done.mesh.verts_v3, done.mesh.faces_f3)[1] < \
+        folds_and_spread(plain.mesh.verts_v3, plain.mesh.faces_f3)[1]  # evener faces
+    assert {"smooth", "relax"} <= set(done.timings)

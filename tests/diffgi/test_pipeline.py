@@ -390,7 +390,7 @@ def test_smoothing_and_relax_rounds_finish_the_drape(drape_pipe, tee):
     """``smooth``: Taubin smoothing of the welded mesh before the relax (fewer sharp folds); ``relax_rounds``: the
     relax steps split into rounds, each followed by the push-out, the drape ending outside the body."""
     from diffgi.garment.collision import inside_body
-    from diffgi.garment.quality import _fold_share
+    from diffgi.garment.quality import fold_share
     from diffgi.relax import EdgeRelax, rest_edges
     from diffgi.smooth import TaubinSmooth
 
@@ -400,7 +400,7 @@ def test_smoothing_and_relax_rounds_finish_the_drape(drape_pipe, tee):
     want = TaubinSmooth(rest_edges(plain.mesh)[0], len(plain.mesh.verts_v3))(plain.mesh.verts_v3, 5)
     np.testing.assert_allclose(smoothed.mesh.verts_v3, want, atol=1e-12)
     assert "smooth" in smoothed.timings and "smooth" not in plain.timings
-    folds = [_fold_share(r.mesh.verts_v3, r.mesh.faces_f3) for r in (plain, smoothed)]
+    folds = [fold_share(r.mesh.verts_v3, r.mesh.faces_f3) for r in (plain, smoothed)]
     assert folds[1] < 0.5 * folds[0]  # random weights: a tangle of folds, mostly pixel-scale
     set_up = dataclasses.replace(drape_pipe.config, relax=6, relax_rounds=2, relax_inner=4, smooth=2)
     pipe = DrapePipeline(drape_pipe.vae, drape_pipe.generator, set_up)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from diffgi.wholeness import WHOLE_STRAY, wholeness
+from diffgi.wholeness import WHOLE_STRAY, area_spread, layered_share, wholeness
 
 
 def _square(x0: float, y0: float, size: float, n: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -51,6 +51,25 @@ def test_specks_are_counted_and_weighed_by_area():
     assert w.specks == 8 and w.speck_share == pytest.approx(0.0128 / 0.1028) and w.speck_share > WHOLE_STRAY
     assert w.pieces == 1 and not w.whole
     assert w.to_dict()["whole"] is False and w.to_dict()["pieces"] == 1
+
+
+def test_a_crumpled_or_folded_surface_is_not_whole_though_in_one_piece():
+    v, f, c = _surface(_square(0, 0, 0.3, n=30))
+    canvas = v[:, :2].copy()  # a flat sheet's canvas is the sheet itself
+    w = wholeness(v, f, c, canvas)
+    assert w.folds == 0.0 and w.spread == pytest.approx(1.0) and w.layered == 0.0 and w.whole
+    rng = np.random.default_rng(0)
+    crumpled = v + rng.normal(0.0, 0.01, v.shape)  # 1 cm of noise on 1 cm pixels
+    w = wholeness(crumpled, f, c, canvas)
+    assert w.pieces == 1 and w.stray_share == 0 and (w.folds > 0.03 or w.spread > 1.5) and not w.whole
+    folded = v.copy()
+    right = folded[:, 0] > 0.15
+    folded[right, 0] = 0.3 - folded[right, 0]  # the right half folded onto the left, 3 mm above it
+    folded[right, 2] = 0.003
+    w = wholeness(folded, f, c, canvas)
+    assert w.pieces == 1 and w.layered > 0.5 and not w.whole
+    assert layered_share(folded, f, c, None) == 0.0  # without the canvas only other charts count
+    assert area_spread(folded, f) == pytest.approx(1.0)
 
 
 def test_bad_surfaces():
