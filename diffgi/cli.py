@@ -87,6 +87,8 @@ def _build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--steps", type=int)
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--guidance", type=float, help="classifier-free guidance scale")
+    gen.add_argument("--tries", type=int, help="draw up to N samples (seeds S, S+1, ...) and keep the first whole one "
+                     "(default: the weights' own)")
     inf = sub.add_parser("info", help="what a pattern file holds: format, units, sizes, panels, seams, warnings")
     inf.add_argument("pattern", type=Path, help="native pattern, project (.dgs), GarmentCode/NeurIPS'21 or DXF")
     inf.add_argument("--json", action="store_true", help="one JSON object instead of text")
@@ -146,6 +148,8 @@ def _checked_counts(args: argparse.Namespace) -> None:
         raise ValueError(f"steps must be at least 1, got {args.steps}")
     if getattr(args, "relax", None) is not None and args.relax < 0:
         raise ValueError(f"relax must be >= 0 steps, got {args.relax}")
+    if getattr(args, "tries", None) is not None and not 1 <= args.tries <= 100:
+        raise ValueError(f"tries must be 1 to 100 samples, got {args.tries}")
 
 
 def _drape(args: argparse.Namespace) -> int:
@@ -260,11 +264,12 @@ def _generate(args: argparse.Namespace) -> int:
 
         pipe = (LabelPipeline if kind == "label" else ImagePipeline).from_pretrained(folder)
     with _Stage(f"generating from the {kind}"):
-        result = pipe(args.label if kind == "label" else image, args.seed, args.steps, args.guidance)
+        result = pipe(args.label if kind == "label" else image, args.seed, args.steps, args.guidance,
+                      tries=args.tries)
     write_obj(args.out, result.mesh, comment=f"diffgi generate {what} seed {args.seed}")
     source = result.gi.meta.source
-    named = source[source.index("(panels of"):] if "(panels of" in source else ""  # an image's best-fitting class
-    print(f"{what}{' ' + named if named else ''}: " + _report(result, args.out))
+    _, paren, notes = source.partition(" (")  # an image's best-fitting class, which of the tries was kept
+    print(f"{what}{' (' + notes if paren else ''}: " + _report(result, args.out))
     return 0
 
 

@@ -12,6 +12,7 @@ canvas's edge lengths (:mod:`diffgi.free_finish`). How whole a sample is: :mod:`
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -115,6 +116,31 @@ class _FreePipeline(_Pipeline):
         return pipe
 
 
+    def _first_whole(self, make: Callable[[int], GarmentResult], seed: int, tries: int | None) -> GarmentResult:
+        """``make(seed)``, or with ``tries`` (default the config's) above one the first whole result of seeds
+        ``seed, seed + 1, ...`` (:mod:`diffgi.wholeness`), else the last; its source says which try it was and
+        ``timings["tries"]`` how many were drawn."""
+        from diffgi.wholeness import wholeness_of
+
+        tries = self.config.tries if tries is None else int(tries)
+        if tries < 1:
+            raise ValueError(f"tries must be at least 1 sample, got {tries}")
+        if tries == 1:
+            return make(seed)
+        t0 = time.perf_counter()
+        k, result = 0, make(seed)
+        whole = wholeness_of(result.mesh).whole
+        while not whole and k + 1 < tries:
+            k += 1
+            result = make(seed + k)
+            whole = wholeness_of(result.mesh).whole
+        meta = result.gi.meta
+        note = f"seed {seed + k}, try {k + 1} of {tries}" + ("" if whole else ", none whole")
+        gi = replace(result.gi, meta=replace(meta, source=f"{meta.source} ({note})"))
+        return replace(result, gi=gi, timings={**result.timings, "tries": float(k + 1),
+                                               "total": time.perf_counter() - t0})
+
+
 class LabelPipeline(_FreePipeline):
     """A garment family name -> a garment, with classifier-free guidance."""
 
@@ -127,8 +153,9 @@ class LabelPipeline(_FreePipeline):
         return LabelDiT
 
     def __call__(self, label: str, seed: int = 0, steps: int | None = None, guidance: float | None = None,
-                 weld_tolerance: float = 0.004) -> GarmentResult:
-        """Generate one garment of class ``label``.
+                 weld_tolerance: float = 0.004, tries: int | None = None) -> GarmentResult:
+        """Generate one garment of class ``label`` (the first whole one of ``tries`` seeds, see
+        :meth:`_first_whole`).
 
         Raises:
             ValueError: a label the model does not know or was not trained on (the message lists the known ones).
@@ -138,14 +165,18 @@ class LabelPipeline(_FreePipeline):
         self.config.check_label(label)
         vocab = LabelVocabulary(self.config.labels)
         index = vocab.index(label)
-        t0 = time.perf_counter()
-        timings: dict[str, float] = {}
         cond = {"labels": torch.tensor([index])}
         uncond = {"labels": torch.tensor([vocab.null_index])}
         pipe = self if guidance is None else _with(self, guidance=guidance)
-        z = pipe._sample(self._noise(seed), cond, uncond if pipe.config.guidance != 1.0 else None, steps)
-        _timed(timings, "sampling", t0)
-        return _free_garment(self, z, timings, t0, weld_tolerance, f"label:{label}", label)
+
+        def make(s: int) -> GarmentResult:
+            t0 = time.perf_counter()
+            timings: dict[str, float] = {}
+            z = pipe._sample(self._noise(s), cond, uncond if pipe.config.guidance != 1.0 else None, steps)
+            _timed(timings, "sampling", t0)
+            return _free_garment(self, z, timings, t0, weld_tolerance, f"label:{label}", label)
+
+        return self._first_whole(make, seed, tries)
 
 
 class ImagePipeline(_FreePipeline):
@@ -204,8 +235,9 @@ class ImagePipeline(_FreePipeline):
             return self.generator.encode_images(image[None])
 
     def __call__(self, image: np.ndarray, seed: int = 0, steps: int | None = None, guidance: float | None = None,
-                 weld_tolerance: float = 0.004) -> GarmentResult:
-        """Generate the garment seen in ``image``.
+                 weld_tolerance: float = 0.004, tries: int | None = None) -> GarmentResult:
+        """Generate the garment seen in ``image`` (the first whole one of ``tries`` seeds, see
+        :meth:`_first_whole`).
 
         Raises:
             ValueError: an image of the wrong shape, dtype or mode.
@@ -213,11 +245,15 @@ class ImagePipeline(_FreePipeline):
         image = np.asarray(image)
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {image.shape} {image.dtype}")
-        t0 = time.perf_counter()
-        timings: dict[str, float] = {}
         tokens = self.tokens(image)
         pipe = self if guidance is None else _with(self, guidance=guidance)
         uncond = {"tokens": torch.zeros_like(tokens)} if pipe.config.guidance != 1.0 else None
-        z = pipe._sample(self._noise(seed), {"tokens": tokens}, uncond, steps)
-        _timed(timings, "sampling", t0)
-        return _free_garment(self, z, timings, t0, weld_tolerance, "image")
+
+        def make(s: int) -> GarmentResult:
+            t0 = time.perf_counter()
+            timings: dict[str, float] = {}
+            z = pipe._sample(self._noise(s), {"tokens": tokens}, uncond, steps)
+            _timed(timings, "sampling", t0)
+            return _free_garment(self, z, timings, t0, weld_tolerance, "image")
+
+        return self._first_whole(make, seed, tries)

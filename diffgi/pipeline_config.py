@@ -38,6 +38,9 @@ class PipelineConfig:
     latent_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
     labels: tuple[str, ...] = ()
     untrained: tuple[str, ...] = ()  # label: classes of ``labels`` the generator never saw in training (refused)
+    # label, image: draw up to this many samples (seeds seed, seed + 1, ...) and keep the first whole one
+    # (diffgi.wholeness); the last when none is
+    tries: int = 1
     resolution: int = 256
     base_resolution: int = 1024
     truncation: float = 15.0
@@ -76,6 +79,8 @@ class PipelineConfig:
             raise ValueError(f"unknown pipeline task {self.task!r}; choose {', '.join(TASKS)}")
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
+        if self.tries < 1:
+            raise ValueError(f"tries must be at least 1 sample, got {self.tries}")
         if self.ensemble < 1:
             raise ValueError(f"ensemble must be at least 1 sample, got {self.ensemble}")
         if self.relax < 0 or not self.relax_anchor > 0:
@@ -162,8 +167,9 @@ def read_config(folder: str | os.PathLike[str], kind: str) -> PipelineConfig:
     return PipelineConfig.from_json(text, str(path))
 
 
-_INT_RANGE = {"steps": (1, 1000), "resolution": (16, 4096), "base_resolution": (16, 16384), "ensemble": (1, 256),
-              "relax": (0, 10_000), "relax_inner": (1, 1000), "relax_rounds": (1, 100), "smooth": (0, 1000),
+_INT_RANGE = {"steps": (1, 1000), "tries": (1, 100), "resolution": (16, 4096), "base_resolution": (16, 16384),
+              "ensemble": (1, 256), "relax": (0, 10_000), "relax_inner": (1, 1000), "relax_rounds": (1, 100),
+              "smooth": (0, 1000),
               "finish_coarsen": (1, 16), "fine_relax": (0, 10_000), "fine_rounds": (1, 100),
               "fine_smooth": (0, 1000), "fine_inner": (0, 1000)}
 _FLOAT_RANGE = {"guidance": (0.0, 1000.0), "truncation": (1e-3, 1e4), "frame_scale": (1e-6, 1e6),

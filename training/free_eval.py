@@ -39,7 +39,7 @@ from diffgi.mesh import UVMesh
 from diffgi.wholeness import wholeness_of
 from training.data import garment_folder, in_split, split_tags
 
-WHOLE_COLUMNS = ("whole", "pieces", "stray", "folds", "spread")
+WHOLE_COLUMNS = ("whole", "pieces", "stray", "folds", "spread", "layered")
 COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", *WHOLE_COLUMNS)
 SPREAD = ("CD (1e-3)", "CD-NN (1e-3)", "F1", "HD", "BCD")  # printed as mean ± standard deviation, as the paper
 LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", *WHOLE_COLUMNS)
@@ -68,10 +68,10 @@ def _scores(pred, ref, samples: int) -> dict[str, float]:
 
 def _whole(mesh) -> dict[str, float]:
     if len(mesh.faces_f3) == 0:
-        return {"whole": 0.0, "pieces": math.nan, "stray": math.nan, "folds": math.nan, "spread": math.nan}
+        return {"whole": 0.0, **{k: math.nan for k in WHOLE_COLUMNS[1:]}}
     w = wholeness_of(mesh)
     return {"whole": float(w.whole), "pieces": float(w.pieces), "stray": w.stray_share, "folds": w.folds,
-            "spread": w.spread}
+            "spread": w.spread, "layered": w.layered}
 
 
 def _garments(data: Path, split: str, held_out: tuple[str, ...], only_held_out: bool = False) -> list[dict]:

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from diffgi.free_finish import finish_free, texel_scale
+from diffgi.garment.quality import fold_share
 from diffgi.mesh import UVMesh
-from diffgi.wholeness import folds_and_spread
+from diffgi.wholeness import area_spread
 
 
 def _sheet(n: int = 24, size: float = 0.48, noise: float = 0.0) -> UVMesh:
@@ -34,10 +35,10 @@ def test_the_texel_scale_is_the_canvas_scale():
 
 def test_smoothing_and_the_relax_iron_out_a_rough_decode():
     rough = _sheet(noise=0.006)  # 6 mm of noise on 2 cm pixels: folded, uneven faces
-    folds0, spread0 = folds_and_spread(rough.verts_v3, rough.faces_f3)
+    folds0, spread0 = fold_share(rough.verts_v3, rough.faces_f3), area_spread(rough.verts_v3, rough.faces_f3)
     timings: dict[str, float] = {}
     done = finish_free(rough, smooth=20, relax=40, timings=timings)
-    folds, spread = folds_and_spread(done.verts_v3, done.faces_f3)
+    folds, spread = fold_share(done.verts_v3, done.faces_f3), area_spread(done.verts_v3, done.faces_f3)
     assert folds < folds0 and spread < spread0 and spread < 1.5, (folds0, spread0, folds, spread)
     flat = np.abs(done.verts_v3[:, 2]).max()
     assert flat < np.abs(rough.verts_v3[:, 2]).max()

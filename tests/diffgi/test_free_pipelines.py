@@ -3,6 +3,8 @@ image DiT's own encoder, labels the model never trained on, and charts named aft
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -123,13 +125,43 @@ def test_image_pipeline_with_its_own_encoder_ships_without_dino(tmp_path):
 
 
 def test_a_free_garment_is_finished_toward_its_canvas_lengths():
-    from diffgi.wholeness import folds_and_spread
+    from diffgi.wholeness import area_spread
 
     plain = _label_pipe()("skirt", seed=1)
     done = _label_pipe(smooth=10, relax=10)("skirt", seed=1)
     assert np.array_equal(done.gi.position, plain.gi.position)  # the decoded geometry image is the model's own
     assert np.array_equal(done.mesh.faces_f3, plain.mesh.faces_f3) and done.mesh.group_names == plain.mesh.group_names
     assert not np.allclose(done.mesh.verts_v3, plain.mesh.verts_v3)
-    assert folds_and_spread(done.mesh.verts_v3, done.mesh.faces_f3)[1] < \
-        folds_and_spread(plain.mesh.verts_v3, plain.mesh.faces_f3)[1]  # evener faces
+    assert area_spread(done.mesh.verts_v3, done.mesh.faces_f3) < \
+        area_spread(plain.mesh.verts_v3, plain.mesh.faces_f3)  # evener faces
     assert {"smooth", "relax"} <= set(done.timings)
+
+
+def test_tries_keep_the_first_whole_sample(monkeypatch):
+    import diffgi.wholeness as wholeness
+
+    pipe = _label_pipe()
+    one = pipe("skirt", seed=5)
+    assert "tries" not in one.timings and one.gi.meta.source == "label:skirt"
+    calls = []
+    real = wholeness.wholeness_of
+
+    def second_is_whole(mesh, *a, **k):
+        calls.append(mesh)
+        w = real(mesh, *a, **k)
+        return dataclasses.replace(w, pieces=1, stray_share=0.0, folds=0.0, spread=1.0, layered=0.0) \
+            if len(calls) == 2 else dataclasses.replace(w, pieces=3)
+
+    monkeypatch.setattr(wholeness, "wholeness_of", second_is_whole)
+    kept = pipe("skirt", seed=4, tries=4)
+    assert kept.timings["tries"] == 2 and len(calls) == 2
+    assert np.array_equal(kept.mesh.verts_v3, one.mesh.verts_v3)  # seed 4 + 1
+    assert kept.gi.meta.source == "label:skirt (seed 5, try 2 of 4)"
+    calls.clear()
+    monkeypatch.setattr(wholeness, "wholeness_of", lambda mesh, *a, **k: dataclasses.replace(real(mesh), pieces=2))
+    last = _label_pipe(tries=3)("skirt", seed=4)
+    assert last.timings["tries"] == 3 and last.gi.meta.source.endswith("(seed 6, try 3 of 3, none whole)")
+    with pytest.raises(ValueError, match="tries must be at least 1"):
+        pipe("skirt", tries=0)
+    with pytest.raises(ValueError, match="tries must be at least 1"):
+        PipelineConfig(task="label", labels=LABELS, tries=0)

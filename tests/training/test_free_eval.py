@@ -70,7 +70,8 @@ def test_free_eval_scores_image_to_3d_and_label_samples(pipelines, tmp_path, cap
     assert free_eval.main(["image", str(out["image"]), "--data", str(data), "--samples", "2000",
                            "--json", str(tmp_path / "rows.json"), "--out", str(tmp_path / "t.md")]) == 0
     text = capsys.readouterr().out
-    assert "| Garments | garments | CD (1e-3) | F1 | HD | BCD | whole | pieces | stray |" in text
+    assert "| Garments | garments | CD (1e-3) | F1 | HD | BCD | whole | pieces | stray | folds | spread | layered |" \
+        in text
     assert "| all (test) | 2 |" in text and "| ground truth (DMS of the geometry image) |" in text
     rows = json.loads((tmp_path / "rows.json").read_text())
     assert [r["family"] for r in rows] == ["skirt", "trousers"] and (tmp_path / "t.md").read_text().startswith("|")
