@@ -2,6 +2,8 @@
 
     python -m training.export_pipeline runs/gen_occupancy resources/weights/drape --steps 4
     python -m training.export_pipeline runs/gen_label resources/weights/label --guidance 3 --steps 16
+    python -m training.export_pipeline runs/gen_image_design resources/weights/image --steps 16 --guidance 2 \
+        --shared-vae resources/weights/vae --half --smooth 20 --relax 40 --tries 4
 
 ``--shared-vae resources/weights/vae`` writes the VAE there instead of into the
 pipeline folder, so several pipelines of the same VAE ship it once; a folder
@@ -34,7 +36,7 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
            guidance: float = 1.0, vae: str | os.PathLike[str] | None = None,
            shared_vae: str | os.PathLike[str] | None = None, ensemble: int = 1, relax: int = 0,
            smooth: int = 0, relax_rounds: int = 1, relax_inner: int = 10, relax_anchor: float = 1e-3,
-           half: bool = False) -> Path:
+           half: bool = False, tries: int = 1) -> Path:
     """Write the pipeline of a generator run to ``out``; returns ``out``.
 
     ``ensemble``: a drape pipeline's samples averaged per drape (``PipelineConfig.ensemble``);
@@ -44,7 +46,8 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
 
     ``shared_vae``: a VAE folder outside ``out`` that the pipeline records relative to itself.
 
-    ``half``: store the generator's weights in float16 (half the file).
+    ``half``: store the generator's weights in float16 (half the file); ``tries``: a label or image pipeline's samples
+    drawn per call, the first whole one kept (``PipelineConfig.tries``).
 
     Raises:
         FileNotFoundError: no generator checkpoint or VAE.
@@ -62,7 +65,7 @@ def export(run: str | os.PathLike[str], out: str | os.PathLike[str], steps: int 
                             latent_shift=tuple(gen.shift.flatten().tolist()),
                             latent_scale=tuple(gen.scale.flatten().tolist()), labels=tuple(gen.labels.names),
                             resolution=int(gen.info["resolution"]), frame_center=tuple(center), frame_scale=scale,
-                            untrained=untrained_labels(gen) if gen.task == "label" else (),
+                            untrained=untrained_labels(gen) if gen.task == "label" else (), tries=tries,
                             ensemble=ensemble, relax=relax, smooth=smooth, relax_rounds=relax_rounds,
                             relax_inner=relax_inner, relax_anchor=relax_anchor)
     cls = PIPELINES[gen.task]
@@ -131,11 +134,13 @@ def main(argv: list[str] | None = None) -> int:
                         "positions")
     parser.add_argument("--smooth", type=int, default=0, help="drape: Taubin smoothing iterations before the relax")
     parser.add_argument("--half", action="store_true", help="store the generator's weights in float16 (half the file)")
+    parser.add_argument("--tries", type=int, default=1, help="label, image: samples drawn per call, the first whole "
+                        "one kept")
     args = parser.parse_args(argv)
     try:
         out = export(args.run, args.out, args.steps, args.method, args.guidance, args.vae, args.shared_vae,
                      args.ensemble, args.relax, args.smooth, args.relax_rounds, args.relax_inner, args.relax_anchor,
-                     args.half)
+                     args.half, args.tries)
     except (ValueError, FileNotFoundError) as exc:
         print(f"export_pipeline: error: {exc}", file=sys.stderr)
         return 2

@@ -12,11 +12,14 @@ is scored against the DMS mesh of the garment's geometry image: CD (x1e-3), F1 (
 the reference (:func:`diffgi.metrics.compare_meshes`), mean and standard deviation per family and for all, with how
 whole the samples are (:mod:`diffgi.wholeness`) beside the ground truth's own wholeness.
 
-``label``: ``--per-class`` samples of every class the model trained on (seeds ``0..``), each scored against its
+``label``: ``--per-class`` samples of every class the model trained on (seeds ``0, 100, 200, ...``: ``--tries``
+seeds apart), each scored against its
 nearest garment of ``--split`` (least CD) with the same metrics, how often that garment is of the sampled class,
 and wholeness.
 
-``--out FILE`` also writes the Markdown (atomically); ``--json FILE`` the per-garment rows.
+``--tries N`` draws up to N seeds per sample and keeps the first whole one (default 1: every sample as drawn, whatever
+the pipeline's own ``tries``). ``--out FILE`` also writes the Markdown (atomically); ``--json FILE`` the per-garment
+rows.
 """
 
 from __future__ import annotations
@@ -135,7 +138,7 @@ def front_view(gi: GeometryImage, size: int, photo: bool, seed: int) -> np.ndarr
 
 def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", held_out: tuple[str, ...] = (),
                    seed: int = 0, steps: int | None = None, guidance: float | None = None, samples: int = 20_000,
-                   photo: bool = False, limit: int = 0,
+                   photo: bool = False, limit: int = 0, tries: int = 1,
                    progress: bool = True) -> tuple[list[tuple[str, dict[str, float]]], list[dict]]:
     """Image-to-3D scores per family (see the module docstring): ``(table, per-garment rows)``.
 
@@ -157,7 +160,7 @@ def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", he
     for group, e in tqdm(chosen, desc=f"image to 3D ({split})", unit="garment", disable=not progress):
         gi = GeometryImage.load(garment_folder(data, e) / "gi.exr")
         image = front_view(gi, size, photo, e["position"])
-        result = pipe(image, seed=seed + e["position"], steps=steps, guidance=guidance)
+        result = pipe(image, seed=seed + e["position"], steps=steps, guidance=guidance, tries=tries)
         pred, ref = result.mesh, _dms(gi)  # what the pipeline gives (welded, finished), against the ground truth
         rows.append({"garment": e["position"], "family": e.get("family", ""), "group": group,
                      **_scores(pred, ref, samples), **_whole(pred),
@@ -172,13 +175,21 @@ def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", he
     held = [r for r in rows if r["group"] == "held out"]
     if held:
         table.append((f"held out ({', '.join(held_out)})", _mean_rows(held, COLUMNS)))
-    truth = [{k: r[f"truth {k}"] for k in WHOLE_COLUMNS} for r in rows]
-    table.append(("ground truth (DMS of the geometry image)", _mean_rows(truth, WHOLE_COLUMNS)))
-    return table, rows
+    return table + truth_rows(rows, split, held_out), rows
+
+
+def truth_rows(rows: list[dict], split: str, held_out: tuple[str, ...]) -> list[tuple[str, dict[str, float]]]:
+    """The wholeness of the ground truth's own DMS meshes, for the split's garments and for the held-out ones."""
+    out = []
+    for group, name in (("split", split), ("held out", ", ".join(held_out))):
+        truth = [{k: r[f"truth {k}"] for k in WHOLE_COLUMNS} for r in rows if r["group"] == group]
+        if truth:
+            out.append((f"ground truth ({name})", _mean_rows(truth, WHOLE_COLUMNS)))
+    return out
 
 
 def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", per_class: int = 8, seed: int = 0,
-                   steps: int | None = None, guidance: float | None = None, samples: int = 20_000,
+                   steps: int | None = None, guidance: float | None = None, samples: int = 20_000, tries: int = 1,
                    progress: bool = True) -> tuple[list[tuple[str, dict[str, float]]], list[dict]]:
     """Label sample scores per class against the nearest garment of ``split`` (see the module docstring).
 
@@ -205,9 +216,9 @@ def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", pe
     rows = []
     cells = [(name, k) for name in labels for k in range(per_class)]
     for name, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
-        result = pipe(name, seed=seed + k, steps=steps, guidance=guidance)
+        result = pipe(name, seed=seed + 100 * k, steps=steps, guidance=guidance, tries=tries)
         pred = result.mesh
-        row = {"label": name, "seed": seed + k, **_whole(pred)}
+        row = {"label": name, "seed": seed + 100 * k, "tries": result.timings.get("tries", 1.0), **_whole(pred)}
         if len(pred.faces_f3):
             v, f = _arrays(pred)
             pts = metrics.sample_surface(v, f, samples // 4, 0)
@@ -238,23 +249,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=20_000, help="surface samples per mesh for the metrics")
     parser.add_argument("--photo", action="store_true", help="image: photo-like renders instead of normal maps")
     parser.add_argument("--limit", type=int, default=0, help="image: at most this many garments (0: all)")
+    parser.add_argument("--tries", type=int, default=1, help="samples drawn per garment, the first whole one kept "
+                        "(1: every sample as drawn, whatever the pipeline's own setting)")
     parser.add_argument("--out", type=Path, help="also write the Markdown table here")
     parser.add_argument("--json", type=Path, help="write the per-garment rows here")
     args = parser.parse_args(argv)
     try:
         if args.task == "image":
             table, rows = evaluate_image(args.folder, args.data, args.split, split_tags(args.held_out), args.seed,
-                                         args.steps, args.guidance, args.samples, args.photo, args.limit)
+                                         args.steps, args.guidance, args.samples, args.photo, args.limit, args.tries)
             text = markdown(table, COLUMNS, "Garments")
             text += (f"\n\n{'Photo-like renders' if args.photo else 'Front normal maps'} of the garments' own "
-                     f"geometry images; CD x1e-3, F1 at 0.01, HD and BCD normalised by the reference; whole: one "
-                     f"piece, at most 2% of the area outside it (diffgi.wholeness).")
+                     f"geometry images; CD x1e-3, F1 at 0.01, HD and BCD normalised by the reference; whole "
+                     f"(diffgi.wholeness): one piece, at most 2% of the area outside it, 3% of the edges folded, "
+                     f"5% layered and a face-area spread of 1.5.")
         else:
             table, rows = evaluate_label(args.folder, args.data, args.split, args.per_class, args.seed, args.steps,
-                                         args.guidance, args.samples)
+                                         args.guidance, args.samples, args.tries)
             text = markdown(table, LABEL_COLUMNS, "Class")
             text += (f"\n\nEach sample against its nearest {args.split} garment (least CD); CD x1e-3, F1 at 0.01, "
-                     f"HD and BCD normalised by that garment; whole: one piece, at most 2% of the area outside it.")
+                     f"HD and BCD normalised by that garment; whole (diffgi.wholeness): one piece, at most 2% of the "
+                     f"area outside it, 3% of the edges folded, 5% layered and a face-area spread of 1.5.")
     except (ValueError, FileNotFoundError) as exc:
         print(f"free_eval: error: {exc}", file=sys.stderr)
         return 2

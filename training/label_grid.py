@@ -7,7 +7,8 @@ and guidance unless ``--steps``/``--guidance`` say otherwise), welded, and
 rendered from the front with pyvista off screen on the default mannequin (the
 label generators learn body-frame positions), one colour per panel name (charts
 named after the class's panels by the pipeline's atlas), titled with whether it
-is whole (:mod:`diffgi.wholeness`). Row ``c`` column ``k`` uses seed ``seed + k``;
+is whole (:mod:`diffgi.wholeness`). Row ``c`` column ``k`` uses seed ``seed + 100 k`` (the pipeline's
+``tries`` seeds from there);
 the classes are those the model trained on unless ``--labels`` says otherwise.
 """
 
@@ -51,14 +52,14 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
     fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.97, wspace=0.02, hspace=0.08)
     cells = [(r, k) for r in range(len(labels)) for k in range(per_class)]
     for r, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
-        result = pipe(labels[r], seed=seed + k, steps=steps, guidance=guidance)
+        result = pipe(labels[r], seed=seed + 100 * k, steps=steps, guidance=guidance)  # apart by more than its tries
         whole = wholeness_of(result.mesh)
         ax = axes[r, k]
         extra = [n for n in result.mesh.group_names if n not in names]
         ax.imshow(render(result.mesh, body, names + extra, size=(CELL_W, CELL_H)))
         ax.set_axis_off()
         state = "whole" if whole.whole else f"{whole.pieces} pieces, {whole.stray_share:.0%} astray"
-        ax.set_title(f"{labels[r]} (seed {seed + k}): {state}", fontsize=7)
+        ax.set_title(f"{labels[r]} (seed {seed + 100 * k}): {state}", fontsize=7)
     return save_png(fig, out, DPI)
 
 

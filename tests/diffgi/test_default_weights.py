@@ -1,5 +1,6 @@
 """The shipped default weights (``resources/weights``): they load with no argument, drape a shipped
-example pattern onto the mannequin with the drawn panel edges, and generate every template family."""
+example pattern onto the mannequin with the drawn panel edges, generate every family the label model trained on, and
+generate from the example front views."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ import pytest
 import torch
 from helpers import REPO
 
-from diffgi.garment import templates
 from diffgi.garment.io.native import load_pattern
 from diffgi.pipeline import DrapePipeline, LabelPipeline, default_weights
 
@@ -25,7 +25,7 @@ def _uv_boundary(mesh, group: int) -> np.ndarray:
 
 def test_the_shipped_models_are_model_folders_within_60_mb():
     folders = [WEIGHTS / "vae", WEIGHTS / "drape" / "generator", WEIGHTS / "drape" / "preview",
-               WEIGHTS / "drape" / "student", WEIGHTS / "label" / "generator"]
+               WEIGHTS / "drape" / "student", WEIGHTS / "label" / "generator", WEIGHTS / "image" / "generator"]
     for folder in folders:
         assert (folder / "config.json").is_file() and (folder / "model.safetensors").is_file(), folder
     total = sum(f.stat().st_size for f in WEIGHTS.rglob("*") if f.is_file())
@@ -130,9 +130,30 @@ def test_the_shipped_drape_relaxes_its_edges_to_the_pattern_lengths(drape):
     assert off_raw > 0.1 and off < 0.5 * off_raw, (off_raw, off)  # the decoded surface is rough; relaxed, less so
 
 
-def test_the_shipped_label_generator_makes_every_template_family():
+def test_the_shipped_label_generator_makes_every_family_it_trained_on_named_after_its_panels():
     pipe = LabelPipeline.from_pretrained()
-    assert set(pipe.config.labels) == set(templates.FAMILIES)
-    for label in templates.FAMILIES:
-        result = pipe(label, seed=0, steps=4)
+    trained = [x for x in pipe.config.labels if x not in pipe.config.untrained]
+    assert sorted(trained) == ["dress", "hoodie", "jumpsuit", "skirt", "top", "trousers"]
+    assert pipe.config.untrained == ("outfit",) and pipe.atlas is not None
+    with pytest.raises(ValueError, match="not trained on 'outfit'"):
+        pipe("outfit")
+    for label in trained:
+        result = pipe(label, seed=0, steps=8, tries=1)
         assert len(result.mesh.faces_f3) > 100 and np.isfinite(result.mesh.verts_v3).all(), label
+        panels = {p.name for p in pipe.atlas.classes[label]}
+        assert panels & set(result.mesh.group_names), (label, result.mesh.group_names)
+
+
+def test_the_shipped_image_pipeline_generates_from_the_example_views():
+    import OpenImageIO as oiio
+
+    from diffgi.pipeline import ImagePipeline
+
+    pipe = ImagePipeline.from_pretrained()
+    assert pipe.encoder is None and pipe.image_size == 128  # its own encoder: no DINOv2 needed
+    for name in ("dress_normals", "trousers_normals", "top_photo"):
+        image = oiio.ImageBuf(str(REPO / "resources" / "examples" / "images" / f"{name}.png")).get_pixels(oiio.UINT8)
+        result = pipe(np.ascontiguousarray(image[:, :, :3]), seed=0, tries=1)
+        assert len(result.mesh.faces_f3) > 100 and np.isfinite(result.mesh.verts_v3).all(), name
+        family = name.split("_")[0]
+        assert f"(panels of {family})" in result.gi.meta.source, (name, result.gi.meta.source)

@@ -28,7 +28,7 @@ def pipelines(tmp_path_factory):
     out = {}
     for task in ("label", "image"):
         assert export_pipeline.main([str(root / task), str(root / "p" / task), "--steps", "2", "--guidance", "1.5",
-                                     "--shared-vae", str(root / "p" / "vae"), "--half"]) == 0
+                                     "--shared-vae", str(root / "p" / "vae"), "--half", "--tries", "2"]) == 0
         out[task] = root / "p" / task
     return data, out
 
@@ -45,6 +45,7 @@ def test_an_image_generator_with_its_own_encoder_exports_without_dino_in_float16
     config = json.loads((out["label"] / "pipeline.json").read_text())
     assert config["labels"] == ["skirt", "tee", "trousers"]
     assert config["untrained"] == ["trousers"]  # no trousers among the training garments
+    assert config["tries"] == 2
 
 
 def test_the_panel_atlas_names_the_panels_of_each_trained_class(pipelines, capsys):
@@ -72,7 +73,7 @@ def test_free_eval_scores_image_to_3d_and_label_samples(pipelines, tmp_path, cap
     text = capsys.readouterr().out
     assert "| Garments | garments | CD (1e-3) | F1 | HD | BCD | whole | pieces | stray | folds | spread | layered |" \
         in text
-    assert "| all (test) | 2 |" in text and "| ground truth (DMS of the geometry image) |" in text
+    assert "| all (test) | 2 |" in text and "| ground truth (test) | - |" in text
     rows = json.loads((tmp_path / "rows.json").read_text())
     assert [r["family"] for r in rows] == ["skirt", "trousers"] and (tmp_path / "t.md").read_text().startswith("|")
     assert all(r["truth whole"] in (0.0, 1.0) for r in rows)
