@@ -118,8 +118,8 @@ class _FreePipeline(_Pipeline):
 
     def _first_whole(self, make: Callable[[int], GarmentResult], seed: int, tries: int | None) -> GarmentResult:
         """``make(seed)``, or with ``tries`` (default the config's) above one the first whole result of seeds
-        ``seed, seed + 1, ...`` (:mod:`diffgi.wholeness`), else the last; its source says which try it was and
-        ``timings["tries"]`` how many were drawn."""
+        ``seed, seed + 1, ...`` (:mod:`diffgi.wholeness`), else ``make(seed)``'s; its source says which try it was
+        and ``timings["tries"]`` how many were drawn."""
         from diffgi.wholeness import wholeness_of
 
         tries = self.config.tries if tries is None else int(tries)
@@ -128,14 +128,16 @@ class _FreePipeline(_Pipeline):
         if tries == 1:
             return make(seed)
         t0 = time.perf_counter()
-        k, result = 0, make(seed)
-        whole = wholeness_of(result.mesh).whole
+        k, first = 0, make(seed)
+        result, whole = first, wholeness_of(first.mesh).whole
         while not whole and k + 1 < tries:
             k += 1
             result = make(seed + k)
             whole = wholeness_of(result.mesh).whole
+        if not whole:  # none was: the sample of the seed asked for
+            result = first
         meta = result.gi.meta
-        note = f"seed {seed + k}, try {k + 1} of {tries}" + ("" if whole else ", none whole")
+        note = f"seed {seed + k}, try {k + 1} of {tries}" if whole else f"seed {seed}, none of {tries} whole"
         gi = replace(result.gi, meta=replace(meta, source=f"{meta.source} ({note})"))
         return replace(result, gi=gi, timings={**result.timings, "tries": float(k + 1),
                                                "total": time.perf_counter() - t0})

@@ -39,7 +39,7 @@ class PipelineConfig:
     labels: tuple[str, ...] = ()
     untrained: tuple[str, ...] = ()  # label: classes of ``labels`` the generator never saw in training (refused)
     # label, image: draw up to this many samples (seeds seed, seed + 1, ...) and keep the first whole one
-    # (diffgi.wholeness); the last when none is
+    # (diffgi.wholeness); the first when none is
     tries: int = 1
     resolution: int = 256
     base_resolution: int = 1024

@@ -159,8 +159,9 @@ def test_tries_keep_the_first_whole_sample(monkeypatch):
     assert kept.gi.meta.source == "label:skirt (seed 5, try 2 of 4)"
     calls.clear()
     monkeypatch.setattr(wholeness, "wholeness_of", lambda mesh, *a, **k: dataclasses.replace(real(mesh), pieces=2))
-    last = _label_pipe(tries=3)("skirt", seed=4)
-    assert last.timings["tries"] == 3 and last.gi.meta.source.endswith("(seed 6, try 3 of 3, none whole)")
+    first = _label_pipe(tries=3)("skirt", seed=4)
+    assert first.timings["tries"] == 3 and first.gi.meta.source == "label:skirt (seed 4, none of 3 whole)"
+    assert np.array_equal(first.mesh.verts_v3, pipe("skirt", seed=4, tries=1).mesh.verts_v3)  # the seed asked for
     with pytest.raises(ValueError, match="tries must be at least 1"):
         pipe("skirt", tries=0)
     with pytest.raises(ValueError, match="tries must be at least 1"):
