@@ -23,7 +23,6 @@ from diffgi.dms import extract
 from diffgi.geometry_image import GeometryImage
 from diffgi.models.vae import DiffGIVAE
 from diffgi.panel_names import ATLAS, PanelAtlas
-from diffgi.paths import default_weights
 from diffgi.pipeline_base import _Pipeline, _timed, _with
 from diffgi.pipeline_config import GarmentResult, PipelineConfig
 
@@ -104,16 +103,16 @@ class _FreePipeline(_Pipeline):
             write_text_atomic(folder / ATLAS, self.atlas.to_json())
 
     @classmethod
-    def from_pretrained(cls, folder=None, runtime: str | None = None):
-        """As :meth:`_Pipeline.from_pretrained`, with the folder's panel atlas when it has one.
-
-        Raises:
-            FileNotFoundError: a missing folder or part of it.
-            ValueError: a folder of another pipeline, parts that do not fit together, or a bad ``panels.json``.
-        """
-        pipe = super().from_pretrained(folder, runtime)
-        pipe.atlas = PanelAtlas.load(Path(folder) if folder is not None else default_weights() / cls.default_folder)
+    def _assemble(cls, folder: Path, vae, generator, config):
+        """The pipeline of a folder's parts, with the folder's panel atlas when it has one (a bad ``panels.json``
+        raises ValueError)."""
+        pipe = cls._parts(folder, vae, generator, config)
+        pipe.atlas = PanelAtlas.load(folder)
         return pipe
+
+    @classmethod
+    def _parts(cls, folder: Path, vae, generator, config):
+        return cls(vae, generator, config)
 
 
     def _first_whole(self, make: Callable[[int], GarmentResult], seed: int, tries: int | None) -> GarmentResult:
@@ -217,7 +216,7 @@ class ImagePipeline(_FreePipeline):
             self.encoder.model.save_pretrained(str(folder / "dino"), safe_serialization=True)
 
     @classmethod
-    def _assemble(cls, folder: Path, vae, generator, config):
+    def _parts(cls, folder: Path, vae, generator, config):
         if generator.encoder is not None:
             return cls(vae, generator, config)
         from diffgi.models.conditioning import DinoEncoder
