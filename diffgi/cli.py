@@ -270,6 +270,9 @@ def _generate(args: argparse.Namespace) -> int:
     source = result.gi.meta.source
     _, paren, notes = source.partition(" (")  # an image's best-fitting class, which of the tries was kept
     print(f"{what}{' (' + notes if paren else ''}: " + _report(result, args.out))
+    faults = pipe.faults(result)
+    if faults:
+        print(f"note: not yet a whole garment: {'; '.join(faults)}; try another --seed or more --tries")
     return 0
 
 

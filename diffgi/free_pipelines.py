@@ -6,7 +6,9 @@
 Their charts are the decoded TSDF's connected components (:func:`_free_garment`), named after the panels of the
 garment's class where the folder has a panel atlas (:mod:`diffgi.panel_names`); edges that meet are welded by
 proximity; with ``smooth`` and ``relax`` in ``pipeline.json`` the mesh is then smoothed and relaxed toward its
-canvas's edge lengths (:mod:`diffgi.free_finish`). How whole a sample is: :mod:`diffgi.wholeness`.
+canvas's edge lengths (:mod:`diffgi.free_finish`). A sample is a garment (:meth:`_FreePipeline.is_garment`) when it is
+whole (:mod:`diffgi.wholeness`) and, where the folder has garment regions (``regions.safetensors``), lies where the
+cloth of its class lies (:mod:`diffgi.garment_regions`); with ``tries`` a call keeps the first such sample.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 import torch
 
 from diffgi.dms import extract
+from diffgi.garment_regions import GarmentRegions, RegionFit
 from diffgi.geometry_image import GeometryImage
 from diffgi.models.vae import DiffGIVAE
 from diffgi.panel_names import ATLAS, PanelAtlas
@@ -88,39 +91,79 @@ def _free_garment(pipe: _FreePipeline, z: torch.Tensor, timings: dict[str, float
 
         mesh = finish_free(mesh, c.smooth, c.relax, c.relax_anchor, c.relax_inner, timings)
     timings["total"] = time.perf_counter() - t0
-    return GarmentResult(mesh, gi, z, None, timings)
+    return GarmentResult(mesh, gi, z, None, timings, garment_class=label if label is not None else found)
 
 
 class _FreePipeline(_Pipeline):
-    """A pipeline of garments without a pattern: the panel atlas (``panels.json``) that names their charts."""
+    """A pipeline of garments without a pattern: the panel atlas (``panels.json``) that names their charts and the
+    garment regions (``regions.safetensors``) that their shapes are checked against."""
 
     atlas: PanelAtlas | None = None
+    regions: GarmentRegions | None = None
 
     def _save_extra(self, folder: Path) -> None:
         if self.atlas is not None:
             from diffgi.atomic import write_text_atomic
 
             write_text_atomic(folder / ATLAS, self.atlas.to_json())
+        if self.regions is not None:
+            self.regions.save(folder)
 
     @classmethod
     def _assemble(cls, folder: Path, vae, generator, config):
-        """The pipeline of a folder's parts, with the folder's panel atlas when it has one (a bad ``panels.json``
-        raises ValueError)."""
+        """The pipeline of a folder's parts, with the folder's panel atlas and garment regions where it has them (a
+        bad ``panels.json`` or ``regions.safetensors`` raises ValueError)."""
         pipe = cls._parts(folder, vae, generator, config)
         pipe.atlas = PanelAtlas.load(folder)
+        pipe.regions = GarmentRegions.load(folder)
         return pipe
+
+    def fit_of(self, result: GarmentResult) -> RegionFit | None:
+        """How a result's surface fits the regions of its class (:mod:`diffgi.garment_regions`); ``None`` without
+        regions, without a class or for a class the regions do not hold."""
+        label = result.garment_class
+        if self.regions is None or label is None or label not in self.regions.classes or \
+                len(result.mesh.faces_f3) == 0:
+            return None
+        return self.regions.fit(label, result.mesh.verts_v3, result.mesh.faces_f3)
+
+    def faults(self, result: GarmentResult) -> list[str]:
+        """What keeps a result from being a whole garment of its class, in words a designer reads (empty: none):
+        the wholeness tests (:mod:`diffgi.wholeness`), then the fit to the class's regions (:meth:`fit_of`)."""
+        from diffgi.wholeness import WHOLE_FOLDS, WHOLE_LAYERED, WHOLE_SPREAD, WHOLE_STRAY, wholeness_of
+
+        if len(result.mesh.faces_f3) == 0:
+            return ["no surface"]
+        w, out = wholeness_of(result.mesh), []
+        if w.pieces > 1:
+            out.append(f"in {w.pieces} pieces ({w.stray_share:.0%} of the cloth apart from the largest)")
+        elif w.stray_share > WHOLE_STRAY:
+            out.append(f"with scraps apart ({w.stray_share:.0%} of the cloth)")
+        if w.layered > WHOLE_LAYERED:
+            out.append(f"tangled ({w.layered:.0%} of the cloth lies on itself)")
+        if w.folds > WHOLE_FOLDS:
+            out.append(f"creased ({w.folds:.0%} of its edges folded back)")
+        if w.spread > WHOLE_SPREAD:
+            out.append(f"torn or stretched (face sizes spread {w.spread:.1f}x)")
+        fit = self.fit_of(result)
+        if fit is not None and not fit.fits:
+            out.append(f"not shaped like a {fit.label} ({fit.outside:.0%} of the cloth where a {fit.label}'s never "
+                       f"lies, {fit.missed:.0%} of where it always lies bare)")
+        return out
+
+    def is_garment(self, result: GarmentResult) -> bool:
+        """Whole (:attr:`~diffgi.wholeness.Wholeness.whole`) and, where it can be checked, fitting its class's
+        regions (:meth:`fit_of`): no :meth:`faults`."""
+        return not self.faults(result)
 
     @classmethod
     def _parts(cls, folder: Path, vae, generator, config):
         return cls(vae, generator, config)
 
-
     def _first_whole(self, make: Callable[[int], GarmentResult], seed: int, tries: int | None) -> GarmentResult:
-        """``make(seed)``, or with ``tries`` (default the config's) above one the first whole result of seeds
-        ``seed, seed + 1, ...`` (:mod:`diffgi.wholeness`), else ``make(seed)``'s; its source says which try it was
-        and ``timings["tries"]`` how many were drawn."""
-        from diffgi.wholeness import wholeness_of
-
+        """``make(seed)``, or with ``tries`` (default the config's) above one the first result of seeds
+        ``seed, seed + 1, ...`` that is a garment (:meth:`is_garment`), else ``make(seed)``'s; its source says which
+        try it was and ``timings["tries"]`` how many were drawn."""
         tries = self.config.tries if tries is None else int(tries)
         if tries < 1:
             raise ValueError(f"tries must be at least 1 sample, got {tries}")
@@ -128,11 +171,11 @@ class _FreePipeline(_Pipeline):
             return make(seed)
         t0 = time.perf_counter()
         k, first = 0, make(seed)
-        result, whole = first, wholeness_of(first.mesh).whole
+        result, whole = first, self.is_garment(first)
         while not whole and k + 1 < tries:
             k += 1
             result = make(seed + k)
-            whole = wholeness_of(result.mesh).whole
+            whole = self.is_garment(result)
         if not whole:  # none was: the sample of the seed asked for
             result = first
         meta = result.gi.meta
@@ -155,7 +198,7 @@ class LabelPipeline(_FreePipeline):
 
     def __call__(self, label: str, seed: int = 0, steps: int | None = None, guidance: float | None = None,
                  weld_tolerance: float = 0.004, tries: int | None = None) -> GarmentResult:
-        """Generate one garment of class ``label`` (the first whole one of ``tries`` seeds, see
+        """Generate one garment of class ``label`` (the first of ``tries`` seeds that is a whole garment, see
         :meth:`_first_whole`).
 
         Raises:
@@ -237,7 +280,7 @@ class ImagePipeline(_FreePipeline):
 
     def __call__(self, image: np.ndarray, seed: int = 0, steps: int | None = None, guidance: float | None = None,
                  weld_tolerance: float = 0.004, tries: int | None = None) -> GarmentResult:
-        """Generate the garment seen in ``image`` (the first whole one of ``tries`` seeds, see
+        """Generate the garment seen in ``image`` (the first of ``tries`` seeds that is a whole garment, see
         :meth:`_first_whole`).
 
         Raises:

@@ -232,6 +232,8 @@ class GarmentResult:
         finish_offset: ``(3, r, r)`` metres, what the finish (smoothing, relax, push-out) moved each pixel of the
             mesh's position map by (:mod:`diffgi.finish_offset`; drapes made with ``keep_for_edits``, else
             ``None``), which the ``carry_finish`` preview of an edit of this drape starts from.
+        garment_class: the class whose panels name the charts of a garment made without a pattern (the label, or
+            for an image the class that fits best; :mod:`diffgi.panel_names`), else ``None``.
         report: the drape's :class:`~diffgi.garment.quality.Plausibility` report where whoever made the drape checked
             it (the app's drape process does, off the GUI thread), else ``None``.
     """
@@ -245,3 +247,4 @@ class GarmentResult:
     pushed_out: int = 0
     finish_offset: np.ndarray | None = None
     report: object | None = None
+    garment_class: str | None = None

@@ -67,6 +67,7 @@ def test_the_wheel_installs_and_drapes_with_the_shipped_weights(tmp_path):
     for part in ("resources/weights/vae/model.safetensors", "resources/weights/drape/pipeline.json",
                  "resources/weights/label/generator/model.safetensors", "resources/examples/patterns/tee.json",
                  "resources/weights/image/generator/model.safetensors", "resources/weights/image/panels.json",
+                 "resources/weights/label/regions.safetensors", "resources/weights/image/regions.safetensors",
                  "resources/examples/images/dress_normals.png",
                  "resources/body/default_body.obj", "resources/body/mean_all.npz",
                  "applications/diffgi-studio.desktop"):

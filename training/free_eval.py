@@ -43,9 +43,11 @@ from diffgi.wholeness import wholeness_of
 from training.data import garment_folder, in_split, split_tags
 
 WHOLE_COLUMNS = ("whole", "pieces", "stray", "folds", "spread", "layered")
-COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", *WHOLE_COLUMNS)
+FIT_COLUMNS = ("garment", "fits", "outside", "missed")  # diffgi.garment_regions; garment: whole and fits
+COLUMNS = ("garments", "CD (1e-3)", "F1", "HD", "BCD", *FIT_COLUMNS, *WHOLE_COLUMNS)
 SPREAD = ("CD (1e-3)", "CD-NN (1e-3)", "F1", "HD", "BCD")  # printed as mean ± standard deviation, as the paper
-LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", *WHOLE_COLUMNS)
+LABEL_COLUMNS = ("samples", "CD-NN (1e-3)", "F1", "HD", "BCD", "NN same class", *FIT_COLUMNS, *WHOLE_COLUMNS)
+PERCENT = ("whole", "NN same class", "garment", "fits")
 
 
 def _dms(gi: GeometryImage):
@@ -75,6 +77,17 @@ def _whole(mesh) -> dict[str, float]:
     w = wholeness_of(mesh)
     return {"whole": float(w.whole), "pieces": float(w.pieces), "stray": w.stray_share, "folds": w.folds,
             "spread": w.spread, "layered": w.layered}
+
+
+def _fit(regions, label: str | None, mesh, whole: float) -> dict[str, float]:
+    """How a mesh fits the regions of class ``label`` (:mod:`diffgi.garment_regions`) and whether it is a garment
+    (whole and fitting); NaN where it cannot be checked (no regions, no class, a class they do not hold)."""
+    if regions is None or label is None or label not in regions.classes or len(mesh.faces_f3) == 0:
+        return {k: math.nan for k in FIT_COLUMNS}
+    v, f = _arrays(mesh)
+    fit = regions.fit(label, v, f)
+    return {"garment": float(bool(whole) and fit.fits), "fits": float(fit.fits), "outside": fit.outside,
+            "missed": fit.missed}
 
 
 def _garments(data: Path, split: str, held_out: tuple[str, ...], only_held_out: bool = False) -> list[dict]:
@@ -115,7 +128,7 @@ def markdown(table: list[tuple[str, dict[str, float]]], columns: tuple[str, ...]
             x = v.get(c, math.nan)
             spread = v.get(f"{c} std", math.nan)
             cells.append("-" if math.isnan(x) else f"{int(x)}" if c in ("garments", "samples") else
-                         f"{x:.0%}" if c in ("whole", "NN same class") else
+                         f"{x:.0%}" if c in PERCENT else
                          f"{x:.3f}" if math.isnan(spread) else f"{x:.3f} ± {spread:.3f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -162,9 +175,13 @@ def evaluate_image(folder: str | Path, data: str | Path, split: str = "test", he
         image = front_view(gi, size, photo, e["position"])
         result = pipe(image, seed=seed + e["position"], steps=steps, guidance=guidance, tries=tries)
         pred, ref = result.mesh, _dms(gi)  # what the pipeline gives (welded, finished), against the ground truth
-        rows.append({"garment": e["position"], "family": e.get("family", ""), "group": group,
-                     **_scores(pred, ref, samples), **_whole(pred),
-                     **{f"truth {k}": v for k, v in _whole(ref).items()}})
+        whole, truth = _whole(pred), _whole(ref)
+        family = e.get("family", "")
+        rows.append({"position": e["position"], "family": family, "group": group, "class": result.garment_class,
+                     **_scores(pred, ref, samples), **whole, **_fit(pipe.regions, result.garment_class, pred,
+                                                                   whole["whole"]),
+                     **{f"truth {k}": v for k, v in {**truth, **_fit(pipe.regions, family, ref, truth["whole"])}
+                        .items()}})
     table = []
     for family in sorted({r["family"] for r in rows if r["group"] == "split"}):
         table.append((family, _mean_rows([r for r in rows if r["family"] == family and r["group"] == "split"],
@@ -182,9 +199,9 @@ def truth_rows(rows: list[dict], split: str, held_out: tuple[str, ...]) -> list[
     """The wholeness of the ground truth's own DMS meshes, for the split's garments and for the held-out ones."""
     out = []
     for group, name in (("split", split), ("held out", ", ".join(held_out))):
-        truth = [{k: r[f"truth {k}"] for k in WHOLE_COLUMNS} for r in rows if r["group"] == group]
+        truth = [{k: r[f"truth {k}"] for k in (*FIT_COLUMNS, *WHOLE_COLUMNS)} for r in rows if r["group"] == group]
         if truth:
-            out.append((f"ground truth ({name})", _mean_rows(truth, WHOLE_COLUMNS)))
+            out.append((f"ground truth ({name})", _mean_rows(truth, (*FIT_COLUMNS, *WHOLE_COLUMNS))))
     return out
 
 
@@ -218,7 +235,9 @@ def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", pe
     for name, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
         result = pipe(name, seed=seed + 100 * k, steps=steps, guidance=guidance, tries=tries)
         pred = result.mesh
-        row = {"label": name, "seed": seed + 100 * k, "tries": result.timings.get("tries", 1.0), **_whole(pred)}
+        whole = _whole(pred)
+        row = {"label": name, "seed": seed + 100 * k, "tries": result.timings.get("tries", 1.0), **whole,
+               **_fit(pipe.regions, name, pred, whole["whole"])}
         if len(pred.faces_f3):
             v, f = _arrays(pred)
             pts = metrics.sample_surface(v, f, samples // 4, 0)

@@ -19,8 +19,9 @@ placement on the body with ``data.condition = "tsdf+placement"``).
 The latents come from the cache in ``data.cache`` (default ``RUN/latents``,
 see :mod:`training.latents`); when it is missing and ``data.vae`` names a VAE
 it is built first from ``data.root`` (without the garments of the tags in
-``data.held_out``, e.g. ``["outfit"]``). Each step draws ``z = mean + exp(logvar / 2) eps``,
-normalises it with the cache's statistics and takes the flow-matching loss
+``data.held_out``, e.g. ``["outfit"]``). Each step draws ``z = mean + s exp(logvar / 2) eps``
+(``s = train.latent_noise``, 1: a posterior sample; 0: the posterior mean, the cleaner target where the
+VAE's posterior is wide), normalises it with the cache's statistics and takes the flow-matching loss
 (:func:`diffgi.flow.flow_loss`). All randomness of a step (which rows,
 ``eps``, dropped conditions, noise and times) is a function of
 ``(run.seed, step, rank)``, so a resumed run continues bit for bit.
@@ -83,7 +84,7 @@ DEFAULTS: dict = {
               "dino_size": 224},
     "train": {"steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 0.0, "warmup": 500, "grad_clip": 1.0,
               "ema_decay": 0.9999, "stop_at": 0, "cond_drop": 0.1, "time_mean": 0.0, "time_std": 1.0,
-              "init_from": "", "photo": 0.5},
+              "init_from": "", "photo": 0.5, "latent_noise": 1.0},
     "log": {"every": 50, "image_every": 1000, "ckpt_every": 1000, "keep": 3, "samples": 4, "sample_steps": 32,
             "guidance": 1.5, "render_size": 128},
 }
@@ -248,6 +249,9 @@ def train(cfg: dict, resume: bool = False) -> Path:
     ctx = distributed.setup(cfg["run"]["device"])
     out = Path(cfg["run"]["out"])
     t_cfg, log = cfg["train"], cfg["log"]
+    if not (isinstance(t_cfg["latent_noise"], (int, float)) and 0.0 <= t_cfg["latent_noise"] <= 1.0):
+        raise ValueError(f"train.latent_noise = {t_cfg['latent_noise']!r}: give a number from 0 (the posterior "
+                         f"means) to 1 (posterior samples)")
     try:
         cache = prepare_cache(cfg, ctx)
         own = task == "image" and check_encoder(cfg["model"]["encoder"]) == "conv"
@@ -310,7 +314,8 @@ def train(cfg: dict, resume: bool = False) -> Path:
             g = step_generator(cfg["run"]["seed"], step, ctx.rank, ctx.device)
             idx = torch.tensor(rows)
             m, lv = mean[idx].to(ctx.device), logvar[idx].to(ctx.device)
-            z = m + torch.exp(0.5 * lv) * torch.randn(m.shape, generator=g, device=ctx.device)
+            eps = torch.randn(m.shape, generator=g, device=ctx.device)  # drawn always: the same stream for any s
+            z = m + float(t_cfg["latent_noise"]) * torch.exp(0.5 * lv) * eps
             x1 = (z - shift) / scale
             lr = learning_rate(cfg, step)
             for group in opt.param_groups:

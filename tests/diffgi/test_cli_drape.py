@@ -156,10 +156,23 @@ def test_drape_and_generate_errors(weights, tmp_path, capsys):
     assert not (tmp_path / "o.obj").exists() and not (tmp_path / "g.obj").exists()
 
 
-def test_generate_label(weights, tmp_path):
+def test_generate_label(weights, tmp_path, capsys):
+    import shutil
+
+    from diffgi.garment_regions import GarmentRegions
+
     assert cli.main(["generate", "--label", "tee", str(tmp_path / "g.obj"), "--weights", str(weights / "label"),
                      "--guidance", "1.0"]) == 0
     assert len(read_obj(tmp_path / "g.obj").faces_f3) > 0
+    folder = tmp_path / "label"  # the same weights, with regions that put a tee's cloth far from any sample
+    shutil.copytree(weights / "label", folder)
+    GarmentRegions.build([("tee", np.full((10, 3), 50.0))]).save(folder)
+    capsys.readouterr()
+    assert cli.main(["generate", "--label", "tee", str(tmp_path / "h.obj"), "--weights", str(folder),
+                     "--guidance", "1.0"]) == 0
+    out = capsys.readouterr().out
+    assert "note: not yet a whole garment:" in out and "not shaped like a tee (100% of the cloth where" in out
+    assert out.strip().endswith("try another --seed or more --tries")
 
 
 def test_generate_image(tmp_path):

@@ -135,6 +135,7 @@ def test_the_shipped_label_generator_makes_every_family_it_trained_on_named_afte
     trained = [x for x in pipe.config.labels if x not in pipe.config.untrained]
     assert sorted(trained) == ["dress", "hoodie", "jumpsuit", "skirt", "top", "trousers"]
     assert pipe.config.untrained == ("outfit",) and pipe.atlas is not None
+    assert sorted(pipe.regions.classes) == trained  # the shape test of its samples (diffgi.garment_regions)
     with pytest.raises(ValueError, match="not trained on 'outfit'"):
         pipe("outfit")
     for label in trained:
@@ -142,6 +143,7 @@ def test_the_shipped_label_generator_makes_every_family_it_trained_on_named_afte
         assert len(result.mesh.faces_f3) > 100 and np.isfinite(result.mesh.verts_v3).all(), label
         panels = {p.name for p in pipe.atlas.classes[label]}
         assert panels & set(result.mesh.group_names), (label, result.mesh.group_names)
+        assert result.garment_class == label and pipe.fit_of(result).label == label
 
 
 def test_the_shipped_image_pipeline_generates_from_the_example_views():
@@ -157,3 +159,4 @@ def test_the_shipped_image_pipeline_generates_from_the_example_views():
         assert len(result.mesh.faces_f3) > 100 and np.isfinite(result.mesh.verts_v3).all(), name
         family = name.split("_")[0]
         assert f"(panels of {family})" in result.gi.meta.source, (name, result.gi.meta.source)
+        assert result.garment_class == family and pipe.fit_of(result) is not None

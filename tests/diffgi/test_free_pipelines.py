@@ -82,6 +82,31 @@ def test_charts_are_named_after_the_panels_of_the_class(tmp_path):
     assert back("skirt", seed=1, weld_tolerance=0.0).gi.meta.charts[first].name == "front"
 
 
+def test_tries_keep_the_first_sample_that_fits_the_regions_of_its_class(monkeypatch, tmp_path):
+    import diffgi.wholeness as wholeness
+    from diffgi.garment_regions import GarmentRegions, surface_samples
+
+    real = wholeness.wholeness_of
+    monkeypatch.setattr(wholeness, "wholeness_of", lambda mesh, *a, **k: dataclasses.replace(
+        real(mesh, *a, **k), pieces=1, stray_share=0.0, folds=0.0, spread=1.0, layered=0.0))  # every sample whole
+    pipe = _label_pipe()
+    one = pipe("skirt", seed=5)
+    assert one.garment_class == "skirt" and pipe.fit_of(one) is None and pipe.is_garment(one)  # no regions: whole
+    points = surface_samples(one.mesh.verts_v3, one.mesh.faces_f3)[0]  # (a tiny random VAE's cloth is a scatter)
+    pipe.regions = GarmentRegions.build([("skirt", points), ("tee", points + [0.0, 0.0, 1.0])])
+    fit = pipe.fit_of(one)
+    assert fit.label == "skirt" and fit.fits and pipe.is_garment(one)
+    kept = pipe("skirt", seed=5, tries=3)
+    assert kept.timings["tries"] == 1 and kept.gi.meta.source == "label:skirt (seed 5, try 1 of 3)"
+    away = pipe("tee", seed=5, tries=3)  # the tee's cloth lies a metre in front: no sample fits it
+    assert pipe.fit_of(away).outside > 0.9 and not pipe.is_garment(away) and pipe.faults(one) == []
+    assert [f for f in pipe.faults(away) if f.startswith("not shaped like a tee (")]
+    assert away.timings["tries"] == 3 and away.gi.meta.source == "label:tee (seed 5, none of 3 whole)"
+    pipe.save_pretrained(tmp_path / "l")
+    back = LabelPipeline.from_pretrained(tmp_path / "l")
+    assert sorted(back.regions.classes) == ["skirt", "tee"] and back.fit_of(one) == fit
+
+
 def test_image_pipeline_on_dino_tokens(tmp_path):
     pytest.importorskip("transformers")
     from diffgi.models.conditioning import DinoEncoder

@@ -4,10 +4,12 @@ five flat garments): export in float16 with the untrained labels, the panel atla
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
-from gen_fixtures import gen_args, pattern_dataset, tiny_vae
+import torch
+from gen_fixtures import GARMENTS, gen_args, pattern_dataset, tiny_vae
 from safetensors import safe_open
 
 from training import example_images, export_pipeline, free_eval, panel_atlas, train_generator
@@ -51,12 +53,22 @@ def test_an_image_generator_with_its_own_encoder_exports_without_dino_in_float16
 def test_the_panel_atlas_names_the_panels_of_each_trained_class(pipelines, capsys):
     data, out = pipelines
     assert panel_atlas.main([str(out["label"]), "--data", str(data)]) == 0
+    assert "regions of 2 classes on a" in capsys.readouterr().out
     atlas = json.loads((out["label"] / "panels.json").read_text())["classes"]
     assert sorted(atlas) == ["skirt", "tee"]
     assert {p["name"] for p in atlas["tee"]} >= {"front", "back"} and all(0 < p["seen"] <= 1 for p in atlas["skirt"])
+    from diffgi.dms import extract
+    from diffgi.geometry_image import GeometryImage
     from diffgi.pipeline import LabelPipeline
 
-    result = LabelPipeline.from_pretrained(out["label"])("skirt", seed=0)
+    pipe = LabelPipeline.from_pretrained(out["label"])
+    assert sorted(pipe.regions.classes) == ["skirt", "tee"]
+    for i, (family, split, _) in enumerate(GARMENTS):  # every training garment fits its own class
+        if split == "train":
+            gi = GeometryImage.load(data / "garments" / f"g{i:06d}" / "gi.exr")
+            m = extract(torch.from_numpy(gi.tsdf), torch.from_numpy(gi.position), torch.from_numpy(gi.chart))
+            assert pipe.regions.fit(family, m.verts_v3.double().numpy(), m.faces_f3.numpy()).outside <= 0.1
+    result = pipe("skirt", seed=0)
     assert set(result.gi.meta.chart_names) & {p["name"] for p in atlas["skirt"]} or \
         all(n.startswith("chart_") for n in result.gi.meta.chart_names)  # named only when near a panel
     capsys.readouterr()
@@ -67,16 +79,20 @@ def test_the_panel_atlas_names_the_panels_of_each_trained_class(pipelines, capsy
 
 def test_free_eval_scores_image_to_3d_and_label_samples(pipelines, tmp_path, capsys):
     data, out = pipelines
+    assert panel_atlas.main([str(out["image"]), "--data", str(data)]) == 0
     capsys.readouterr()
     assert free_eval.main(["image", str(out["image"]), "--data", str(data), "--samples", "2000",
                            "--json", str(tmp_path / "rows.json"), "--out", str(tmp_path / "t.md")]) == 0
     text = capsys.readouterr().out
-    assert "| Garments | garments | CD (1e-3) | F1 | HD | BCD | whole | pieces | stray | folds | spread | layered |" \
-        in text
+    assert ("| Garments | garments | CD (1e-3) | F1 | HD | BCD | garment | fits | outside | missed | whole | pieces | "
+            "stray | folds | spread | layered |") in text
     assert "| all (test) | 2 |" in text and "| ground truth (test) | - |" in text
     rows = json.loads((tmp_path / "rows.json").read_text())
     assert [r["family"] for r in rows] == ["skirt", "trousers"] and (tmp_path / "t.md").read_text().startswith("|")
     assert all(r["truth whole"] in (0.0, 1.0) for r in rows)
+    assert all(r["fits"] in (0.0, 1.0) and r["garment"] <= r["whole"] for r in rows if r["class"] in ("skirt", "tee"))
+    truth = {r["family"]: r["truth fits"] for r in rows}
+    assert truth["skirt"] in (0.0, 1.0) and math.isnan(truth["trousers"])  # trousers: a class the regions lack
     assert free_eval.main(["image", str(out["image"]), "--data", str(data), "--samples", "2000", "--photo",
                            "--limit", "1"]) == 0
     assert "| all (test) | 1 |" in capsys.readouterr().out

@@ -177,6 +177,26 @@ def test_resume_continues_bit_for_bit(runs, tmp_path):
     assert loss[0] == loss[1] and [s for s, _ in loss[0]] == [1, 2, 3, 4]  # the second session's file continues
 
 
+def test_latent_noise_zero_trains_on_the_posterior_means(runs, tmp_path, capsys):
+    from safetensors.torch import load_file, save_file
+
+    data, _, cache, _ = runs
+    wide = tmp_path / "wide"  # the same cache with a far wider posterior
+    shutil.copytree(cache, wide)
+    t = load_file(str(wide / latents.TENSORS))
+    save_file({**t, "logvar": t["logvar"] + 4.0}, str(wide / latents.TENSORS))
+    losses = {}
+    for name, c, s in (("mean", cache, 0.0), ("mean wide", wide, 0.0), ("sample", cache, 1.0),
+                       ("sample wide", wide, 1.0)):
+        assert train_generator.main(gen_args("label", data, tmp_path / name, c, f"train.latent_noise={s}")) == 0
+        losses[name] = [e.value for e in read_events(tmp_path / name).Scalars("train/loss")]
+    assert losses["mean"] == losses["mean wide"]  # the posterior's width never enters
+    assert losses["sample"] != losses["sample wide"] and losses["sample"] != losses["mean"]
+    capsys.readouterr()
+    assert train_generator.main(gen_args("label", data, tmp_path / "bad", cache, "train.latent_noise=2.0")) == 2
+    _one_line_error(capsys, "train.latent_noise = 2.0: give a number from 0")
+
+
 def test_cached_tokens_train_like_tokens_on_the_fly(runs, tmp_path):
     data, _, cache, out = runs
     assert train_generator.main(gen_args("image", data, tmp_path / "r", cache, "data.cache_tokens=true")) == 0
