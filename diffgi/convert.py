@@ -87,6 +87,7 @@ def mesh_to_gi(
     source: str = "",
     seams: tuple[dict, ...] = (),
     timings: dict[str, float] | None = None,
+    layout: Layout | None = None,
 ) -> GeometryImage:
     """Convert a mesh into a DiffGI geometry image.
 
@@ -103,6 +104,9 @@ def mesh_to_gi(
         seams: sewn edges recorded in the metadata (see
             :func:`diffgi.garment.layout.seams_meta`).
         timings: if given, filled with seconds per stage.
+        layout: the charts' places on the canvas (base pixels, one placement per chart in the order
+            :func:`~diffgi.charts.mesh_charts` gives them, e.g. a family's slots,
+            :mod:`diffgi.garment.family_layout`); default: packed as tightly as they go (with ``rotations``).
 
     Returns:
         The :class:`GeometryImage` at the working resolution.
@@ -120,7 +124,11 @@ def mesh_to_gi(
         padding = 4.0 * factor
     with _stage(timings, "charts"):
         mesh, face_chart, names = mesh_charts(mesh, charts)
-        layout = layout_mesh_charts(mesh, face_chart, names, base_resolution, padding, rotations)
+        if layout is None:
+            layout = layout_mesh_charts(mesh, face_chart, names, base_resolution, padding, rotations)
+        elif [c.name for c in layout.charts] != list(names) or layout.resolution != base_resolution:
+            raise ValueError(f"the layout places {[c.name for c in layout.charts]} on {layout.resolution} px, not "
+                             f"the mesh's charts {list(names)} on {base_resolution}")
     with _stage(timings, "raster"):
         tri_px = layout_triangles(mesh, face_chart, layout)
         tri_pos = mesh.triangles_f33

@@ -24,6 +24,11 @@ standard deviation of the posterior means over the cache; generators model
 and ``pattern.json`` are the same drape re-laid out by
 :func:`~diffgi.garment.drape_gi.drape_to_gi` with seeded random quarter turns
 per panel; garments without those files keep their stored layout only.
+With ``layout = "family"`` every garment is re-laid out from its drape with every
+panel of its family in one fixed slot (:mod:`diffgi.garment.family_layout`; the
+slots, built from all the manifest's garments, are kept in
+``OUT/family_layouts.json``): what a generator from a family name alone learns
+best from.
 Both files are written atomically, ``cache.json`` last (its presence marks
 a complete cache).
 """
@@ -48,7 +53,9 @@ from training.data import garment_folder, in_split, split_tags
 
 TENSORS, META = "latents.safetensors", "cache.json"
 DEFAULT_FAMILY = "garment"  # the class of manifest entries without a "family" (converted meshes)
-BUILD_KEYS = ("split", "variants", "seed", "limit", "image_size", "held_out")
+BUILD_KEYS = ("split", "variants", "seed", "limit", "image_size", "held_out", "layout")
+FAMILY_LAYOUTS = "family_layouts.json"  # the slots of a cache built with layout = "family"
+LAYOUTS = ("stored", "family")
 
 
 def vocabulary(entries: list[dict]) -> list[str]:
@@ -83,6 +90,45 @@ def front_normals(x_4rr: torch.Tensor, size: int) -> torch.Tensor:
     with torch.no_grad():
         maps = render_normals(mesh.verts_v3.detach(), mesh.faces_f3, size, views=("front",))  # (1, S, S, 3)
     return torch.from_numpy(to_rgb(maps)[0]).permute(2, 0, 1).contiguous()  # (3, S, S)
+
+
+def family_slots(root: Path, entries: list[dict], resolution: int, base_resolution: int,
+                 progress: bool = True) -> dict:
+    """Per family, the panel slots of all the finished garments of a manifest (every split, so every cache of one
+    dataset agrees) from their drapes (:func:`diffgi.garment.family_layout.build_slots`), on the canvas of their
+    geometry images (``base_resolution`` pixels, slots four working pixels apart as a garment's own packing has
+    them).
+
+    Raises:
+        FileNotFoundError: a finished garment without ``drape.obj``.
+    """
+    from tqdm import tqdm
+
+    from diffgi.garment.family_layout import build_slots, panel_boxes
+    from diffgi.obj_io import read_obj
+
+    boxes: dict[str, list] = {}
+    done = [e for e in entries if e.get("status") == "done"]
+    for entry in tqdm(done, desc="family layouts", unit="garment", disable=not progress):
+        path = garment_folder(root, entry) / "drape.obj"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path.parent}: no drape.obj to lay out again; build with layout = 'stored'")
+        boxes.setdefault(entry.get("family", DEFAULT_FAMILY), []).append(panel_boxes(read_obj(path)))
+    padding = 4.0 * base_resolution / resolution
+    return {k: build_slots(k, v, base_resolution, padding) for k, v in sorted(boxes.items())}
+
+
+def _family_gi(folder: Path, gi: GeometryImage, slots) -> GeometryImage:
+    """The garment's geometry image with its panels in their family's slots."""
+    from diffgi.garment.drape_gi import drape_to_gi
+    from diffgi.garment.io.native import load_pattern
+    from diffgi.obj_io import read_obj
+
+    if not (folder / "pattern.json").is_file():
+        raise FileNotFoundError(f"{folder}: no pattern.json to lay out again; build with layout = 'stored'")
+    mesh = read_obj(folder / "drape.obj")
+    return drape_to_gi(mesh, load_pattern(folder / "pattern.json"), gi.resolution, gi.meta.base_resolution,
+                       layout=slots.mesh_layout(mesh))
 
 
 def _relayouts(folder: Path, gi: GeometryImage, count: int, rng: np.random.Generator) -> list[GeometryImage]:
@@ -125,7 +171,8 @@ def placement_of(gi: GeometryImage, pattern, frame: str, folder: Path) -> torch.
 
 def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike[str], out: str | os.PathLike[str],
                 split: str = "train", variants: int = 1, seed: int = 0, limit: int = 0, image_size: int = 224,
-                batch: int = 8, device: str = "cpu", progress: bool = True, held_out: tuple[str, ...] = ()) -> Path:
+                batch: int = 8, device: str = "cpu", progress: bool = True, held_out: tuple[str, ...] = (),
+                layout: str = "stored") -> Path:
     """Encode a split into a latent cache folder (see the module docstring); returns the folder.
 
     Args:
@@ -139,6 +186,7 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         image_size: side ``S`` of the front normal maps.
         batch: garments per VAE call.
         held_out: tags whose garments are left out (:func:`~training.data.read_split`'s ``held_out``).
+        layout: ``"stored"`` (each garment's own ``gi.exr``) or ``"family"`` (its panels in its family's slots).
 
     Raises:
         FileNotFoundError: no manifest, VAE or ``gi.exr``.
@@ -158,6 +206,10 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         raise ValueError(f"image_size must be at least 8 pixels, got {image_size}")
     if split not in ("train", "val", "test", "all"):
         raise ValueError(f"unknown split {split!r}; choose train, val, test or all")
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown layout {layout!r}; choose stored or family")
+    if layout == "family" and variants > 1:
+        raise ValueError("layout 'family' keeps every panel in its slot; it takes variants = 1")
     manifest = root / "manifest.json"
     if not manifest.is_file():
         raise FileNotFoundError(f"{root}: no manifest.json; make the dataset with training/make_dataset.py")
@@ -168,6 +220,13 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     chosen = chosen[:limit] if limit > 0 else chosen
     if not chosen:
         raise ValueError(f"{root}: the {split!r} split has no finished garments")
+    slots = None
+    if layout == "family":
+        first = garment_folder(root, chosen[0][1]) / "gi.exr"
+        if not first.is_file():
+            raise FileNotFoundError(f"{first.parent}: no gi.exr; the manifest says the garment is done")
+        meta0 = GeometryImage.load(first).meta
+        slots = family_slots(root, entries, meta0.resolution, meta0.base_resolution, progress)
     vae_dir = model_folder(vae_folder)
     vae = DiffGIVAE.from_pretrained(vae_dir).to(device).eval()
     frame = trained_data(vae_dir, "frame") or "garment"  # encode positions in the frame the VAE learned
@@ -190,6 +249,8 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         if not (folder / "gi.exr").is_file():
             raise FileNotFoundError(f"{folder}: no gi.exr; the manifest says the garment is done")
         gi = GeometryImage.load(folder / "gi.exr")
+        if slots is not None:
+            gi = _family_gi(folder, gi, slots[entry.get("family", DEFAULT_FAMILY)])
         resolution = resolution or gi.resolution
         if gi.resolution != resolution or resolution % 8:
             raise ValueError(f"{folder}: {gi.resolution}^2, but the split is {resolution}^2 (a multiple of 8)")
@@ -204,11 +265,11 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
         image = front_normals(x0, image_size)  # the 3D surface is the same in every layout
         pattern = load_pattern(folder / "pattern.json") if (folder / "pattern.json").is_file() else None
         missing += pattern is None
-        for k, layout in enumerate(layouts):
-            x = x0 if k == 0 else to_tensor(layout, frame)
+        for k, laid in enumerate(layouts):
+            x = x0 if k == 0 else to_tensor(laid, frame)
             pending.append(x)
             rows["cond"].append(x[3:4].to(torch.float16))
-            rows["placement"].append(placement_of(layout, pattern, frame, folder).to(torch.float16))
+            rows["placement"].append(placement_of(laid, pattern, frame, folder).to(torch.float16))
             rows["image"].append(image)
             rows["label"].append(torch.tensor(labels.index(entry.get("family", DEFAULT_FAMILY))))
             rows["garment"].append(torch.tensor(pos))
@@ -224,7 +285,8 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     shift, scale = latent_stats(tensors["mean"])
     meta = {
         "version": 1, "data_root": str(root.resolve()), "split": split, "variants": variants, "seed": seed,
-        "limit": limit, "image_size": image_size, "held_out": list(held_out), "resolution": resolution, "frame": frame,
+        "limit": limit, "image_size": image_size, "held_out": list(held_out), "layout": layout,
+        "resolution": resolution, "frame": frame,
         "latent_size": int(tensors["mean"].shape[-1]), "rows": int(tensors["mean"].shape[0]),
         "garments": len(chosen), "relaid_out": len(chosen) - plain if variants > 1 else 0,
         "placement_missing": missing,
@@ -236,6 +298,10 @@ def build_cache(data_root: str | os.PathLike[str], vae_folder: str | os.PathLike
     (out / META).unlink(missing_ok=True)  # until the new one is written, the folder holds no cache
     with atomic_path(out / TENSORS) as tmp:
         save_file(tensors, str(tmp))
+    if slots is not None:
+        from diffgi.garment.family_layout import slots_to_json
+
+        write_text_atomic(out / FAMILY_LAYOUTS, slots_to_json(slots))
     write_text_atomic(out / META, json.dumps(meta, indent=1) + "\n")
     return out
 
@@ -314,11 +380,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--image-size", type=int, default=224, help="side of the front normal maps")
     parser.add_argument("--held-out", default="", metavar="TAGS",
                         help="comma-separated tags (families, parts) whose garments are left out, e.g. outfit")
+    parser.add_argument("--layout", default="stored", choices=list(LAYOUTS),
+                        help="stored: each garment's own packing; family: its panels in its family's fixed slots")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = parser.parse_args(argv)
     try:
         out = build_cache(args.data, args.vae, args.out, args.split, args.variants, args.seed, args.limit,
-                          args.image_size, device=args.device, held_out=split_tags(args.held_out))
+                          args.image_size, device=args.device, held_out=split_tags(args.held_out),
+                          layout=args.layout)
     except (ValueError, FileNotFoundError) as exc:
         print(f"latents: error: {exc}", file=sys.stderr)
         return 2

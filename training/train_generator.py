@@ -78,7 +78,8 @@ from training.train_vae import learning_rate
 DEFAULTS: dict = {
     "run": {"task": "", "out": "runs/gen", "device": "auto", "seed": 0},
     "data": {"cache": "", "vae": "", "root": "data/synthetic", "split": "train", "variants": 1, "seed": 0,
-             "limit": 0, "image_size": 224, "condition": "tsdf", "cache_tokens": False, "held_out": []},
+             "limit": 0, "image_size": 224, "condition": "tsdf", "cache_tokens": False, "held_out": [],
+             "layout": "stored"},
     "model": {"preset": "", "hidden_size": 0, "depth": 0, "num_heads": 0, "patch_size": 0, "mlp_ratio": 0.0,
               "encoder": "dino", "encoder_widths": [24, 48, 96, 128], "dino_path": "", "dino_tiny": False,
               "dino_size": 224},
@@ -111,10 +112,11 @@ def prepare_cache(cfg: dict, ctx: distributed.Context) -> latents.LatentCache:
                                     f"from data.root, or point data.cache at one (python -m training.latents)")
         if ctx.main:
             latents.build_cache(d["root"], d["vae"], folder, d["split"], d["variants"], d["seed"], d["limit"],
-                                d["image_size"], device=str(ctx.device), held_out=tuple(d["held_out"]))
+                                d["image_size"], device=str(ctx.device), held_out=tuple(d["held_out"]),
+                                layout=d["layout"])
         distributed.barrier(ctx)
     cache = latents.load_cache(folder)
-    built = {k: cache.meta.get(k, []) for k in latents.BUILD_KEYS}  # caches from before held_out hold none out
+    built = {k: cache.meta.get(k, [] if k != "layout" else "stored") for k in latents.BUILD_KEYS}  # older caches
     differ = [f"data.{k} = {d[k]!r} (cache: {built[k]!r})" for k in latents.BUILD_KEYS if built[k] != d[k]]
     if differ:
         raise ValueError(f"{folder} was built with other settings: {'; '.join(differ)}; match them, or point "

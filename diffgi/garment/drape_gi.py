@@ -18,12 +18,14 @@ from diffgi.geometry_image import GeometryImage
 
 
 def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: int = 1024,
-                rotations: np.ndarray | None = None) -> GeometryImage:
+                rotations: np.ndarray | None = None, layout=None) -> GeometryImage:
     """Geometry image of a draped garment (a :class:`~diffgi.mesh.UVMesh` with pattern UVs, one group per panel).
 
     ``rotations`` (``(C,)`` quarter turns, one per panel) turns the panels in
     the layout before packing: the augmentation that re-lays out the same
-    garment.
+    garment. ``layout`` (a :class:`~diffgi.charts.Layout` of the panels, e.g.
+    :meth:`diffgi.garment.family_layout.FamilySlots.mesh_layout`) places them
+    instead of packing.
 
     Raises:
         ValueError: the mesh's groups are not the pattern's panels.
@@ -31,7 +33,7 @@ def drape_to_gi(mesh, pattern: Pattern, resolution: int = 256, base_resolution: 
     if list(mesh.group_names) != pattern.panel_names:
         raise ValueError(f"the drape's groups {mesh.group_names} are not the panels {pattern.panel_names}")
     gi = mesh_to_gi(mesh, resolution=resolution, base_resolution=base_resolution, charts="groups",
-                    seams=seams_meta(pattern), source=pattern.name, rotations=rotations)
+                    seams=seams_meta(pattern), source=pattern.name, rotations=rotations, layout=layout)
     layout = gi.meta.layout
     tsdf, chart = pattern_fields(pattern, layout, resolution, gi.meta.truncation)
     return GeometryImage(gi.position, tsdf, chart, gi.meta)

@@ -124,3 +124,24 @@ def test_bad_inputs(cache, tmp_path, capsys):
                          "--variants", "0"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("latents: error: variants must be at least 1") and err.count("\n") == 1
+
+
+def test_family_layout_puts_every_panel_in_its_family_slot(cache, tmp_path):
+    from diffgi.garment.family_layout import slots_from_json
+
+    data, vae, _, stored = cache
+    folder = latents.build_cache(data, vae, tmp_path / "f", "train", image_size=32, progress=False, layout="family")
+    c = latents.load_cache(folder)
+    meta = json.loads((folder / "cache.json").read_text())
+    assert meta["layout"] == "family" and len(c) == 3
+    slots = slots_from_json((folder / latents.FAMILY_LAYOUTS).read_text())
+    assert sorted(slots) == ["skirt", "tee", "trousers"]  # from every split, so every cache of the data agrees
+    gi = latents._family_gi(data / "garments" / "g000000", GeometryImage.load(data / "garments" / "g000000" /
+                                                                                "gi.exr"), slots["skirt"])
+    assert gi.meta.px_per_uv == slots["skirt"].px_per_uv
+    assert torch.equal(c.tensors["cond"][0, 0], to_tensor(gi)[3].half())  # the re-laid-out garment was encoded
+    assert not torch.equal(c.tensors["cond"][0], stored.tensors["cond"][0])
+    with pytest.raises(ValueError, match="takes variants = 1"):
+        latents.build_cache(data, vae, tmp_path / "g", "train", variants=2, layout="family", progress=False)
+    with pytest.raises(ValueError, match="unknown layout 'packed'; choose stored or family"):
+        latents.build_cache(data, vae, tmp_path / "g", "train", layout="packed", progress=False)
