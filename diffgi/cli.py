@@ -7,6 +7,7 @@
     diffgi drape PATTERN OUT.obj --physics [--reset]        (Newton cloth from the arrangement, a progress bar)
     diffgi arrange PATTERN OUT.json [--reset]               (a placement on the body for every panel)
     diffgi generate --label NAME OUT.obj   |   diffgi generate --image FRONT.png OUT.obj
+    diffgi generate --label NAME --by-pattern OUT.obj      (a design of the family, draped; OUT.pattern.json too)
     diffgi info PATTERN [--json] [--size S]                 (what a pattern file holds; no model is loaded)
 
 ``drape`` reads a native pattern, a GarmentCode specification or a DXF-AAMA
@@ -88,7 +89,9 @@ def _build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--guidance", type=float, help="classifier-free guidance scale")
     gen.add_argument("--tries", type=int, help="draw up to N samples (seeds S, S+1, ...) and keep the first whole one "
-                     "(default: the weights' own)")
+                     "(default: the weights' own; 2 designs with --by-pattern)")
+    gen.add_argument("--by-pattern", action="store_true", help="with --label: draw a sewing pattern of the family "
+                     "from the design space and drape it with the drape model (writes OUT.pattern.json beside it)")
     inf = sub.add_parser("info", help="what a pattern file holds: format, units, sizes, panels, seams, warnings")
     inf.add_argument("pattern", type=Path, help="native pattern, project (.dgs), GarmentCode/NeurIPS'21 or DXF")
     inf.add_argument("--json", action="store_true", help="one JSON object instead of text")
@@ -251,6 +254,8 @@ def _generate(args: argparse.Namespace) -> int:
 
     _check_obj(args.out)
     _checked_counts(args)
+    if args.by_pattern:
+        return _generate_by_pattern(args)
     kind = "label" if args.label is not None else "image"
     image = _read_rgb(args.image) if kind == "image" else None  # the input first, then the weights' config
     folder = _weights_folder(args.weights, kind)
@@ -271,6 +276,50 @@ def _generate(args: argparse.Namespace) -> int:
     _, paren, notes = source.partition(" (")  # an image's best-fitting class, which of the tries was kept
     print(f"{what}{' (' + notes if paren else ''}: " + _report(result, args.out))
     faults = pipe.faults(result)
+    if faults:
+        from diffgi.label_by_pattern import design_families
+
+        hint = ", or --by-pattern (a sewing pattern of the family, draped)" if kind == "label" and \
+            args.label in design_families() else ""
+        print(f"note: not yet a whole garment: {'; '.join(faults)}; try another --seed or more --tries{hint}")
+    return 0
+
+
+def _generate_by_pattern(args: argparse.Namespace) -> int:
+    """``generate --label FAMILY --by-pattern``: a design of the family, draped (:mod:`diffgi.label_by_pattern`)."""
+    from diffgi.label_by_pattern import design_families
+    from diffgi.pipeline_config import read_config
+
+    if args.label is None:
+        raise ValueError("--by-pattern makes a garment of a family: give --label FAMILY, not --image")
+    if args.label not in design_families():
+        raise ValueError(f"no designs of family {args.label!r}; choose one of {', '.join(design_families())}")
+    if args.guidance is not None:
+        raise ValueError("--guidance is for the label and image models; --by-pattern drapes with the drape model")
+    folder = _weights_folder(args.weights, "drape")
+    read_config(folder, "DrapePipeline")
+    pattern_out = args.out.with_suffix(".pattern.json")
+    with _Stage("loading the drape model"):
+        from diffgi.free_pipelines import garment_faults
+        from diffgi.garment.io.native import save_pattern
+        from diffgi.garment.quality import plausibility
+        from diffgi.garment_regions import GarmentRegions
+        from diffgi.label_by_pattern import garment_by_pattern
+        from diffgi.obj_io import write_obj
+        from diffgi.paths import default_weights
+        from diffgi.pipeline import DrapePipeline
+
+        pipe = DrapePipeline.from_pretrained(folder)
+        regions = GarmentRegions.load(default_weights() / "label")  # the shipped shape test, where it is
+    tries = 2 if args.tries is None else args.tries
+    with _Stage(f"designing and draping a {args.label}"):
+        made = garment_by_pattern(pipe, args.label, args.seed, tries, regions)
+    write_obj(args.out, made.result.mesh, comment=f"diffgi generate label {args.label} by pattern, design {made.seed}")
+    save_pattern(pattern_out, made.pattern)
+    _, _, notes = made.result.gi.meta.source.partition(" (")
+    print(f"label {args.label} by pattern ({notes}: " + _report(made.result, args.out) + f"; pattern -> {pattern_out}")
+    print("\n".join("  " + line for line in plausibility(made.result.mesh, collider=pipe.collider).lines()))
+    faults = garment_faults(made.result, regions)
     if faults:
         print(f"note: not yet a whole garment: {'; '.join(faults)}; try another --seed or more --tries")
     return 0

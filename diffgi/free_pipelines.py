@@ -94,6 +94,40 @@ def _free_garment(pipe: _FreePipeline, z: torch.Tensor, timings: dict[str, float
     return GarmentResult(mesh, gi, z, None, timings, garment_class=label if label is not None else found)
 
 
+def region_fit(result: GarmentResult, regions: GarmentRegions | None) -> RegionFit | None:
+    """How a result's surface fits the regions of its class (:mod:`diffgi.garment_regions`); ``None`` without
+    regions, without a class or for a class the regions do not hold."""
+    label = result.garment_class
+    if regions is None or label is None or label not in regions.classes or len(result.mesh.faces_f3) == 0:
+        return None
+    return regions.fit(label, result.mesh.verts_v3, result.mesh.faces_f3)
+
+
+def garment_faults(result: GarmentResult, regions: GarmentRegions | None = None) -> list[str]:
+    """What keeps a result from being a whole garment of its class, in words a designer reads (empty: none): the
+    wholeness tests (:mod:`diffgi.wholeness`), then the fit to the class's regions (:func:`region_fit`)."""
+    from diffgi.wholeness import WHOLE_FOLDS, WHOLE_LAYERED, WHOLE_SPREAD, WHOLE_STRAY, wholeness_of
+
+    if len(result.mesh.faces_f3) == 0:
+        return ["no surface"]
+    w, out = wholeness_of(result.mesh), []
+    if w.pieces > 1:
+        out.append(f"in {w.pieces} pieces ({w.stray_share:.0%} of the cloth apart from the largest)")
+    elif w.stray_share > WHOLE_STRAY:
+        out.append(f"with scraps apart ({w.stray_share:.0%} of the cloth)")
+    if w.layered > WHOLE_LAYERED:
+        out.append(f"tangled ({w.layered:.0%} of the cloth lies on itself)")
+    if w.folds > WHOLE_FOLDS:
+        out.append(f"creased ({w.folds:.0%} of its edges folded back)")
+    if w.spread > WHOLE_SPREAD:
+        out.append(f"torn or stretched (face sizes spread {w.spread:.1f}x)")
+    fit = region_fit(result, regions)
+    if fit is not None and not fit.fits:
+        out.append(f"not shaped like a {fit.label} ({fit.outside:.0%} of the cloth where a {fit.label}'s never "
+                   f"lies, {fit.missed:.0%} of where it always lies bare)")
+    return out
+
+
 class _FreePipeline(_Pipeline):
     """A pipeline of garments without a pattern: the panel atlas (``panels.json``) that names their charts and the
     garment regions (``regions.safetensors``) that their shapes are checked against."""
@@ -119,37 +153,17 @@ class _FreePipeline(_Pipeline):
         return pipe
 
     def fit_of(self, result: GarmentResult) -> RegionFit | None:
-        """How a result's surface fits the regions of its class (:mod:`diffgi.garment_regions`); ``None`` without
-        regions, without a class or for a class the regions do not hold."""
-        label = result.garment_class
-        if self.regions is None or label is None or label not in self.regions.classes or \
-                len(result.mesh.faces_f3) == 0:
-            return None
-        return self.regions.fit(label, result.mesh.verts_v3, result.mesh.faces_f3)
+        """How a result's surface fits the regions of its class (:func:`region_fit` with this folder's regions)."""
+        return region_fit(result, self.regions)
 
     def faults(self, result: GarmentResult) -> list[str]:
-        """What keeps a result from being a whole garment of its class, in words a designer reads (empty: none):
-        the wholeness tests (:mod:`diffgi.wholeness`), then the fit to the class's regions (:meth:`fit_of`)."""
-        from diffgi.wholeness import WHOLE_FOLDS, WHOLE_LAYERED, WHOLE_SPREAD, WHOLE_STRAY, wholeness_of
+        """What keeps a result from being a whole garment of its class (:func:`garment_faults`; empty: none)."""
+        return garment_faults(result, self.regions)
 
-        if len(result.mesh.faces_f3) == 0:
-            return ["no surface"]
-        w, out = wholeness_of(result.mesh), []
-        if w.pieces > 1:
-            out.append(f"in {w.pieces} pieces ({w.stray_share:.0%} of the cloth apart from the largest)")
-        elif w.stray_share > WHOLE_STRAY:
-            out.append(f"with scraps apart ({w.stray_share:.0%} of the cloth)")
-        if w.layered > WHOLE_LAYERED:
-            out.append(f"tangled ({w.layered:.0%} of the cloth lies on itself)")
-        if w.folds > WHOLE_FOLDS:
-            out.append(f"creased ({w.folds:.0%} of its edges folded back)")
-        if w.spread > WHOLE_SPREAD:
-            out.append(f"torn or stretched (face sizes spread {w.spread:.1f}x)")
-        fit = self.fit_of(result)
-        if fit is not None and not fit.fits:
-            out.append(f"not shaped like a {fit.label} ({fit.outside:.0%} of the cloth where a {fit.label}'s never "
-                       f"lies, {fit.missed:.0%} of where it always lies bare)")
-        return out
+    def verdict(self, result: GarmentResult) -> str:
+        """A few words for a picture's title: ``"whole garment"`` or what is wrong (:meth:`faults`, shortened)."""
+        faults = self.faults(result)
+        return "; ".join(f.split(" (")[0] for f in faults) if faults else "whole garment"
 
     def is_garment(self, result: GarmentResult) -> bool:
         """Whole (:attr:`~diffgi.wholeness.Wholeness.whole`) and, where it can be checked, fitting its class's

@@ -17,6 +17,9 @@ seeds apart), each scored against its
 nearest garment of ``--split`` (least CD) with the same metrics, how often that garment is of the sampled class,
 and wholeness.
 
+``label --by-pattern DRAPE``: each sample a design of the class drawn from the design space and draped by the drape
+pipeline ``DRAPE`` (:mod:`diffgi.label_by_pattern`), scored the same way.
+
 ``--tries N`` draws up to N seeds per sample and keeps the first whole one (default 1: every sample as drawn, whatever
 the pipeline's own ``tries``). ``--out FILE`` also writes the Markdown (atomically); ``--json FILE`` the per-garment
 rows.
@@ -207,19 +210,25 @@ def truth_rows(rows: list[dict], split: str, held_out: tuple[str, ...]) -> list[
 
 def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", per_class: int = 8, seed: int = 0,
                    steps: int | None = None, guidance: float | None = None, samples: int = 20_000, tries: int = 1,
-                   progress: bool = True) -> tuple[list[tuple[str, dict[str, float]]], list[dict]]:
+                   progress: bool = True, by_pattern: str | Path | None = None
+                   ) -> tuple[list[tuple[str, dict[str, float]]], list[dict]]:
     """Label sample scores per class against the nearest garment of ``split`` (see the module docstring).
+
+    ``by_pattern``: a drape pipeline folder; each sample is then a design of the class draped by it
+    (:func:`diffgi.label_by_pattern.garment_by_pattern`) instead of the label pipeline's, for the label pipeline's
+    classes and judged by its regions.
 
     Raises:
         FileNotFoundError: no pipeline or dataset there.
         ValueError: ``per_class < 1`` or an empty split.
     """
-    from diffgi.pipeline import LabelPipeline
+    from diffgi.pipeline import DrapePipeline, LabelPipeline
 
     if per_class < 1:
         raise ValueError(f"--per-class must be at least 1, got {per_class}")
     data = Path(data)
     pipe = LabelPipeline.from_pretrained(folder)
+    drape = DrapePipeline.from_pretrained(by_pattern) if by_pattern is not None else None
     refs = [(e.get("family", ""), _dms(GeometryImage.load(garment_folder(data, e) / "gi.exr")))
             for e in _garments(data, split, ())]
     if not refs:
@@ -233,7 +242,12 @@ def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", pe
     rows = []
     cells = [(name, k) for name in labels for k in range(per_class)]
     for name, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
-        result = pipe(name, seed=seed + 100 * k, steps=steps, guidance=guidance, tries=tries)
+        if drape is None:
+            result = pipe(name, seed=seed + 100 * k, steps=steps, guidance=guidance, tries=tries)
+        else:
+            from diffgi.label_by_pattern import garment_by_pattern
+
+            result = garment_by_pattern(drape, name, seed + 100 * k, tries, pipe.regions).result
         pred = result.mesh
         whole = _whole(pred)
         row = {"label": name, "seed": seed + 100 * k, "tries": result.timings.get("tries", 1.0), **whole,
@@ -268,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=20_000, help="surface samples per mesh for the metrics")
     parser.add_argument("--photo", action="store_true", help="image: photo-like renders instead of normal maps")
     parser.add_argument("--limit", type=int, default=0, help="image: at most this many garments (0: all)")
+    parser.add_argument("--by-pattern", type=Path, metavar="DRAPE", help="label: a drape pipeline folder; each "
+                        "sample is a design of the class draped by it (diffgi.label_by_pattern)")
     parser.add_argument("--tries", type=int, default=1, help="samples drawn per garment, the first whole one kept "
                         "(1: every sample as drawn, whatever the pipeline's own setting)")
     parser.add_argument("--out", type=Path, help="also write the Markdown table here")
@@ -284,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
                      f"5% layered and a face-area spread of 1.5.")
         else:
             table, rows = evaluate_label(args.folder, args.data, args.split, args.per_class, args.seed, args.steps,
-                                         args.guidance, args.samples, args.tries)
+                                         args.guidance, args.samples, args.tries, by_pattern=args.by_pattern)
             text = markdown(table, LABEL_COLUMNS, "Class")
             text += (f"\n\nEach sample against its nearest {args.split} garment (least CD); CD x1e-3, F1 at 0.01, "
                      f"HD and BCD normalised by that garment; whole (diffgi.wholeness): one piece, at most 2% of the "

@@ -8,7 +8,8 @@ held-out families. Columns: the front normal map the pipeline is given (as train
 :func:`training.free_eval.front_view`), the garment generated from it, the photo-like render of the same view, the
 garment generated from that, and the garment's own geometry image (its DMS mesh), all on the garment's own body,
 rendered with pyvista off screen from the front, one colour per panel name (a generated chart takes the colour of
-the panel it is named after). Each generated cell's title says whether the sample is whole (:mod:`diffgi.wholeness`)
+the panel it is named after). Each generated cell's title says whether the sample is a whole garment of the class it
+was named after or what is wrong with it (:meth:`diffgi.free_pipelines.ImagePipeline.verdict`)
 and its CD (x1e-3) to the ground truth.
 """
 
@@ -51,7 +52,6 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
     from diffgi.garment.io.native import load_pattern
     from diffgi.geometry_image import GeometryImage
     from diffgi.pipeline import ImagePipeline
-    from diffgi.wholeness import wholeness_of
     from training.data import garment_folder
     from training.drape_pictures import _body, render, save_png
     from training.free_eval import _dms, _garments, _scores, front_view
@@ -79,10 +79,8 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
         for photo in (False, True):
             image = front_view(gi, size, photo, e["position"])
             result = pipe(image, seed=seed + e["position"])
-            whole = wholeness_of(result.mesh) if len(result.mesh.faces_f3) else None
             cd = _scores(result.mesh, truth, 20_000)["CD (1e-3)"]
-            label = ("whole" if whole is not None and whole.whole else
-                     f"{whole.pieces} pieces" if whole is not None else "empty") + f", CD {cd:.1f}"
+            label = f"{pipe.verdict(result)}, CD {cd:.1f}"
             cells += [(image, "input"), (render(result.mesh, body, names, (CELL_W, CELL_H)), label)]
         truth_mesh = truth.to_uvmesh(names)
         cells.append((render(truth_mesh, body, names, (CELL_W, CELL_H)), f"{e.get('family', '')} "

@@ -7,9 +7,14 @@ and guidance unless ``--steps``/``--guidance`` say otherwise), welded, and
 rendered from the front with pyvista off screen on the default mannequin (the
 label generators learn body-frame positions), one colour per panel name (charts
 named after the class's panels by the pipeline's atlas), titled with whether it
-is whole (:mod:`diffgi.wholeness`). Row ``c`` column ``k`` uses seed ``seed + 100 k`` (the pipeline's
-``tries`` seeds from there);
-the classes are those the model trained on unless ``--labels`` says otherwise.
+is a whole garment of its class or what is wrong with it (:meth:`diffgi.free_pipelines.LabelPipeline.verdict`:
+:mod:`diffgi.wholeness` and :mod:`diffgi.garment_regions`). Row ``c`` column ``k`` uses seed ``seed + 100 k``
+(the pipeline's ``tries`` seeds from there); the classes are those the model trained on unless ``--labels`` says
+otherwise. ``--by-pattern DRAPE`` shows instead a design of each class draped by that drape pipeline
+(:mod:`diffgi.label_by_pattern`, 2 tries), judged by the same regions:
+
+    python -m training.label_grid resources/weights/label --by-pattern resources/weights/drape \
+        --out docs/label-by-pattern.png
 """
 
 from __future__ import annotations
@@ -22,7 +27,8 @@ CELL_W, CELL_H, DPI = 240, 320, 100  # pixels of one cell
 
 
 def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: int = 0, steps: int | None = None,
-              guidance: float | None = None, labels: list[str] | None = None, progress: bool = True) -> Path:
+              guidance: float | None = None, labels: list[str] | None = None, progress: bool = True,
+              by_pattern: str | Path | None = None) -> Path:
     """Write the grid PNG (atomically) to ``out``; returns ``out``.
 
     Raises:
@@ -33,13 +39,14 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
     from tqdm import tqdm
 
     from diffgi.garment.body import mannequin
-    from diffgi.pipeline import LabelPipeline
-    from diffgi.wholeness import wholeness_of
+    from diffgi.label_by_pattern import garment_by_pattern
+    from diffgi.pipeline import DrapePipeline, LabelPipeline
     from training.drape_pictures import render, save_png
 
     if per_class < 1:
         raise ValueError(f"--per-class must be at least 1, got {per_class}")
     pipe = LabelPipeline.from_pretrained(pipeline)
+    drape = DrapePipeline.from_pretrained(by_pattern) if by_pattern is not None else None
     labels = list(labels) if labels else [x for x in pipe.config.labels if x not in pipe.config.untrained]
     unknown = [name for name in labels if name not in pipe.config.labels]
     if unknown:
@@ -52,14 +59,15 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
     fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.97, wspace=0.02, hspace=0.08)
     cells = [(r, k) for r in range(len(labels)) for k in range(per_class)]
     for r, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):
-        result = pipe(labels[r], seed=seed + 100 * k, steps=steps, guidance=guidance)  # apart by more than its tries
-        whole = wholeness_of(result.mesh)
+        if drape is None:  # seeds apart by more than its tries
+            result = pipe(labels[r], seed=seed + 100 * k, steps=steps, guidance=guidance)
+        else:
+            result = garment_by_pattern(drape, labels[r], seed + 100 * k, 2, pipe.regions).result
         ax = axes[r, k]
         extra = [n for n in result.mesh.group_names if n not in names]
         ax.imshow(render(result.mesh, body, names + extra, size=(CELL_W, CELL_H)))
         ax.set_axis_off()
-        state = "whole" if whole.whole else f"{whole.pieces} pieces, {whole.stray_share:.0%} astray"
-        ax.set_title(f"{labels[r]} (seed {seed + 100 * k}): {state}", fontsize=7)
+        ax.set_title(f"{labels[r]} (seed {seed + 100 * k}): {pipe.verdict(result)}", fontsize=7)
     return save_png(fig, out, DPI)
 
 
@@ -72,10 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, help="sampler steps (default: the pipeline's)")
     parser.add_argument("--guidance", type=float, help="classifier-free guidance (default: the pipeline's)")
     parser.add_argument("--labels", nargs="+", help="classes to show (default: all)")
+    parser.add_argument("--by-pattern", type=Path, metavar="DRAPE", help="a drape pipeline folder: show designs of "
+                        "each class draped by it instead of the label model's samples")
     parser.add_argument("--out", type=Path, default=Path("docs/label-samples.png"))
     args = parser.parse_args(argv)
     try:
-        out = make_grid(args.pipeline, args.out, args.per_class, args.seed, args.steps, args.guidance, args.labels)
+        out = make_grid(args.pipeline, args.out, args.per_class, args.seed, args.steps, args.guidance, args.labels,
+                        by_pattern=args.by_pattern)
     except (ValueError, FileNotFoundError) as exc:
         print(f"label_grid: error: {exc}", file=sys.stderr)
         return 2

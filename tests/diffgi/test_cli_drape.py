@@ -175,6 +175,29 @@ def test_generate_label(weights, tmp_path, capsys):
     assert out.strip().endswith("try another --seed or more --tries")
 
 
+def test_generate_by_pattern_drapes_a_design_and_writes_its_pattern(weights, tmp_path, capsys):
+    from diffgi.garment.io.native import load_pattern
+    from diffgi.label_by_pattern import design_for
+
+    out = tmp_path / "skirt.obj"
+    assert cli.main(["generate", "--label", "skirt", "--by-pattern", str(out), "--weights", str(weights / "drape"),
+                     "--seed", "3", "--tries", "1"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("label skirt by pattern (design 3): ") and f"pattern -> {tmp_path / 'skirt.pattern.json'}" \
+        in text and "drape" in text.lower()
+    pattern = load_pattern(tmp_path / "skirt.pattern.json")
+    assert pattern == design_for("skirt", 3)
+    assert set(read_obj(out).group_names) == {p.name for p in pattern.panels}
+    for argv, message in ((["--image", str(out)], "give --label FAMILY, not --image"),
+                          (["--label", "coat"], "no designs of family 'coat'"),
+                          (["--label", "skirt", "--guidance", "2"], "--guidance is for the label and image")):
+        assert cli.main(["generate", *argv, "--by-pattern", str(tmp_path / "x.obj"), "--weights",
+                         str(weights / "drape")]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x.obj").exists()
+
+
 def test_generate_image(tmp_path):
     pytest.importorskip("transformers")
     import OpenImageIO as oiio

@@ -101,6 +101,7 @@ def test_tries_keep_the_first_sample_that_fits_the_regions_of_its_class(monkeypa
     away = pipe("tee", seed=5, tries=3)  # the tee's cloth lies a metre in front: no sample fits it
     assert pipe.fit_of(away).outside > 0.9 and not pipe.is_garment(away) and pipe.faults(one) == []
     assert [f for f in pipe.faults(away) if f.startswith("not shaped like a tee (")]
+    assert pipe.verdict(one) == "whole garment" and pipe.verdict(away) == "not shaped like a tee"
     assert away.timings["tries"] == 3 and away.gi.meta.source == "label:tee (seed 5, none of 3 whole)"
     pipe.save_pretrained(tmp_path / "l")
     back = LabelPipeline.from_pretrained(tmp_path / "l")
