@@ -123,8 +123,11 @@ def garment_faults(result: GarmentResult, regions: GarmentRegions | None = None)
         out.append(f"torn or stretched (face sizes spread {w.spread:.1f}x)")
     fit = region_fit(result, regions)
     if fit is not None and not fit.fits:
-        out.append(f"not shaped like a {fit.label} ({fit.outside:.0%} of the cloth where a {fit.label}'s never "
-                   f"lies, {fit.missed:.0%} of where it always lies bare)")
+        plural = fit.label.endswith("s") and not fit.label.endswith("ss")  # trousers; a dress, a skirt
+        noun = fit.label if plural else f"a {fit.label}"
+        whose = f"{noun}'" if plural else f"{noun}'s"
+        out.append(f"not shaped like {noun} ({fit.outside:.0%} of the cloth where {whose} never lies, "
+                   f"{fit.missed:.0%} of where it always lies bare)")
     return out
 
 

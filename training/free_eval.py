@@ -239,6 +239,13 @@ def evaluate_label(folder: str | Path, data: str | Path, split: str = "test", pe
         norm = metrics.Normalisation.of(v)
         pools.append((norm, norm(metrics.sample_surface(v, f, samples // 4, 1))))
     labels = [x for x in pipe.config.labels if x not in pipe.config.untrained]
+    if drape is not None:
+        from diffgi.label_by_pattern import design_families
+
+        labels = [x for x in labels if x in design_families()]
+        if not labels:
+            raise ValueError(f"none of the classes {', '.join(pipe.config.labels)} is a design family "
+                             f"({', '.join(design_families())}); --by-pattern has nothing to design")
     rows = []
     cells = [(name, k) for name in labels for k in range(per_class)]
     for name, k in tqdm(cells, desc="label samples", unit="sample", disable=not progress):

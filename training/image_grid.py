@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from pathlib import Path
 
 CELL_W, CELL_H, DPI = 220, 300, 100
@@ -89,7 +90,7 @@ def make_grid(pipeline: str | Path, data: str | Path, out: str | Path, split: st
             ax = axes[r, k]
             ax.imshow(np.asarray(picture))
             ax.set_axis_off()
-            ax.set_title(f"{titles[k]}: {text}" if text != "input" else titles[k], fontsize=6)
+            ax.set_title(textwrap.fill(f"{titles[k]}: {text}" if text != "input" else titles[k], 40), fontsize=6)
     return save_png(fig, out, DPI)
 
 

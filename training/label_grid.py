@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from pathlib import Path
 
 CELL_W, CELL_H, DPI = 240, 320, 100  # pixels of one cell
@@ -67,7 +68,8 @@ def make_grid(pipeline: str | Path, out: str | Path, per_class: int = 4, seed: i
         extra = [n for n in result.mesh.group_names if n not in names]
         ax.imshow(render(result.mesh, body, names + extra, size=(CELL_W, CELL_H)))
         ax.set_axis_off()
-        ax.set_title(f"{labels[r]} (seed {seed + 100 * k}): {pipe.verdict(result)}", fontsize=7)
+        title = textwrap.fill(f"{labels[r]} (seed {seed + 100 * k}): {pipe.verdict(result)}", 44)
+        ax.set_title(title, fontsize=7)
     return save_png(fig, out, DPI)
 
 

@@ -102,6 +102,14 @@ def test_tries_keep_the_first_sample_that_fits_the_regions_of_its_class(monkeypa
     assert pipe.fit_of(away).outside > 0.9 and not pipe.is_garment(away) and pipe.faults(one) == []
     assert [f for f in pipe.faults(away) if f.startswith("not shaped like a tee (")]
     assert pipe.verdict(one) == "whole garment" and pipe.verdict(away) == "not shaped like a tee"
+    from diffgi.free_pipelines import garment_faults
+
+    legs = GarmentRegions.build([("trousers", points + [0.0, 0.0, 1.0])])
+    assert garment_faults(dataclasses.replace(one, garment_class="trousers"), legs)[0].startswith(
+        "not shaped like trousers (100% of the cloth where trousers' never lies")
+    gowns = GarmentRegions.build([("dress", points + [0.0, 0.0, 1.0])])
+    assert garment_faults(dataclasses.replace(one, garment_class="dress"), gowns)[0].startswith(
+        "not shaped like a dress (100% of the cloth where a dress's never lies")
     assert away.timings["tries"] == 3 and away.gi.meta.source == "label:tee (seed 5, none of 3 whole)"
     pipe.save_pretrained(tmp_path / "l")
     back = LabelPipeline.from_pretrained(tmp_path / "l")

@@ -100,6 +100,19 @@ def test_free_eval_scores_image_to_3d_and_label_samples(pipelines, tmp_path, cap
                            "2000"]) == 0
     text = capsys.readouterr().out
     assert "| skirt | 1 |" in text and "| tee | 1 |" in text and "| trousers |" not in text and "| all | 2 |" in text
+    from diffgi.models.unet import unet_from_preset
+    from diffgi.models.vae import DiffGIVAE
+    from diffgi.pipeline import DrapePipeline, PipelineConfig
+
+    torch.manual_seed(0)
+    DrapePipeline(DiffGIVAE("tiny"), unet_from_preset("UNet-Test"), PipelineConfig("occupancy", steps=1)) \
+        .save_pretrained(tmp_path / "drape")
+    assert free_eval.main(["label", str(out["label"]), "--data", str(data), "--per-class", "1", "--samples", "2000",
+                           "--by-pattern", str(tmp_path / "drape"), "--json", str(tmp_path / "p.json")]) == 0
+    text = capsys.readouterr().out
+    assert "| skirt | 1 |" in text and "| tee |" not in text  # a tee is not a design family
+    row = json.loads((tmp_path / "p.json").read_text())[0]
+    assert row["label"] == "skirt" and row["fits"] in (0.0, 1.0)  # judged by the label pipeline's regions
     assert free_eval.main(["label", str(out["label"]), "--data", str(tmp_path), "--per-class", "1"]) == 2
     assert "no manifest.json" in capsys.readouterr().err
 
