@@ -16,9 +16,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 from diffgi.garment.pattern import Pattern
 from diffgi.pipeline_config import GarmentResult
+
+if TYPE_CHECKING:
+    from diffgi.garment_regions import GarmentRegions
+    from diffgi.pipeline import DrapePipeline
 
 
 @dataclass(frozen=True)
@@ -57,7 +62,8 @@ def design_for(family: str, seed: int = 0) -> Pattern:
     return auto_arrange(pattern, Body(), reset=True).pattern
 
 
-def garment_by_pattern(drape, family: str, seed: int = 0, tries: int = 1, regions=None) -> DesignedGarment:
+def garment_by_pattern(drape: DrapePipeline, family: str, seed: int = 0, tries: int = 1,
+                       regions: GarmentRegions | None = None) -> DesignedGarment:
     """Design a garment of ``family`` (:func:`design_for`) and drape it with ``drape`` (a
     :class:`~diffgi.pipeline.DrapePipeline`, sampled with seed 0).
 
