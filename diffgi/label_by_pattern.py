@@ -22,6 +22,7 @@ from diffgi.garment.pattern import Pattern
 from diffgi.pipeline_config import GarmentResult
 
 if TYPE_CHECKING:
+    from diffgi.garment.body import Body
     from diffgi.garment_regions import GarmentRegions
     from diffgi.pipeline import DrapePipeline
 
@@ -44,8 +45,9 @@ def design_families() -> tuple[str, ...]:
     return tuple(FAMILIES)
 
 
-def design_for(family: str, seed: int = 0) -> Pattern:
-    """A seeded design of ``family`` sized for the default mannequin, every panel placed on it.
+def design_for(family: str, seed: int = 0, body: Body | None = None) -> Pattern:
+    """A seeded design of ``family`` sized for ``body`` (default: the default mannequin's measurements), every
+    panel placed on it (the studio's "New from design space" makes the same).
 
     Raises:
         ValueError: a family the design space does not have (the message lists them).
@@ -57,9 +59,10 @@ def design_for(family: str, seed: int = 0) -> Pattern:
 
     if family not in design_families():
         raise ValueError(f"no designs of family {family!r}; choose one of {', '.join(design_families())}")
+    body = Body() if body is None else body
     smp = sample(family, seed)
-    pattern = make(family, Body(), smp.parts, smp.waistband, smp.perturbation, smp.seed)
-    return auto_arrange(pattern, Body(), reset=True).pattern
+    pattern = make(family, body, smp.parts, smp.waistband, smp.perturbation, smp.seed)
+    return auto_arrange(pattern, body, reset=True).pattern
 
 
 def garment_by_pattern(drape: DrapePipeline, family: str, seed: int = 0, tries: int = 1,

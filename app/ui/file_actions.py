@@ -73,14 +73,11 @@ class FileActions:
     def new_from_design(self, family: str, variation: int = 0, body=None) -> None:
         """Replace the pattern by design ``variation`` of a design-space family, on ``body`` (default ``Body()``),
         arranged on that body (undoable)."""
-        from diffgi.garment.arrange.auto import auto_arrange
-        from diffgi.garment.designs import make, sample
         from diffgi.garment.templates import Body
+        from diffgi.label_by_pattern import design_for
 
         body = body or Body()
-        s = sample(family, variation)
-        pattern = make(family, body, s.parts, s.waistband, s.perturbation, variation)
-        pattern = auto_arrange(pattern, body, reset=True).pattern
+        pattern = design_for(family, variation, body)
         self.commit(Project(pattern, arrange(pattern), seed=self.project.seed, body=body),
                     f"New {family} (variation {variation})")
         self.canvas.fit()
