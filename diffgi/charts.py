@@ -242,7 +242,6 @@ def pack_charts(
     resolution: int,
     padding: float,
     rotations: np.ndarray | None = None,
-    order: np.ndarray | None = None,
 ) -> Layout:
     """AABB shelf packing with one global scale, searched to maximise the fill ratio.
 
@@ -258,8 +257,6 @@ def pack_charts(
         resolution: canvas side in pixels.
         padding: gap between charts in canvas pixels.
         rotations: ``(C,)`` quarter turns per chart (default none).
-        order: the one order (chart indices) to shelve the boxes in; default: the best of four (tallest,
-            widest, largest and longest side first).
 
     Returns:
         The :class:`Layout`.
@@ -282,11 +279,6 @@ def pack_charts(
         np.argsort(-wh.prod(axis=1), kind="stable"),
         np.argsort(-wh.max(axis=1), kind="stable"),
     ]
-    if order is not None:
-        order = np.asarray(order, dtype=np.int64)
-        if sorted(order.tolist()) != list(range(n)):
-            raise ValueError(f"order must list each of the {n} charts once, got {order.tolist()}")
-        orders = [order]
     hi = (side - padding) / wh.max()
     best_s, best = 0.0, None
     for order in orders:

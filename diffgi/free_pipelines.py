@@ -95,32 +95,24 @@ def _free_garment(pipe: _FreePipeline, z: torch.Tensor, timings: dict[str, float
 
 
 def region_fit(result: GarmentResult, regions: GarmentRegions | None) -> RegionFit | None:
-    """How a result's surface fits the regions of its class (:mod:`diffgi.garment_regions`); ``None`` without
+    """How a result's surface fits the regions of its class (:meth:`GarmentRegions.fit_of_class`); ``None`` without
     regions, without a class or for a class the regions do not hold."""
-    label = result.garment_class
-    if regions is None or label is None or label not in regions.classes or len(result.mesh.faces_f3) == 0:
+    if regions is None:
         return None
-    return regions.fit(label, result.mesh.verts_v3, result.mesh.faces_f3)
+    return regions.fit_of_class(result.garment_class, result.mesh.verts_v3, result.mesh.faces_f3)
 
 
 def garment_faults(result: GarmentResult, regions: GarmentRegions | None = None) -> list[str]:
     """What keeps a result from being a whole garment of its class, in words a designer reads (empty: none): the
-    wholeness tests (:mod:`diffgi.wholeness`), then the fit to the class's regions (:func:`region_fit`)."""
-    from diffgi.wholeness import WHOLE_FOLDS, WHOLE_LAYERED, WHOLE_SPREAD, WHOLE_STRAY, wholeness_of
+    wholeness tests (:meth:`diffgi.wholeness.Wholeness.faults`), then the fit to the class's regions
+    (:func:`region_fit`). A result that was checked already (its ``faults``, as tries leave it) keeps its."""
+    from diffgi.wholeness import wholeness_of
 
+    if result.faults is not None:
+        return list(result.faults)
     if len(result.mesh.faces_f3) == 0:
         return ["no surface"]
-    w, out = wholeness_of(result.mesh), []
-    if w.pieces > 1:
-        out.append(f"in {w.pieces} pieces ({w.stray_share:.0%} of the cloth apart from the largest)")
-    elif w.stray_share > WHOLE_STRAY:
-        out.append(f"with scraps apart ({w.stray_share:.0%} of the cloth)")
-    if w.layered > WHOLE_LAYERED:
-        out.append(f"tangled ({w.layered:.0%} of the cloth lies on itself)")
-    if w.folds > WHOLE_FOLDS:
-        out.append(f"creased ({w.folds:.0%} of its edges folded back)")
-    if w.spread > WHOLE_SPREAD:
-        out.append(f"torn or stretched (face sizes spread {w.spread:.1f}x)")
+    out = wholeness_of(result.mesh).faults()
     fit = region_fit(result, regions)
     if fit is not None and not fit.fits:
         plural = fit.label.endswith("s") and not fit.label.endswith("ss")  # trousers; a dress, a skirt
@@ -186,13 +178,16 @@ class _FreePipeline(_Pipeline):
             raise ValueError(f"tries must be at least 1 sample, got {tries}")
         if tries == 1:
             return make(seed)
+        def checked(r: GarmentResult) -> GarmentResult:  # the result with its faults, found once
+            return replace(r, faults=tuple(self.faults(r)))
+
         t0 = time.perf_counter()
-        k, first = 0, make(seed)
-        result, whole = first, self.is_garment(first)
-        while not whole and k + 1 < tries:
+        k, first = 0, checked(make(seed))
+        result = first
+        while result.faults and k + 1 < tries:
             k += 1
-            result = make(seed + k)
-            whole = self.is_garment(result)
+            result = checked(make(seed + k))
+        whole = not result.faults
         if not whole:  # none was: the sample of the seed asked for
             result = first
         meta = result.gi.meta

@@ -119,6 +119,13 @@ class GarmentRegions:
         missed = float((core & ~covered).sum() / core.sum()) if core.any() else 0.0
         return RegionFit(label, float(weight[~ok].sum()), missed)
 
+    def fit_of_class(self, label: str | None, verts_v3: np.ndarray, faces_f3: np.ndarray) -> RegionFit | None:
+        """:meth:`fit`, or ``None`` where it cannot be checked: no class, a class the regions do not hold, no
+        faces."""
+        if label is None or label not in self.classes or len(faces_f3) == 0:
+            return None
+        return self.fit(label, verts_v3, faces_f3)
+
     def best_fit(self, verts_v3: np.ndarray, faces_f3: np.ndarray) -> RegionFit | None:
         """The fit of the class the surface fits best (least ``outside + missed``); ``None`` without classes."""
         fits = [self.fit(k, verts_v3, faces_f3) for k in self.classes]

@@ -87,9 +87,12 @@ def garment_by_pattern(drape: DrapePipeline, family: str, seed: int = 0, tries: 
     drawn = 0
     for k in range(tries):
         pattern = design_for(family, seed + k)
-        made = DesignedGarment(family, seed + k, pattern, replace(drape(pattern, seed=0), garment_class=family))
+        result = replace(drape(pattern, seed=0), garment_class=family)
+        if tries > 1:  # the faults found once, kept with the result
+            result = replace(result, faults=tuple(garment_faults(result, regions)))
+        made = DesignedGarment(family, seed + k, pattern, result)
         first, drawn = first or made, k + 1
-        if tries == 1 or not garment_faults(made.result, regions):
+        if tries == 1 or not made.result.faults:
             kept = made
             break
     if kept is None:

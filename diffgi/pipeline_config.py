@@ -232,6 +232,8 @@ class GarmentResult:
         finish_offset: ``(3, r, r)`` metres, what the finish (smoothing, relax, push-out) moved each pixel of the
             mesh's position map by (:mod:`diffgi.finish_offset`; drapes made with ``keep_for_edits``, else
             ``None``), which the ``carry_finish`` preview of an edit of this drape starts from.
+        faults: what keeps a garment made without a pattern from being a whole garment of its class, where that was
+            checked (:func:`diffgi.free_pipelines.garment_faults`; empty: nothing), else ``None``.
         garment_class: the class whose panels name the charts of a garment made without a pattern (the label, or
             for an image the class that fits best; :mod:`diffgi.panel_names`), else ``None``.
         report: the drape's :class:`~diffgi.garment.quality.Plausibility` report where whoever made the drape checked
@@ -248,3 +250,4 @@ class GarmentResult:
     finish_offset: np.ndarray | None = None
     report: object | None = None
     garment_class: str | None = None
+    faults: tuple[str, ...] | None = None

@@ -73,9 +73,24 @@ class Wholeness:
     @property
     def whole(self) -> bool:
         """One piece with at most :data:`WHOLE_STRAY` of the area outside it, at most :data:`WHOLE_FOLDS` of its edges
-        folded, a spread of at most :data:`WHOLE_SPREAD` and at most :data:`WHOLE_LAYERED` of it layered."""
-        return (self.pieces == 1 and self.stray_share <= WHOLE_STRAY and self.folds <= WHOLE_FOLDS
-                and self.spread <= WHOLE_SPREAD and self.layered <= WHOLE_LAYERED)
+        folded, a spread of at most :data:`WHOLE_SPREAD` and at most :data:`WHOLE_LAYERED` of it layered: no
+        :meth:`faults`."""
+        return not self.faults()
+
+    def faults(self) -> list[str]:
+        """Which of the tests of :attr:`whole` fail, in words a designer reads (empty: whole)."""
+        out = []
+        if self.pieces > 1:
+            out.append(f"in {self.pieces} pieces ({self.stray_share:.0%} of the cloth apart from the largest)")
+        elif self.stray_share > WHOLE_STRAY:
+            out.append(f"with scraps apart ({self.stray_share:.0%} of the cloth)")
+        if self.layered > WHOLE_LAYERED:
+            out.append(f"tangled ({self.layered:.0%} of the cloth lies on itself)")
+        if self.folds > WHOLE_FOLDS:
+            out.append(f"creased ({self.folds:.0%} of its edges folded back)")
+        if not self.spread <= WHOLE_SPREAD:
+            out.append(f"torn or stretched (face sizes spread {self.spread:.1f}x)")
+        return out
 
     def to_dict(self) -> dict:
         """The measures as a JSON-ready dict, with ``whole``."""

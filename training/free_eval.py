@@ -85,10 +85,10 @@ def _whole(mesh) -> dict[str, float]:
 def _fit(regions, label: str | None, mesh, whole: float) -> dict[str, float]:
     """How a mesh fits the regions of class ``label`` (:mod:`diffgi.garment_regions`) and whether it is a garment
     (whole and fitting); NaN where it cannot be checked (no regions, no class, a class they do not hold)."""
-    if regions is None or label is None or label not in regions.classes or len(mesh.faces_f3) == 0:
-        return {k: math.nan for k in FIT_COLUMNS}
     v, f = _arrays(mesh)
-    fit = regions.fit(label, v, f)
+    fit = regions.fit_of_class(label, v, f) if regions is not None else None
+    if fit is None:
+        return {k: math.nan for k in FIT_COLUMNS}
     return {"garment": float(bool(whole) and fit.fits), "fits": float(fit.fits), "outside": fit.outside,
             "missed": fit.missed}
 

@@ -78,9 +78,7 @@ class FamilySlots:
 
     def mesh_layout(self, mesh: UVMesh) -> Layout:
         """The layout of a drape whose groups are its panels (pattern UVs)."""
-        m, face_chart, names = mesh_charts(mesh, "groups")
-        uv_min, uv_max, area = chart_uv_stats(m, face_chart, len(names))
-        return self.layout(names, uv_min, uv_max, area)
+        return self.layout(*_uv_boxes(mesh))
 
     def to_dict(self) -> dict:
         """A JSON-ready dict."""
@@ -107,10 +105,15 @@ class FamilySlots:
         return out
 
 
+def _uv_boxes(mesh: UVMesh) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """A drape's panel names (its groups) with their ``(C, 2)`` UV box corners and ``(C,)`` UV areas."""
+    m, face_chart, names = mesh_charts(mesh, "groups")
+    return (list(names), *chart_uv_stats(m, face_chart, len(names)))
+
+
 def panel_boxes(mesh: UVMesh) -> dict[str, tuple[float, float]]:
     """Each panel's UV box size ``(w, h)`` (pattern units) of a drape whose groups are its panels."""
-    m, face_chart, names = mesh_charts(mesh, "groups")
-    uv_min, uv_max, _ = chart_uv_stats(m, face_chart, len(names))
+    names, uv_min, uv_max, _ = _uv_boxes(mesh)
     return {name: (float(b[0] - a[0]), float(b[1] - a[1])) for name, a, b in zip(names, uv_min, uv_max,
                                                                                   strict=True)}
 

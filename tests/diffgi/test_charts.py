@@ -115,15 +115,3 @@ def test_layout_keeps_one_scale_for_all_charts(skirt):
         pts = uv[fc == c].reshape(-1, 2)
         xy = layout.uv_to_canvas(pts, np.full(len(pts), c))
         assert np.allclose(np.ptp(xy, axis=0), np.ptp(pts, axis=0) * layout.px_per_uv)
-
-
-def test_pack_charts_in_one_given_order():
-    lo, hi = np.zeros((3, 2)), np.array([[1.0, 4.0], [2.0, 1.0], [1.0, 1.0]])
-    names = ["tall", "wide", "small"]
-    free = pack_charts(lo, hi, (hi - lo).prod(1), names, 256, 4.0)
-    kept = pack_charts(lo, hi, (hi - lo).prod(1), names, 256, 4.0, order=np.array([2, 1, 0]))
-    x = {c.name: c.offset[0] for c in kept.charts}
-    assert x["small"] < x["wide"] < x["tall"]  # shelved left to right in the order given
-    assert kept.px_per_uv <= free.px_per_uv + 1e-9  # the best of four orders fills at least as well
-    with pytest.raises(ValueError, match="order must list each of the 3 charts once"):
-        pack_charts(lo, hi, (hi - lo).prod(1), names, 256, 4.0, order=np.array([0, 0, 1]))
